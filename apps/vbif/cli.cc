@@ -1,0 +1,82 @@
+#include "cli.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <unistd.h>
+
+namespace po = boost::program_options;
+
+namespace vbif::cli {
+
+double ParseFinite(const std::string& text, const std::string& what) {
+  const char* s = text.c_str();
+  char* end = nullptr;
+  errno = 0;
+  const double x = std::strtod(s, &end);
+  if (end == s || *end != '\0' || errno == ERANGE || !std::isfinite(x))
+    throw UsageError(what + ": '" + text + "' is not a finite number");
+  return x;
+}
+
+bool ParseOptions(const std::vector<std::string>& args, const po::options_description& opts,
+                  const std::string& usage, po::variables_map* vm,
+                  const po::positional_options_description* pos) {
+  for (const auto& a : args) {
+    if (a == "--help" || a == "-h") {
+      std::cout << usage << "\n\n" << opts << "\n";
+      return false;
+    }
+  }
+  try {
+    po::command_line_parser parser(args);
+    parser.options(opts);
+    if (pos) parser.positional(*pos);
+    else parser.positional(po::positional_options_description());
+    po::store(parser.run(), *vm);
+    po::notify(*vm);
+  } catch (const po::error& e) {
+    throw UsageError(e.what());
+  }
+  return true;
+}
+
+void WriteFileAtomic(const std::string& path, const std::string& content) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  std::error_code ec;
+  if (!dir.empty()) fs::create_directories(dir, ec);
+  std::string tmp_name = ".";
+  tmp_name.append(target.filename().string()).append(".tmp.").append(std::to_string(::getpid()));
+  const fs::path tmp = dir / tmp_name;
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw UsageError("cannot write '" + path + "'");
+    out << content;
+    out.flush();
+    if (!out) {
+      fs::remove(tmp, ec);
+      throw UsageError("cannot write '" + path + "'");
+    }
+  }
+  fs::rename(tmp, target, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw UsageError("cannot write '" + path + "': " + ec.message());
+  }
+}
+
+std::string Num(double x) {
+  if (!std::isfinite(x)) return "null";
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", x);
+  return buf;
+}
+
+}  // namespace vbif::cli

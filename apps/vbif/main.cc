@@ -1,0 +1,65 @@
+// vbif: continuation and bifurcation analysis of vehicle models.
+#include <exception>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "cli.h"
+
+namespace vbif::cli {
+// Subcommands, each in its own cmd_*.cc.
+int RunTire(const std::vector<std::string>& args);
+int RunTireGrid(const std::vector<std::string>& args);
+int RunSteady(const std::vector<std::string>& args);
+
+const std::vector<Command>& Commands() {
+  static const std::vector<Command> kCommands = {
+      {"tire", "tire forces and aligning moment at given slips", RunTire},
+      {"tire-grid", "tire forces on a grid of slips (CSV), for Figs 6, 7 and B3", RunTireGrid},
+      {"steady", "every steady state in a box, with stability (MDBM, no initial guess)", RunSteady},
+  };
+  return kCommands;
+}
+}  // namespace vbif::cli
+
+namespace {
+void PrintUsage(std::ostream& os) {
+  os << "usage: vbif <command> [options]   (vbif <command> --help for its options)\n\n"
+        "commands:\n";
+  for (const auto& c : vbif::cli::Commands()) os << "  " << c.name << "\t" << c.summary << "\n";
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace vbif::cli;
+  if (argc < 2) {
+    PrintUsage(std::cerr);
+    return 2;
+  }
+  const std::string name = argv[1];
+  if (name == "--help" || name == "-h" || name == "help") {
+    PrintUsage(std::cout);
+    return 0;
+  }
+  const std::vector<std::string> args(argv + 2, argv + argc);
+  for (const auto& c : Commands()) {
+    if (name != c.name) continue;
+    try {
+      return c.run(args);
+    } catch (const UsageError& e) {
+      std::cerr << "vbif " << name << ": " << e.what() << "\n";
+      return 2;
+    } catch (const std::invalid_argument& e) {
+      std::cerr << "vbif " << name << ": " << e.what() << "\n";
+      return 2;
+    } catch (const NumericalError& e) {
+      std::cerr << "vbif " << name << ": numerical failure: " << e.what() << "\n";
+      return 1;
+    } catch (const std::exception& e) {
+      std::cerr << "vbif " << name << ": error: " << e.what() << "\n";
+      return 1;
+    }
+  }
+  std::cerr << "vbif: unknown command '" << name << "' (vbif --help lists the commands)\n";
+  return 2;
+}

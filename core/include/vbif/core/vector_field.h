@@ -1,0 +1,117 @@
+// VectorField: the type-erased view of a Model that the numerical engine works
+// on (dimension, f, exact J_x and J_p by forward-mode AD, names, switching
+// functions). Copyable, immutable and re-entrant: batch runs share one.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vbif/core/dual.h"
+#include "vbif/core/model.h"
+
+namespace vbif {
+
+class VectorField {
+ public:
+  using VectorXd = Eigen::VectorXd;
+  using MatrixXd = Eigen::MatrixXd;
+
+  int dim() const { return dim_; }
+  int num_params() const { return num_params_; }
+  int num_switching() const { return num_switching_; }
+  const std::vector<VariableInfo>& states() const { return states_; }
+  const std::vector<VariableInfo>& params() const { return params_; }
+  const std::vector<VariableInfo>& switching_names() const { return switching_names_; }
+
+  // f(x, p). On kUndefined *f is left unchanged.
+  EvalStatus F(const VectorXd& x, const VectorXd& p, VectorXd* f) const { return f_(x, p, f); }
+
+  // f, J_x = df/dx and J_p = df/dp, exact (forward-mode AD). jp may be null.
+  EvalStatus Jacobian(const VectorXd& x, const VectorXd& p, VectorXd* f, MatrixXd* jx,
+                      MatrixXd* jp = nullptr) const {
+    return jac_(x, p, f, jx, jp);
+  }
+
+  // The switching functions h_k(x, p).
+  void Switching(const VectorXd& x, const VectorXd& p, VectorXd* h) const { sw_(x, p, h); }
+
+  // Index of a state or parameter by name, or -1.
+  int StateIndex(const std::string& name) const;
+  int ParamIndex(const std::string& name) const;
+
+  template <Model M>
+  friend VectorField MakeVectorField(M model);
+
+ private:
+  int dim_ = 0, num_params_ = 0, num_switching_ = 0;
+  std::vector<VariableInfo> states_, params_, switching_names_;
+  std::function<EvalStatus(const VectorXd&, const VectorXd&, VectorXd*)> f_;
+  std::function<EvalStatus(const VectorXd&, const VectorXd&, VectorXd*, MatrixXd*, MatrixXd*)> jac_;
+  std::function<void(const VectorXd&, const VectorXd&, VectorXd*)> sw_;
+};
+
+// Exact Jacobians of a model at (x, p): one AD pass over kDim + kNumParams
+// directions.
+template <Model M>
+EvalStatus ModelJacobian(const M& model, const Vec<double, M::kDim>& x,
+                         const Vec<double, M::kNumParams>& p, Vec<double, M::kDim>* f,
+                         Eigen::Matrix<double, M::kDim, M::kDim>* jx,
+                         Eigen::Matrix<double, M::kDim, M::kNumParams>* jp) {
+  constexpr int n = M::kDim, np = M::kNumParams;
+  using D = Dual<n + np>;
+  Vec<D, n> xd;
+  Vec<D, np> pd;
+  for (int i = 0; i < n; ++i) xd[i] = D::Variable(x[i], i);
+  for (int i = 0; i < np; ++i) pd[i] = D::Variable(p[i], n + i);
+  Vec<D, n> fd;
+  const EvalStatus s = model.template Rhs<D>(xd, pd, &fd);
+  if (s != EvalStatus::kOk) return s;
+  for (int i = 0; i < n; ++i) {
+    if (f) (*f)[i] = fd[i].value();
+    if (jx) jx->row(i) = fd[i].grad().template head<n>().transpose();
+    if (jp) jp->row(i) = fd[i].grad().template tail<np>().transpose();
+  }
+  return EvalStatus::kOk;
+}
+
+template <Model M>
+VectorField MakeVectorField(M model) {
+  constexpr int n = M::kDim, np = M::kNumParams, ns = M::kNumSwitching;
+  auto m = std::make_shared<const M>(std::move(model));
+  VectorField vf;
+  vf.dim_ = n;
+  vf.num_params_ = np;
+  vf.num_switching_ = ns;
+  vf.states_ = m->States();
+  vf.params_ = m->Params();
+  vf.switching_names_ = m->SwitchingNames();
+  vf.f_ = [m](const Eigen::VectorXd& x, const Eigen::VectorXd& p, Eigen::VectorXd* f) {
+    Vec<double, n> fx;
+    const EvalStatus s = m->template Rhs<double>(x, p, &fx);
+    if (s == EvalStatus::kOk) *f = fx;
+    return s;
+  };
+  vf.jac_ = [m](const Eigen::VectorXd& x, const Eigen::VectorXd& p, Eigen::VectorXd* f,
+                Eigen::MatrixXd* jx, Eigen::MatrixXd* jp) {
+    Vec<double, n> fx;
+    Eigen::Matrix<double, n, n> a;
+    Eigen::Matrix<double, n, np> b;
+    const EvalStatus s = ModelJacobian(*m, Vec<double, n>(x), Vec<double, np>(p), &fx, &a, &b);
+    if (s != EvalStatus::kOk) return s;
+    if (f) *f = fx;
+    if (jx) *jx = a;
+    if (jp) *jp = b;
+    return s;
+  };
+  vf.sw_ = [m](const Eigen::VectorXd& x, const Eigen::VectorXd& p, Eigen::VectorXd* h) {
+    Vec<double, ns> hv;
+    m->template Switching<double>(Vec<double, n>(x), Vec<double, np>(p), &hv);
+    *h = hv;
+  };
+  return vf;
+}
+
+}  // namespace vbif

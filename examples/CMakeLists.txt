@@ -1,0 +1,7 @@
+file(GLOB VBIF_EXAMPLES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+foreach(src ${VBIF_EXAMPLES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(example_${name} ${src})
+  target_link_libraries(example_${name} PRIVATE vbif::vehicle)
+  target_compile_options(example_${name} PRIVATE ${VBIF_WARNINGS})
+endforeach()

@@ -1,0 +1,136 @@
+// End-to-end tests of the vbif program: exit codes, one-line error messages,
+// JSON output schemas.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+namespace {
+
+struct Run {
+  int code = -1;
+  std::string out, err;
+};
+
+// Runs build/bin/vbif with `args` (a shell-quoted string), capturing stdout,
+// stderr and the exit code.
+Run Vbif(const std::string& args) {
+  const std::string err_file = testing::TempDir() + "vbif_cli_stderr.txt";
+  const std::string cmd = std::string(VBIF_BIN_DIR) + "/vbif " + args + " 2>" + err_file;
+  Run r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream e(err_file);
+  std::stringstream ss;
+  ss << e.rdbuf();
+  r.err = ss.str();
+  return r;
+}
+
+int Lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+// Bad input: exit 2 and exactly one line on stderr that names the bad value.
+void ExpectBadInput(const std::string& args, const std::string& named) {
+  const Run r = Vbif(args);
+  EXPECT_EQ(r.code, 2) << args << "\nstderr: " << r.err;
+  EXPECT_EQ(Lines(r.err), 1) << args << "\nstderr: " << r.err;
+  EXPECT_NE(r.err.find(named), std::string::npos) << args << "\nstderr: " << r.err;
+  EXPECT_TRUE(r.out.empty()) << args << "\nstdout: " << r.out;
+}
+
+TEST(Cli, BadInputGivesOneLineAndExitTwo) {
+  ExpectBadInput("steady --gamma-deg 5 --Md 200 --bogus 1", "bogus");
+  ExpectBadInput("steady --gamma-deg 5 --Md", "Md");
+  ExpectBadInput("steady --gamma-deg nan --Md 200", "gamma-deg");
+  ExpectBadInput("steady --gamma-deg 5 --Md 200 --param m_v=-1200", "m_v");
+  ExpectBadInput("steady --gamma-deg 5 --Md 200 --box v=5:5", "v");
+  ExpectBadInput("steady --gamma-deg 5 --Md 200 --box v=40:1", "v");
+  ExpectBadInput("steady --gamma-deg 5 --Md 200 --param mass=3", "mass");
+  ExpectBadInput("steady --gamma-deg 5 --Md 200 --box speed=1:2", "speed");
+  ExpectBadInput("steady --model 7dof --gamma-deg 5 --Md 200", "7dof");
+  ExpectBadInput("steady --gamma-deg 5", "Md");
+  ExpectBadInput("steady --model 2.5dof --gamma-deg 5 --v -3", "v");
+  ExpectBadInput("frobnicate", "frobnicate");
+  ExpectBadInput("steady --gamma-deg 5 --Md 200 --params /nonexistent/p.toml", "p.toml");
+}
+
+TEST(Cli, HelpOnEverySubcommand) {
+  for (const char* c : {"tire", "tire-grid", "steady"}) {
+    const Run r = Vbif(std::string(c) + " --help");
+    EXPECT_EQ(r.code, 0) << c;
+    EXPECT_NE(r.out.find("usage"), std::string::npos) << c;
+  }
+  EXPECT_EQ(Vbif("--help").code, 0);
+}
+
+TEST(Cli, SteadyJsonSchema5Dof) {
+  const Run r = Vbif("steady --model 5dof --gamma-deg 10 --Md 696.7 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["model"], "5dof");
+  EXPECT_NEAR(j["inputs"]["gamma_rad"].get<double>(), 10.0 * M_PI / 180.0, 1e-15);
+  EXPECT_EQ(j["inputs"]["Md_Nm"].get<double>(), 696.7);
+  ASSERT_GE(j["states"].size(), 2u);
+  bool drifting = false, donut = false;
+  for (const auto& s : j["states"]) {
+    for (const char* k : {"v", "sigma", "omega", "Omega_r", "Omega_f", "Sx_r", "Sy_r", "Sx_f",
+                          "Sy_f", "saturated_rear", "saturated_front", "eigenvalues",
+                          "n_unstable", "type"})
+      EXPECT_TRUE(s.contains(k)) << k;
+    EXPECT_EQ(s["eigenvalues"].size(), 5u);
+    EXPECT_GT(s["n_unstable"].get<int>(), 0);
+    drifting |= s["type"] == "drifting";
+    donut |= s["type"] == "donut";
+  }
+  EXPECT_TRUE(drifting);
+  EXPECT_TRUE(donut);
+}
+
+TEST(Cli, SteadyJsonSchema25Dof) {
+  const Run r = Vbif("steady --model 2.5dof --gamma-deg 10 --v 6.3 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["model"], "2.5dof");
+  ASSERT_EQ(j["states"].size(), 5u);
+  for (const auto& s : j["states"]) {
+    EXPECT_TRUE(s.contains("sigma"));
+    EXPECT_TRUE(s.contains("omega"));
+    EXPECT_FALSE(s.contains("v"));
+    EXPECT_EQ(s["eigenvalues"].size(), 2u);
+  }
+}
+
+TEST(Cli, ParameterFileAndOverrideAreApplied) {
+  const std::string path = testing::TempDir() + "vbif_params_test.toml";
+  {
+    std::ofstream f(path);
+    f << "# friction as in the mu = mu0 study of Section 4.2\nmu = 0.9  # [-]\n";
+  }
+  // With mu = mu0 = 0.9 and a smaller torque the same command still succeeds;
+  // a key that is not a parameter is rejected naming file, line and key.
+  EXPECT_EQ(Vbif("steady --gamma-deg 5 --Md 200 --params " + path + " --json").code, 0);
+  {
+    std::ofstream f(path);
+    f << "mu = 0.9\nmass = 3\n";
+  }
+  const Run r = Vbif("steady --gamma-deg 5 --Md 200 --params " + path);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find(":2:"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("mass"), std::string::npos) << r.err;
+}
+
+}  // namespace
