@@ -68,6 +68,8 @@ int RunSteady(const std::vector<std::string>& args) {
       ("box", po::value(&box), "search box, NAME=LO:HI,... (see above)")
       ("grid", po::value(&grid)->default_value(0), "initial MDBM grid points per dimension (0: default)")
       ("depth", po::value(&depth)->default_value(3), "MDBM refinement depth")
+      ("polish", po::value<std::string>()->default_value("native"),
+       "Newton polish of the MDBM candidates: native or kinsol")
       ("json", "print one JSON object");
   AddModelOptions(&opts);
   po::variables_map vm;
@@ -80,6 +82,9 @@ int RunSteady(const std::vector<std::string>& args) {
   if (depth < 0 || depth > 12) throw UsageError("--depth: must be in 0..12");
   so.grid = grid;
   so.depth = depth;
+  const std::string polish = vm["polish"].as<std::string>();
+  if (polish == "kinsol") so.polisher = vehicle::Polisher::kKinsol;
+  else if (polish != "native") throw UsageError("--polish: '" + polish + "' is not native or kinsol");
   const bool json = vm.count("json") > 0;
 
   nlohmann::json out;

@@ -142,6 +142,20 @@ TEST(SteadyStates5, DriftingAndDonutCoexistUnstableAt696Nm) {
   EXPECT_GT(d->x[2], 0.0);
 }
 
+// KINSOL and the native Newton polish the same MDBM candidates to the same
+// roots (both stop at a residual below 1e-10, so the states agree to far
+// better than 1e-8).
+TEST(SteadyStates5, KinsolAndNativePolishAgree) {
+  const SingleTrack5 car;
+  SteadyOptions native, kinsol;
+  kinsol.polisher = Polisher::kKinsol;
+  const SteadyResult a = FindSteadyStates5(car, 10.0 * kDeg, 696.7, native);
+  const SteadyResult b = FindSteadyStates5(car, 10.0 * kDeg, 696.7, kinsol);
+  ASSERT_EQ(a.states.size(), b.states.size());
+  for (size_t i = 0; i < a.states.size(); ++i)
+    EXPECT_LT((a.states[i].x - b.states[i].x).cwiseAbs().maxCoeff(), 1e-8);
+}
+
 TEST(SteadyStates5, StableCorneringAt54Nm) {
   const SingleTrack5 car;
   const SteadyResult res = FindSteadyStates5(car, 10.0 * kDeg, 54.1);

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "vbif/continuation/mdbm.h"
+#include "vbif/core/kinsol.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
 
@@ -99,6 +100,10 @@ SteadyResult RunSearch(const std::vector<BoxRange>& box, const std::vector<int>&
     res.states.push_back(st);
   }
   return res;
+}
+
+NewtonResult Polish(const ResidualFn& fn, const Eigen::VectorXd& x0, Polisher polisher) {
+  return polisher == Polisher::kKinsol ? SolveKinsol(fn, x0) : SolveNewton(fn, x0);
 }
 
 }  // namespace
@@ -217,7 +222,8 @@ SteadyResult FindSteadyStates5(const SingleTrack5& car, double gamma, double md,
   const double r = car.params().r;
   // Newton on the full 5-D system, reported back in search coordinates.
   const MdbmPolishFn polish = [&](const Eigen::VectorXd& y) {
-    NewtonResult nr = SolveNewton(full, Eigen::VectorXd(StateFromSearch5(car, y.data(), cg, sg)));
+    NewtonResult nr =
+        Polish(full, Eigen::VectorXd(StateFromSearch5(car, y.data(), cg, sg)), opts.polisher);
     if (nr.converged()) {
       const Eigen::VectorXd x = nr.x;
       nr.x.resize(4);
@@ -263,7 +269,9 @@ SteadyResult FindSteadyStates25(const SingleTrack25& car, double gamma, double v
     if (jx) *jx = a;
     return true;
   };
-  const MdbmPolishFn polish = [&](const Eigen::VectorXd& y) { return SolveNewton(full, y); };
+  const MdbmPolishFn polish = [&](const Eigen::VectorXd& y) {
+    return Polish(full, y, opts.polisher);
+  };
   SteadyResult res = RunSearch(box, std::vector<int>(2, opts.grid > 0 ? opts.grid : 40), opts.depth, f, polish);
   for (SteadyState& s : res.states) {
     const double resid = s.residual;

@@ -28,6 +28,12 @@ struct BoxRange {
   double lower = 0.0, upper = 0.0;
 };
 
+// The Newton solver that polishes the MDBM candidates.
+enum class Polisher {
+  kNative,  // vbif's damped Newton (SolveNewton)
+  kKinsol,  // SUNDIALS KINSOL with line search (SolveKinsol)
+};
+
 struct SteadyOptions {
   // The box; each entry names a state of the search coordinates (5-DoF: v,
   // sigma, omega and Sx_r; 2.5-DoF: sigma, omega). Missing entries take the
@@ -37,6 +43,7 @@ struct SteadyOptions {
   int grid = 0;   // initial MDBM grid points per dimension; 0 = the model's default
   int depth = 3;  // MDBM refinement depth (each level halves the kept cells)
   double tol_stability = 1e-9;  // Re(lambda) > tol counts as unstable [1/s]
+  Polisher polisher = Polisher::kNative;  // both converge to the same roots; native is faster
 };
 
 struct SteadyState {
