@@ -51,7 +51,8 @@ void WriteFileAtomic(const std::string& path, const std::string& content) {
   const fs::path target(path);
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
   std::error_code ec;
-  if (!dir.empty()) fs::create_directories(dir, ec);
+  if (!fs::is_directory(dir, ec))
+    throw UsageError("cannot write '" + path + "': folder '" + dir.string() + "' does not exist");
   std::string tmp_name = ".";
   tmp_name.append(target.filename().string()).append(".tmp.").append(std::to_string(::getpid()));
   const fs::path tmp = dir / tmp_name;

@@ -45,7 +45,8 @@ bool ParseOptions(const std::vector<std::string>& args,
                   const boost::program_options::positional_options_description* pos = nullptr);
 
 // Writes `content` to `path` through a temporary file in the same folder and
-// a rename, so that a failed run never leaves a half-written file.
+// a rename, so that a failed run never leaves a half-written file. The folder
+// must exist (a mistyped path is an error, not a new folder).
 void WriteFileAtomic(const std::string& path, const std::string& content);
 
 // Formats a double with 17 significant digits (round-trip), "null" if not finite.

@@ -135,9 +135,12 @@ bool CvodeOptions::IsValid(std::string* error) const {
   if (atol_vector.size() > 0 && !(atol_vector.allFinite() && (atol_vector.array() > 0.0).all()))
     return fail("atol_vector entries must be finite and > 0");
   if (max_steps <= 0) return fail("max_steps must be > 0");
+  if (jacobian_update_interval < 0) return fail("jacobian_update_interval must be >= 0");
   if (!(std::isfinite(max_step) && max_step >= 0.0)) return fail("max_step must be finite and >= 0");
   if (!(std::isfinite(initial_step) && initial_step >= 0.0))
     return fail("initial_step must be finite and >= 0");
+  if (max_order < 0 || max_order > (method == CvodeMethod::kBdf ? 5 : 12))
+    return fail("max_order must be 0 or in [1, 5] (BDF) / [1, 12] (Adams)");
   return true;
 }
 
@@ -304,6 +307,14 @@ CvodeResult CvodeIntegrator::Integrate(const OdeProblem& problem, double t0,
   Check(CVodeSetMaxNumSteps(mem, options.max_steps), "CVodeSetMaxNumSteps");
   Check(CVodeSetMaxStep(mem, options.max_step), "CVodeSetMaxStep");
   Check(CVodeSetInitStep(mem, options.initial_step), "CVodeSetInitStep");
+  Check(CVodeSetMaxOrd(mem, options.max_order > 0 ? options.max_order
+                                                  : (options.method == CvodeMethod::kBdf ? 5 : 12)),
+        "CVodeSetMaxOrd");
+  Check(CVodeSetLSetupFrequency(mem, options.jacobian_update_interval), "CVodeSetLSetupFrequency");
+  Check(CVodeSetJacEvalFrequency(mem, options.jacobian_update_interval), "CVodeSetJacEvalFrequency");
+  if (options.method == CvodeMethod::kBdf)
+    Check(CVodeSetStabLimDet(mem, options.stability_limit_detection ? SUNTRUE : SUNFALSE),
+          "CVodeSetStabLimDet");
   Check(CVodeSetMaxHnilWarns(mem, -1), "CVodeSetMaxHnilWarns");
   Check(CVodeSetStopTime(mem, t_end), "CVodeSetStopTime");
   Check(CVodeRootInit(mem, problem.num_roots, problem.num_roots > 0 ? RootTrampoline : nullptr),

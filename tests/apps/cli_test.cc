@@ -12,17 +12,17 @@
 
 namespace {
 
-struct Run {
+struct RunResult {
   int code = -1;
   std::string out, err;
 };
 
 // Runs build/bin/vbif with `args` (a shell-quoted string), capturing stdout,
 // stderr and the exit code.
-Run Vbif(const std::string& args) {
+RunResult Vbif(const std::string& args) {
   const std::string err_file = testing::TempDir() + "vbif_cli_stderr.txt";
   const std::string cmd = std::string(VBIF_BIN_DIR) + "/vbif " + args + " 2>" + err_file;
-  Run r;
+  RunResult r;
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return r;
   std::array<char, 4096> buf;
@@ -45,7 +45,7 @@ int Lines(const std::string& s) {
 
 // Bad input: exit 2 and exactly one line on stderr that names the bad value.
 void ExpectBadInput(const std::string& args, const std::string& named) {
-  const Run r = Vbif(args);
+  const RunResult r = Vbif(args);
   EXPECT_EQ(r.code, 2) << args << "\nstderr: " << r.err;
   EXPECT_EQ(Lines(r.err), 1) << args << "\nstderr: " << r.err;
   EXPECT_NE(r.err.find(named), std::string::npos) << args << "\nstderr: " << r.err;
@@ -70,7 +70,7 @@ TEST(Cli, BadInputGivesOneLineAndExitTwo) {
 
 TEST(Cli, HelpOnEverySubcommand) {
   for (const char* c : {"tire", "tire-grid", "steady"}) {
-    const Run r = Vbif(std::string(c) + " --help");
+    const RunResult r = Vbif(std::string(c) + " --help");
     EXPECT_EQ(r.code, 0) << c;
     EXPECT_NE(r.out.find("usage"), std::string::npos) << c;
   }
@@ -78,7 +78,7 @@ TEST(Cli, HelpOnEverySubcommand) {
 }
 
 TEST(Cli, SteadyJsonSchema5Dof) {
-  const Run r = Vbif("steady --model 5dof --gamma-deg 10 --Md 696.7 --json");
+  const RunResult r = Vbif("steady --model 5dof --gamma-deg 10 --Md 696.7 --json");
   ASSERT_EQ(r.code, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["model"], "5dof");
@@ -101,7 +101,7 @@ TEST(Cli, SteadyJsonSchema5Dof) {
 }
 
 TEST(Cli, SteadyJsonSchema25Dof) {
-  const Run r = Vbif("steady --model 2.5dof --gamma-deg 10 --v 6.3 --json");
+  const RunResult r = Vbif("steady --model 2.5dof --gamma-deg 10 --v 6.3 --json");
   ASSERT_EQ(r.code, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["model"], "2.5dof");
@@ -127,7 +127,7 @@ TEST(Cli, ParameterFileAndOverrideAreApplied) {
     std::ofstream f(path);
     f << "mu = 0.9\nmass = 3\n";
   }
-  const Run r = Vbif("steady --gamma-deg 5 --Md 200 --params " + path);
+  const RunResult r = Vbif("steady --gamma-deg 5 --Md 200 --params " + path);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find(":2:"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("mass"), std::string::npos) << r.err;

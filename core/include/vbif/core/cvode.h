@@ -50,6 +50,13 @@ struct CvodeOptions {
   long max_steps = 100000;           // internal steps allowed over the whole run, > 0
   double max_step = 0.0;             // largest step (units of t), 0 = unlimited
   double initial_step = 0.0;         // first step (units of t), 0 = CVODE's estimate
+  int max_order = 0;                 // cap on the method order (BDF <= 5, Adams <= 12), 0 = the method's maximum
+  // Steps between Newton-matrix setups and Jacobian evaluations; 0 = CVODE's
+  // defaults (a setup every 20 steps, a Jacobian every 51). 1 suits problems
+  // whose stiff eigenvalues change fast along the solution, where a stale
+  // Newton matrix lets the iteration stop early.
+  long jacobian_update_interval = 0;
+  bool stability_limit_detection = false;  // BDF: CVODE's STALD, lowers the order when order >= 3 is unstable
   bool record_steps = false;         // keep (t, x) after every internal step (dense history)
   bool stop_at_root = true;          // end the run at the first root found, else log and go on
 

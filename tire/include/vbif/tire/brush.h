@@ -69,6 +69,14 @@ T AdhesionLength(const TireParams& tp, const T& fz, const T& sx, const T& sy) {
 //   Mz = (2/3) a^3 (4 rho - 1)(1-rho)^2 ky Sy - 3 a rho^2 (1-rho)^2 mu Fz sin(beta),
 // and outside (total sliding) Fx = mu Fz cos(beta), Fy = mu Fz sin(beta), Mz = 0.
 // At Sx = Sy = 0 the forces are zero (the sliding terms carry rho^2).
+//
+// Mz is the moment for forward rolling (Omega > 0). For backward rolling the
+// particles enter at the trailing edge (B11) and the force distribution is the
+// mirror image x -> -x, so integrating (B31) gives the same Fx, Fy and the
+// opposite Mz: e.g. the adhesion part is int_{-a}^{-a+lambda} x k_y S_y (a+x) dx
+// = -(3a - 2 lambda) lambda^2 k_y S_y / 6. The Omega < 0 line of (B32), and so
+// (B34)/(20), print the forward Mz for both directions; vbif follows (B31).
+// CombinedSlipFromVelocity applies the sign from the wheel speed.
 template <class T>
 TireForces<T> CombinedSlip(const TireParams& tp, const T& fz, const T& sx, const T& sy) {
   using std::sqrt;
@@ -118,7 +126,8 @@ struct TireState {
 // the ellipse test kx^2 Sx^2 + ky^2 Sy^2 < c^2 is kx^2 s_x^2 + ky^2 s_y^2 <
 // c^2 (r Omega)^2, which fails as r Omega -> 0, and total sliding gives
 // mu Fz s / |s|, independent of |r Omega|. So the forces are finite and
-// continuous through Omega = 0. Only r Omega = v_x = v_y = 0 is undefined
+// continuous through Omega = 0 (Mz vanishes in total sliding, so its sign
+// change for backward rolling is continuous too). Only r Omega = v_x = v_y = 0 is undefined
 // (the direction of s is), unless the standstill regularisation is on.
 template <class T>
 TireState<T> CombinedSlipFromVelocity(const TireParams& tp, const T& fz, const T& vx,
@@ -131,6 +140,7 @@ TireState<T> CombinedSlipFromVelocity(const TireParams& tp, const T& fz, const T
   const T q2 = Square(tp.kx * svx) + Square(tp.ky * svy);
   if (q2 < Square(EllipseRadius(tp, fz) * roll)) {  // adhesion region exists; roll > 0 here
     st.forces = CombinedSlip(tp, fz, T(svx / roll), T(svy / roll));
+    if (r_omega < 0.0) st.forces.Mz = -st.forces.Mz;  // backward rolling, (B31) with (B11)
     return st;
   }
   st.total_sliding = true;
