@@ -39,14 +39,17 @@ TABLE2 = [
 # Table B1: tire forces at Fz = 5000 N; "combined" is the paper's analytical
 # approximation (20), "exact" its numerical computation (App. B).
 TABLEB1_FZ = 5000.0
+# The analytical column is model (20) to every printed digit at the round slips
+# "Sx_used", "Sy_used", not at the printed ones (README, "Model notes"); both
+# are computed and shown.
 TABLEB1 = [
-    {"Sx": "0.0474", "Sy": "0.0525",
+    {"Sx": "0.0474", "Sy": "0.0525", "Sx_used": "0.05", "Sy_used": "0.05",
      "combined": {"Fx": 2332.0, "Fy": 1438.0, "Mz": -21.54},
      "exact": {"Fx": 2427.0, "Fy": 1235.0, "Mz": -15.53}},
-    {"Sx": "0.0474", "Sy": "0.2522",
+    {"Sx": "0.0474", "Sy": "0.2522", "Sx_used": "0.05", "Sy_used": "0.25",
      "combined": {"Fx": 689.0, "Fy": 3038.0, "Mz": 6.89},
      "exact": {"Fx": 735.0, "Fy": 3027.0, "Mz": 15.59}},
-    {"Sx": "0.1374", "Sy": "0.0470",
+    {"Sx": "0.1374", "Sy": "0.0470", "Sx_used": "0.14", "Sy_used": "0.05",
      "combined": {"Fx": 2914.0, "Fy": 991.0, "Mz": 1.41},
      "exact": {"Fx": 2999.0, "Fy": 755.0, "Mz": 1.15}},
 ]
@@ -144,18 +147,25 @@ def cmd_table2(d):
 
 # --- Table B1 -----------------------------------------------------------------
 
+def slip_pairs(row):
+    return [(row["Sx"], row["Sy"], "printed"), (row["Sx_used"], row["Sy_used"], "round")]
+
+
 def cmd_tableB1(d):
     out_rows = []
     for row in TABLEB1:
-        for model in ("combined", "exact"):
-            where = os.path.join(d, f"tire_Sx{row['Sx']}_Sy{row['Sy']}_{model}.json")
-            doc = load_json(where)
-            out_rows.append({"Sx": float(row["Sx"]), "Sy": float(row["Sy"]), "model": model,
-                             **{q: number(doc, q, where) for q in ("Fx", "Fy", "Mz")}})
+        for sx, sy, kind in slip_pairs(row):
+            for model in ("combined", "exact"):
+                where = os.path.join(d, f"tire_Sx{sx}_Sy{sy}_{model}.json")
+                doc = load_json(where)
+                out_rows.append({"Sx": float(sx), "Sy": float(sy), "slips": kind,
+                                 "model": model,
+                                 **{q: number(doc, q, where) for q in ("Fx", "Fy", "Mz")}})
     write_atomic(os.path.join(d, "tableB1.json"),
                  json.dumps({"Fz_N": TABLEB1_FZ, "rows": out_rows}, indent=2) + "\n")
-    header = ["Sx [-]", "Sy [-]", "model", "Fx [N]", "Fy [N]", "Mz [N m]"]
-    rows = [[r["Sx"], r["Sy"], r["model"], r["Fx"], r["Fy"], r["Mz"]] for r in out_rows]
+    header = ["Sx [-]", "Sy [-]", "slips", "model", "Fx [N]", "Fy [N]", "Mz [N m]"]
+    rows = [[r["Sx"], r["Sy"], r["slips"], r["model"], r["Fx"], r["Fy"], r["Mz"]]
+            for r in out_rows]
     write_atomic(os.path.join(d, "tableB1.csv"), to_csv(header, rows))
     print(f"[paper]   wrote {d}/tableB1.json, {d}/tableB1.csv")
 
@@ -163,6 +173,7 @@ def cmd_tableB1(d):
 # --- comparison ---------------------------------------------------------------
 
 def comparison_rows(d):
+    """(label, published, computed, note) rows."""
     rows = []
     t2 = load_json(os.path.join(d, "table2.json"))
     by_name = {r.get("name"): r for r in t2.get("rows", [])}
@@ -172,30 +183,43 @@ def comparison_rows(d):
             raise InputError(f"{d}/table2.json: no row '{row['name']}'")
         for q, unit in TABLE2_QUANTITIES:
             label = f"Table 2 {row['name']} (Md={row['Md_Nm']:g}) {q} [{unit}]"
-            rows.append((label, row[q], number(got["state"], q, f"{d}/table2.json")))
+            value = number(got["state"], q, f"{d}/table2.json")
+            # Two printed decimals: matched when the value rounds to them.
+            note = "printed digits" if abs(value - row[q]) <= 0.005 + 1e-12 else "differs, README"
+            rows.append((label, row[q], value, note))
     tb = load_json(os.path.join(d, "tableB1.json"))
+
+    def find(model, sx, sy):
+        got = [r for r in tb.get("rows", []) if r.get("model") == model and
+               abs(r.get("Sx", math.nan) - float(sx)) < 1e-12 and
+               abs(r.get("Sy", math.nan) - float(sy)) < 1e-12]
+        if not got:
+            raise InputError(f"{d}/tableB1.json: no {model} row for Sx={sx}, Sy={sy}")
+        return got[0]
+
     for row in TABLEB1:
-        for model in ("combined", "exact"):
-            got = [r for r in tb.get("rows", []) if r.get("model") == model and
-                   abs(r.get("Sx", math.nan) - float(row["Sx"])) < 1e-12 and
-                   abs(r.get("Sy", math.nan) - float(row["Sy"])) < 1e-12]
-            if not got:
-                raise InputError(f"{d}/tableB1.json: no {model} row for Sx={row['Sx']}, "
-                                 f"Sy={row['Sy']}")
+        for model, column in (("combined", "analytical"), ("exact", "numerical")):
+            used = find(model, row["Sx_used"], row["Sy_used"])
+            printed = find(model, row["Sx"], row["Sy"])
             for q in ("Fx", "Fy", "Mz"):
-                label = (f"Table B1 Sx={row['Sx']} Sy={row['Sy']} {model} "
+                label = (f"Table B1 {column} Sx={row['Sx_used']} Sy={row['Sy_used']} "
                          f"{q} [{TABLEB1_UNITS[q]}]")
-                rows.append((label, row[model][q], number(got[0], q, f"{d}/tableB1.json")))
+                pub = row[model][q]
+                got = number(used, q, f"{d}/tableB1.json")
+                rel = 100.0 * (got - pub) / abs(pub)
+                note = (f"{rel:+.1f} %; at printed slips Sx={row['Sx']} Sy={row['Sy']}: "
+                        f"{number(printed, q, f'{d}/tableB1.json'):.6g}")
+                rows.append((label, pub, got, note))
     return rows
 
 
 def cmd_compare(d):
     rows = comparison_rows(d)
     w = max(len("quantity"), max(len(r[0]) for r in rows))
-    print(f"{'quantity':<{w}}  {'published':>10}  {'computed':>12}  {'difference':>11}")
-    print("-" * (w + 39))
-    for label, pub, got in rows:
-        print(f"{label:<{w}}  {pub:>10.4g}  {got:>12.6g}  {got - pub:>+11.4g}")
+    print(f"{'quantity':<{w}}  {'published':>10}  {'computed':>12}  {'difference':>11}  note")
+    print("-" * (w + 60))
+    for label, pub, got, note in rows:
+        print(f"{label:<{w}}  {pub:>10.4g}  {got:>12.6g}  {got - pub:>+11.4g}  {note}")
 
 
 def main(argv):

@@ -54,7 +54,9 @@ step_table2() {
 # Table B1: combined-slip (analytical) and exact (App. B) tire at Fz = 5000 N.
 step_tableB1() {
   local pair sx sy model
-  for pair in 0.0474:0.0525 0.0474:0.2522 0.1374:0.0470; do
+  # The printed slips, and the round slips at which the analytical column is
+  # model (20) to every printed digit (README, "Model notes").
+  for pair in 0.0474:0.0525 0.0474:0.2522 0.1374:0.0470 0.05:0.05 0.05:0.25 0.14:0.05; do
     sx=${pair%%:*}
     sy=${pair#*:}
     for model in combined exact; do
@@ -65,28 +67,23 @@ step_tableB1() {
   "$PY" scripts/compare_paper.py tableB1 --dir "$OUT"
 }
 
-# Fig 6: the adhesion ellipse (18) at Fz = 5000 N, from a slip grid.
-# TODO(lead): set the tire-grid flags to the final interface of `vbif tire-grid`.
+# Fig 6: the adhesion ellipse (18) at Fz = 5000 N.
 step_fig6() {
-  capture "$OUT/fig6_grid.csv" \
-    "$VBIF" tire-grid --Fz 5000 --Sx=-0.5:0.5:201 --Sy=-0.5:0.5:201 --model combined
+  mkdir -p "$OUT/tire"
+  "$VBIF" tire-grid --Fz 5000 --Sx=-0.5:0.5:101 --Sy=-0.5:0.5:101 --model combined \
+    --out "$OUT/tire/combined.csv" --ellipse-out "$OUT/tire/ellipse.csv"
 }
 
-# Fig 7 (and B.3): Fx, Fy, Mz over (Sx, Sy) for both tire models, then the plots
-# of Figs 6 and 7 from the CSVs.
-# TODO(lead): set the tire-grid flags to the final interface of `vbif tire-grid`.
+# Fig 7 (and Fig B3): Fx, Fy, Mz over (Sx, Sy), the pure-slip curves, the exact
+# model on the same grid, then the plots of Figs 6, 7 and B3 from the CSVs.
 step_fig7() {
-  local model
-  for model in combined exact; do
-    capture "$OUT/fig7_${model}.csv" \
-      "$VBIF" tire-grid --Fz 5000 --Sx=-0.5:0.5:101 --Sy=-0.5:0.5:101 --model "$model"
-  done
-  # TODO(lead): remove this skip once scripts/plot_tire.py exists.
-  if [[ ! -f scripts/plot_tire.py ]]; then
-    skip "fig6/fig7 plots: scripts/plot_tire.py does not exist yet (CSVs are in $OUT)"
-    return 0
-  fi
-  "$PY" scripts/plot_tire.py --in "$OUT" --out "$OUT"
+  mkdir -p "$OUT/tire"
+  [[ -f "$OUT/tire/combined.csv" ]] || step_fig6
+  "$VBIF" tire-grid --Fz 5000 --Sx=-0.5:0.5:401 --Sy 0 --out "$OUT/tire/pure_x.csv"
+  "$VBIF" tire-grid --Fz 5000 --Sx 0 --Sy=-0.5:0.5:401 --out "$OUT/tire/pure_y.csv"
+  "$VBIF" tire-grid --Fz 5000 --Sx=-0.5:0.5:101 --Sy=-0.5:0.5:101 --model exact \
+    --out "$OUT/tire/exact.csv"
+  "$PY" scripts/plot_tire.py --in "$OUT/tire" --out "$OUT"
 }
 
 # The comparison table: computed against published values (stdout).

@@ -16,7 +16,10 @@ bash scripts/setup.sh
 jobs=${VBIF_JOBS:-$(nproc 2>/dev/null || echo 1)}
 
 log "ctest (-j$jobs)"
-ctest --test-dir build --output-on-failure -j "$jobs"
+ctest --test-dir build --output-on-failure -j "$jobs" | tee build/ctest-summary.log
+# The suites' count, for the closing summary line.
+ctest_total=$(sed -n 's/.*tests passed, 0 tests failed out of \([0-9]*\).*/\1/p' build/ctest-summary.log)
+ctest_total=${ctest_total:-0}
 
 # --- install check -----------------------------------------------------------
 tmp=$(mktemp -d -t vbif-install-check.XXXXXX)
@@ -67,4 +70,6 @@ else
 fi
 
 echo "consumer: $passed passed, $failed failed"
+# One closing line over everything this script ran (ctest suites + install checks).
+echo "tests: $((ctest_total + passed)) passed, $failed failed"
 ((failed == 0))

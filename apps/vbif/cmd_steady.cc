@@ -151,8 +151,10 @@ int RunSteady(const std::vector<std::string>& args) {
   for (size_t i = 0; i < res.states.size(); ++i) {
     const auto& s = res.states[i];
     std::cout << "\n[" << i + 1 << "] " << vehicle::ToString(s.type) << ", "
-              << (s.n_unstable == 0 ? "stable" : "unstable (" + std::to_string(s.n_unstable) +
-                                                     " unstable eigenvalues)")
+              << (s.n_unstable == 0
+                      ? std::string("stable")
+                      : "unstable (" + std::to_string(s.n_unstable) + " unstable eigenvalue" +
+                            (s.n_unstable > 1 ? "s)" : ")"))
               << "\n    ";
     if (five) {
       std::cout << "v = " << s.x[0] << " m/s, sigma = " << s.x[1] << " m/s, omega = " << s.x[2]

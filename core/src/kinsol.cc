@@ -1,4 +1,5 @@
 #include "vbif/core/kinsol.h"
+#include "scaling.h"
 
 #include <kinsol/kinsol.h>
 #include <nvector/nvector_serial.h>
@@ -18,6 +19,10 @@
 
 namespace vbif {
 namespace {
+
+using internal::Positive;
+using internal::ResolveScale;
+using internal::ScaledInfNorm;
 
 // RAII owners of the SUNDIALS objects, destroyed in reverse order of creation
 // (solver memory, linear solver, matrix, vectors, context).
@@ -166,17 +171,7 @@ void Check(int flag, const char* call) {
   }
 }
 
-bool Positive(double v) { return std::isfinite(v) && v > 0.0; }
 
-Eigen::VectorXd ResolveScale(const Eigen::VectorXd& scale, Eigen::Index n, const char* name) {
-  if (scale.size() == 0) return Eigen::VectorXd::Ones(n);
-  if (scale.size() != n) {
-    std::ostringstream os;
-    os << "KinsolOptions." << name << " has size " << scale.size() << ", expected " << n;
-    throw std::invalid_argument(os.str());
-  }
-  return scale;
-}
 
 }  // namespace
 
@@ -210,8 +205,8 @@ NewtonResult SolveKinsol(const ResidualFn& residual, Eigen::VectorXd x0,
   if (!residual) throw std::invalid_argument("SolveKinsol: residual is empty");
   const Eigen::Index n = x0.size();
   if (n == 0) throw std::invalid_argument("SolveKinsol: x0 is empty");
-  const Eigen::VectorXd xs = ResolveScale(options.x_scale, n, "x_scale");
-  const Eigen::VectorXd fs = ResolveScale(options.f_scale, n, "f_scale");
+  const Eigen::VectorXd xs = ResolveScale(options.x_scale, n, "KinsolOptions.x_scale");
+  const Eigen::VectorXd fs = ResolveScale(options.f_scale, n, "KinsolOptions.f_scale");
 
   CallbackData data;
   data.residual = &residual;

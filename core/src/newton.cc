@@ -1,4 +1,5 @@
 #include "vbif/core/newton.h"
+#include "scaling.h"
 
 #include <Eigen/LU>
 #include <algorithm>
@@ -12,25 +13,15 @@
 namespace vbif {
 namespace {
 
+using internal::Positive;
+using internal::ResolveScale;
+using internal::ScaledInfNorm;
+
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-bool Positive(double v) { return std::isfinite(v) && v > 0.0; }
 bool NonNegative(double v) { return std::isfinite(v) && v >= 0.0; }
 
-// Scaled inf-norm max_i |v_i| / s_i.
-double ScaledInfNorm(const Eigen::VectorXd& v, const Eigen::VectorXd& s) {
-  return v.size() == 0 ? 0.0 : (v.array().abs() / s.array()).maxCoeff();
-}
 
-Eigen::VectorXd ResolveScale(const Eigen::VectorXd& scale, Eigen::Index n, const char* name) {
-  if (scale.size() == 0) return Eigen::VectorXd::Ones(n);
-  if (scale.size() != n) {
-    std::ostringstream os;
-    os << "NewtonOptions." << name << " has size " << scale.size() << ", expected " << n;
-    throw std::invalid_argument(os.str());
-  }
-  return scale;
-}
 
 // Square dense solve with singularity detection. Returns false if singular.
 bool SolveSquare(const Eigen::MatrixXd& m, const Eigen::VectorXd& rhs, double singular_rcond,
@@ -285,8 +276,8 @@ NewtonResult SolveNewton(const ResidualFn& residual, Eigen::VectorXd x0,
   if (!residual) throw std::invalid_argument("SolveNewton: residual is empty");
   if (x0.size() == 0) throw std::invalid_argument("SolveNewton: x0 is empty");
   const Eigen::Index n = x0.size();
-  const Eigen::VectorXd xs = ResolveScale(options.x_scale, n, "x_scale");
-  const Eigen::VectorXd fs = ResolveScale(options.f_scale, n, "f_scale");
+  const Eigen::VectorXd xs = ResolveScale(options.x_scale, n, "NewtonOptions.x_scale");
+  const Eigen::VectorXd fs = ResolveScale(options.f_scale, n, "NewtonOptions.f_scale");
   NewtonSystem sys;
   sys.eval = [&](const Eigen::VectorXd& x, Eigen::VectorXd* f, Eigen::MatrixXd* jac) {
     return CallResidual(residual, x, n, f, jac);
@@ -405,13 +396,13 @@ NewtonResult SolveBorderedNewton(const ResidualFn& residual, Eigen::VectorXd u0,
   if (!tangent.allFinite() || tangent.squaredNorm() == 0.0)
     throw std::invalid_argument("SolveBorderedNewton: tangent must be finite and non-zero");
   if (!u_pred.allFinite()) throw std::invalid_argument("SolveBorderedNewton: u_pred is not finite");
-  const Eigen::VectorXd xs = ResolveScale(options.x_scale, n1, "x_scale");
+  const Eigen::VectorXd xs = ResolveScale(options.x_scale, n1, "NewtonOptions.x_scale");
   Eigen::VectorXd fs;
   if (options.f_scale.size() == n) {
     fs.resize(n1);
     fs << options.f_scale, 1.0;
   } else {
-    fs = ResolveScale(options.f_scale, n1, "f_scale");
+    fs = ResolveScale(options.f_scale, n1, "NewtonOptions.f_scale");
   }
 
   Eigen::VectorXd fu(n);

@@ -1,24 +1,24 @@
-// Uses the installed vbif: a header-only template (the combined-slip brush
-// model) and a compiled symbol of libvbif_core (VectorField::StateIndex).
+// Uses the installed vbif through find_package(vbif) and vbif::vehicle: finds
+// the steady states of the 5-DoF car at one (gamma, Md) by MDBM and checks the
+// cornering state of Table 2 (gamma = 5 deg, Md = 200 N m: v = 14.96 m/s).
 // Prints "consumer ok" on success; scripts/test.sh checks for that line.
-// TODO(lead): switch to a vehicle API call once vehicle/ has a stable one.
 #include <cmath>
 #include <cstdio>
 
-#include "vbif/core/vector_field.h"
-#include "vbif/tire/brush.h"
+#include "vbif/vehicle/steady_state.h"
 
 int main() {
-  const vbif::tire::TireParams tp;  // Table 1 defaults
-  const auto f = vbif::tire::CombinedSlip(tp, 5000.0, 0.0474, 0.0525);
-  std::printf("Fx = %.2f N, Fy = %.2f N, Mz = %.3f N m\n", f.Fx, f.Fy, f.Mz);
-
-  const vbif::VectorField vf;  // empty field: no states, so every name is unknown
-  const int idx = vf.StateIndex("v");
-  std::printf("StateIndex(\"v\") on an empty field = %d\n", idx);
-
-  const bool ok = std::isfinite(f.Fx) && std::isfinite(f.Fy) && std::isfinite(f.Mz) &&
-                  f.Fx > 0.0 && f.Fy > 0.0 && idx == -1;
+  using namespace vbif::vehicle;
+  const SingleTrack5 car;  // Table 1 parameters
+  const SteadyResult res = FindSteadyStates5(car, 5.0 * M_PI / 180.0, 200.0);
+  bool ok = res.status == SteadyStatus::kOk && res.states.size() == 1;
+  if (ok) {
+    const SteadyState& s = res.states[0];
+    std::printf("%s v = %.4f m/s, %d unstable eigenvalues\n", ToString(s.type), s.x[0],
+                s.n_unstable);
+    ok = s.type == SteadyType::kCornering && std::abs(s.x[0] - 14.96) <= 0.005 &&
+         s.n_unstable == 0;
+  }
   std::printf("%s\n", ok ? "consumer ok" : "consumer FAILED");
   return ok ? 0 : 1;
 }

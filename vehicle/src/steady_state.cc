@@ -57,6 +57,18 @@ int CountUnstable(const Eigen::VectorXcd& ev, double tol) {
   return n;
 }
 
+// Residual, eigenvalues of the exact J_x and the unstable count at (x, p).
+template <Model M>
+void Linearize(const M& model, const Vec<double, M::kDim>& x, const Vec<double, M::kNumParams>& p,
+               double tol_stability, SteadyState* s) {
+  Vec<double, M::kDim> f;
+  Eigen::Matrix<double, M::kDim, M::kDim> jx;
+  if (ModelJacobian(model, x, p, &f, &jx, nullptr) != EvalStatus::kOk) return;
+  s->residual = f.cwiseAbs().maxCoeff();
+  s->eigenvalues = SortedEigenvalues(jx);
+  s->n_unstable = CountUnstable(s->eigenvalues, tol_stability);
+}
+
 // Map from the MDBM coordinates y = (v, sigma, omega, Sx_r) to the 5-D state.
 Vec<double, 5> StateFromSearch5(const SingleTrack5& car, const double* y, double cg, double sg) {
   const VehicleParams& vp = car.params();
@@ -155,13 +167,7 @@ SteadyState Describe5(const SingleTrack5& car, const Eigen::VectorXd& x, double 
   s.Sy_f = rf > 0 ? -w.vy_f / rf : 0.0;
   s.saturated_rear = w.rear.total_sliding;
   s.saturated_front = w.front.total_sliding;
-  Vec<double, 5> f;
-  Eigen::Matrix<double, 5, 5> jx;
-  if (ModelJacobian(car, xs, p, &f, &jx, nullptr) == EvalStatus::kOk) {
-    s.residual = f.cwiseAbs().maxCoeff();
-    s.eigenvalues = SortedEigenvalues(jx);
-    s.n_unstable = CountUnstable(s.eigenvalues, tol_stability);
-  }
+  Linearize(car, xs, p, tol_stability, &s);
   s.type = Classify(s.saturated_rear, s.saturated_front, x[2], gamma);
   return s;
 }
@@ -179,13 +185,7 @@ SteadyState Describe25(const SingleTrack25& car, const Eigen::VectorXd& x, doubl
   car.Switching<double>(xs, p, &h);
   s.saturated_rear = h[0] > 0.0;
   s.saturated_front = h[1] > 0.0;
-  Vec<double, 2> f;
-  Eigen::Matrix<double, 2, 2> jx;
-  if (ModelJacobian(car, xs, p, &f, &jx, nullptr) == EvalStatus::kOk) {
-    s.residual = f.cwiseAbs().maxCoeff();
-    s.eigenvalues = SortedEigenvalues(jx);
-    s.n_unstable = CountUnstable(s.eigenvalues, tol_stability);
-  }
+  Linearize(car, xs, p, tol_stability, &s);
   s.type = Classify(s.saturated_rear, s.saturated_front, x[1], gamma);
   return s;
 }
@@ -197,8 +197,7 @@ SteadyResult FindSteadyStates5(const SingleTrack5& car, double gamma, double md,
   const std::vector<BoxRange> box = EffectiveBox5(opts, md);
   const Vec<double, 2> p(gamma, md);
   // Residual in the search coordinates: the v, sigma, omega and Omega_r rows of
-  // eq (7) at the state with S_x,f = 0; each row scaled to O(1) so that the
-  // MDBM sign pattern is unaffected and the polish is well conditioned.
+  // eq (7) at the state with S_x,f = 0 (the Omega_f row then vanishes).
   const double cg = std::cos(gamma), sg = std::sin(gamma);
   auto f = [&car, cg, sg, p](Eigen::Ref<const Eigen::VectorXd> y, Eigen::Ref<Eigen::VectorXd> out) {
     if (!(y[3] < 1.0)) return false;
@@ -208,17 +207,7 @@ SteadyResult FindSteadyStates5(const SingleTrack5& car, double gamma, double md,
     out = dx.head<4>();
     return true;
   };
-  const ResidualFn full = [&car, p](const Eigen::VectorXd& x, Eigen::VectorXd* fx,
-                                    Eigen::MatrixXd* jx) {
-    Vec<double, 5> fv;
-    Eigen::Matrix<double, 5, 5> a;
-    if (ModelJacobian(car, Vec<double, 5>(x), p, &fv, jx ? &a : nullptr, nullptr) !=
-        EvalStatus::kOk)
-      return false;
-    *fx = fv;
-    if (jx) *jx = a;
-    return true;
-  };
+  const ResidualFn full = ModelResidual(car, p);
   const double r = car.params().r;
   // Newton on the full 5-D system, reported back in search coordinates.
   const MdbmPolishFn polish = [&](const Eigen::VectorXd& y) {
@@ -258,17 +247,7 @@ SteadyResult FindSteadyStates25(const SingleTrack25& car, double gamma, double v
     out = dx;
     return true;
   };
-  const ResidualFn full = [&car, p](const Eigen::VectorXd& x, Eigen::VectorXd* fx,
-                                    Eigen::MatrixXd* jx) {
-    Vec<double, 2> fv;
-    Eigen::Matrix<double, 2, 2> a;
-    if (ModelJacobian(car, Vec<double, 2>(x), p, &fv, jx ? &a : nullptr, nullptr) !=
-        EvalStatus::kOk)
-      return false;
-    *fx = fv;
-    if (jx) *jx = a;
-    return true;
-  };
+  const ResidualFn full = ModelResidual(car, p);
   const MdbmPolishFn polish = [&](const Eigen::VectorXd& y) {
     return Polish(full, y, opts.polisher);
   };

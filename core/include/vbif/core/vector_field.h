@@ -11,6 +11,7 @@
 
 #include "vbif/core/dual.h"
 #include "vbif/core/model.h"
+#include "vbif/core/newton.h"
 
 namespace vbif {
 
@@ -75,6 +76,24 @@ EvalStatus ModelJacobian(const M& model, const Vec<double, M::kDim>& x,
     if (jp) jp->row(i) = fd[i].grad().template tail<np>().transpose();
   }
   return EvalStatus::kOk;
+}
+
+// The steady-state residual x -> f(x, p) of a model at fixed parameters, with
+// its exact Jacobian J_x, for the Newton solvers. Captures the model by
+// reference: it must outlive the function.
+template <Model M>
+ResidualFn ModelResidual(const M& model, const Vec<double, M::kNumParams>& p) {
+  constexpr int n = M::kDim;
+  return [&model, p](const Eigen::VectorXd& x, Eigen::VectorXd* fx, Eigen::MatrixXd* jx) {
+    Vec<double, n> fv;
+    Eigen::Matrix<double, n, n> a;
+    if (ModelJacobian(model, Vec<double, n>(x), p, &fv, jx ? &a : nullptr, nullptr) !=
+        EvalStatus::kOk)
+      return false;
+    *fx = fv;
+    if (jx) *jx = a;
+    return true;
+  };
 }
 
 template <Model M>
