@@ -68,6 +68,16 @@ TEST(Cli, BadInputGivesOneLineAndExitTwo) {
   ExpectBadInput("steady --gamma-deg 5 --Md 200 --params /nonexistent/p.toml", "p.toml");
 }
 
+// A numerical failure: exit 1 with the message. An initial MDBM grid of 200^4
+// nodes exceeds the guard on the grid size (20 million nodes), which the
+// search reports as a status before evaluating anything.
+TEST(Cli, NumericalFailureGivesExitOne) {
+  const RunResult r = Vbif("steady --gamma-deg 5 --Md 200 --grid 200");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("numerical failure"), std::string::npos) << r.err;
+  EXPECT_TRUE(r.out.empty());
+}
+
 TEST(Cli, HelpOnEverySubcommand) {
   for (const char* c : {"tire", "tire-grid", "steady"}) {
     const RunResult r = Vbif(std::string(c) + " --help");
