@@ -20,7 +20,7 @@ endfunction()
 
 vbif_test_suite(core vbif::core vbif_sundials)
 vbif_test_suite(tire vbif::tire vbif_sundials)
-vbif_test_suite(continuation vbif::continuation)
+vbif_test_suite(continuation vbif::continuation nlohmann_json::nlohmann_json)
 vbif_test_suite(vehicle vbif::vehicle)
 vbif_test_suite(apps vbif::vehicle nlohmann_json::nlohmann_json)
 if(TARGET vbif_apps_tests)

@@ -1,0 +1,97 @@
+#include "vbif/continuation/export.h"
+
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+namespace vbif {
+namespace {
+
+std::string Num(double x) {
+  if (!std::isfinite(x)) return "nan";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.17g", x);
+  return buf;
+}
+
+std::string Header(const VariableInfo& v) {
+  return v.unit.empty() || v.unit == "-" ? v.name : v.name + " [" + v.unit + "]";
+}
+
+// A CSV field: quoted when it holds a comma or a quote.
+std::string Field(const std::string& s) {
+  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
+nlohmann::json JsonNumber(double x) { return std::isfinite(x) ? nlohmann::json(x) : nullptr; }
+
+}  // namespace
+
+std::string BranchCsv(const Branch& branch, const DerivedColumns& derived) {
+  std::ostringstream os;
+  os << "step,s";
+  for (const auto& p : branch.param_names) os << "," << Field(Header(p));
+  for (const auto& v : branch.state_names) os << "," << Field(Header(v));
+  for (const auto& d : derived.names) os << "," << Field(Header(d));
+  os << ",n_unstable,stable,type,ds,newton_iterations\n";
+  for (const BranchPoint& pt : branch.points) {
+    if (pt.params.size() != static_cast<Eigen::Index>(branch.param_names.size()) ||
+        pt.x.size() != static_cast<Eigen::Index>(branch.state_names.size()))
+      throw std::invalid_argument("BranchCsv: a point's sizes do not match the branch's names");
+    os << pt.step << "," << Num(pt.s);
+    for (Eigen::Index i = 0; i < pt.params.size(); ++i) os << "," << Num(pt.params[i]);
+    for (Eigen::Index i = 0; i < pt.x.size(); ++i) os << "," << Num(pt.x[i]);
+    if (derived.compute) {
+      const std::vector<double> d = derived.compute(pt);
+      if (d.size() != derived.names.size())
+        throw std::invalid_argument("BranchCsv: derived columns returned " +
+                                    std::to_string(d.size()) + " values for " +
+                                    std::to_string(derived.names.size()) + " names");
+      for (double v : d) os << "," << Num(v);
+    }
+    os << "," << pt.n_unstable << "," << (pt.stable ? 1 : 0) << "," << ToString(pt.type) << ","
+       << Num(pt.ds) << "," << pt.newton_iterations << "\n";
+  }
+  return os.str();
+}
+
+std::string SpecialPointsJson(const std::vector<const Branch*>& branches, int first_index) {
+  nlohmann::json out = nlohmann::json::array();
+  for (size_t k = 0; k < branches.size(); ++k) {
+    const Branch& b = *branches[k];
+    for (const SpecialPoint& sp : b.special_points) {
+      nlohmann::json j;
+      j["branch"] = first_index + static_cast<int>(k);
+      j["type"] = ToString(sp.type);
+      nlohmann::json params = nlohmann::json::object(), state = nlohmann::json::object();
+      for (size_t i = 0; i < b.param_names.size() && i < size_t(sp.point.params.size()); ++i)
+        params[b.param_names[i].name] = JsonNumber(sp.point.params[Eigen::Index(i)]);
+      for (size_t i = 0; i < b.state_names.size() && i < size_t(sp.point.x.size()); ++i)
+        state[b.state_names[i].name] = JsonNumber(sp.point.x[Eigen::Index(i)]);
+      j["params"] = params;
+      j["state"] = state;
+      nlohmann::json ev = nlohmann::json::array();
+      for (Eigen::Index i = 0; i < sp.point.eigenvalues.size(); ++i)
+        ev.push_back({JsonNumber(sp.point.eigenvalues[i].real()),
+                      JsonNumber(sp.point.eigenvalues[i].imag())});
+      j["eigenvalues"] = ev;
+      nlohmann::json data = nlohmann::json::object();
+      for (const auto& [key, value] : sp.values) data[key] = JsonNumber(value);
+      j["data"] = data;
+      j["bracket"] = {JsonNumber(sp.param_lo), JsonNumber(sp.param_hi)};
+      j["status"] = ToString(sp.status);
+      j["delta_unstable"] = sp.delta_unstable;
+      j["test"] = sp.test_name;
+      if (!sp.message.empty()) j["message"] = sp.message;
+      out.push_back(j);
+    }
+  }
+  return out.dump(2) + "\n";
+}
+
+}  // namespace vbif

@@ -1,0 +1,91 @@
+// Branch export: CSV table and special-points JSON.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "vbif/continuation/export.h"
+
+namespace vbif {
+namespace {
+
+Branch TwoPointBranch() {
+  Branch b;
+  b.param_index = 1;
+  b.state_names = {{"x", "m", ""}, {"y", "-", ""}};
+  b.param_names = {{"gamma", "rad", ""}, {"Md", "N m", ""}};
+  for (int i = 0; i < 2; ++i) {
+    BranchPoint p;
+    p.step = i;
+    p.s = 0.1 * i;
+    p.params = Eigen::Vector2d(0.5, 1.0 / 3.0 + i);
+    p.param = p.params[1];
+    p.x = Eigen::Vector2d(1.0 + i, -2.0);
+    p.n_unstable = i;
+    p.stable = i == 0;
+    p.type = i == 0 ? PointType::kEndPoint : PointType::kFold;
+    p.ds = 0.01;
+    p.newton_iterations = 3;
+    p.eigenvalues = Eigen::Vector2cd(std::complex<double>(0.0, 0.0), std::complex<double>(-1.0, 2.0));
+    b.points.push_back(p);
+  }
+  SpecialPoint sp;
+  sp.type = PointType::kFold;
+  sp.test_name = "fold";
+  sp.point = b.points[1];
+  sp.index = 1;
+  sp.param_lo = 1.2;
+  sp.param_hi = 1.4;
+  sp.delta_unstable = 1;
+  sp.values["omega"] = 2.0;
+  sp.values["bad"] = std::nan("");
+  b.special_points.push_back(sp);
+  return b;
+}
+
+TEST(BranchCsv, HeaderWithUnitsAndRoundTripNumbers) {
+  const Branch b = TwoPointBranch();
+  DerivedColumns d;
+  d.names = {{"r", "m", ""}};
+  d.compute = [](const BranchPoint& p) { return std::vector<double>{std::hypot(p.x[0], p.x[1])}; };
+  const std::string csv = BranchCsv(b, d);
+  std::istringstream is(csv);
+  std::string header, row0, row1;
+  std::getline(is, header);
+  std::getline(is, row0);
+  std::getline(is, row1);
+  EXPECT_EQ(header,
+            "step,s,gamma [rad],Md [N m],x [m],y,r [m],n_unstable,stable,type,ds,newton_iterations");
+  // 17 significant digits: 1/3 survives the round trip exactly.
+  EXPECT_NE(row0.find("0.33333333333333331"), std::string::npos) << row0;
+  EXPECT_EQ(std::stod(row0.substr(row0.find(",0.333") + 1)), 1.0 / 3.0);
+  EXPECT_NE(row1.find(",1,0,LP,0.01,3"), std::string::npos) << row1;
+  EXPECT_NE(row0.find(",0,1,EP,"), std::string::npos) << row0;
+}
+
+TEST(BranchCsv, MismatchedSizesThrow) {
+  Branch b = TwoPointBranch();
+  b.points[1].x = Eigen::Vector3d(1, 2, 3);
+  EXPECT_THROW(BranchCsv(b), std::invalid_argument);
+}
+
+TEST(SpecialPointsJson, SchemaOfTheDesign) {
+  const Branch b = TwoPointBranch();
+  const auto j = nlohmann::json::parse(SpecialPointsJson({&b, &b}, 3));
+  ASSERT_EQ(j.size(), 2u);
+  EXPECT_EQ(j[0]["branch"], 3);
+  EXPECT_EQ(j[1]["branch"], 4);
+  EXPECT_EQ(j[0]["type"], "LP");
+  EXPECT_EQ(j[0]["params"]["Md"].get<double>(), 1.0 / 3.0 + 1.0);
+  EXPECT_EQ(j[0]["state"]["x"].get<double>(), 2.0);
+  EXPECT_EQ(j[0]["eigenvalues"][1][1].get<double>(), 2.0);
+  EXPECT_EQ(j[0]["data"]["omega"].get<double>(), 2.0);
+  EXPECT_TRUE(j[0]["data"]["bad"].is_null());  // NaN never reaches the file
+  EXPECT_EQ(j[0]["bracket"][0].get<double>(), 1.2);
+  EXPECT_EQ(j[0]["status"], "converged");
+  EXPECT_EQ(j[0]["delta_unstable"], 1);
+}
+
+}  // namespace
+}  // namespace vbif
