@@ -11,12 +11,15 @@ namespace vbif::cli {
 int RunTire(const std::vector<std::string>& args);
 int RunTireGrid(const std::vector<std::string>& args);
 int RunSteady(const std::vector<std::string>& args);
+int RunContinue(const std::vector<std::string>& args);
 
 const std::vector<Command>& Commands() {
   static const std::vector<Command> kCommands = {
       {"tire", "tire forces and aligning moment at given slips", RunTire},
       {"tire-grid", "tire forces on a grid of slips (CSV), for Figs 6, 7 and B3", RunTireGrid},
       {"steady", "every steady state in a box, with stability (MDBM, no initial guess)", RunSteady},
+      {"continue", "branches of steady states while Md (or v) varies, with LP, BP, HB, NSM points",
+       RunContinue},
   };
   return kCommands;
 }

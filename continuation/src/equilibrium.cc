@@ -397,6 +397,49 @@ class Engine {
   void ResetBpScale() { has_bp_scale_ = false; }
 
  private:
+  // The branch escapes to infinity (|x|_inf > escape_limit) at a finite
+  // parameter value: the last point becomes a SING point, and the parameter of
+  // the vertical asymptote is extrapolated from the last accepted points by a
+  // least-squares fit p = c0 + c1 w + c2 w^2 in w = 1/|x|_2 (w -> 0 at the
+  // asymptote), reported as values["asymptote"] with the bracket between the
+  // last point and it.
+  void MarkEscape(RunOutput* out) const {
+    const int m = std::min<int>(8, static_cast<int>(out->points.size()));
+    BranchPoint& last = out->points.back();
+    SpecialPoint sp;
+    sp.type = PointType::kSingular;
+    sp.test_name = "escape";
+    sp.status = SpecialPointStatus::kGuess;
+    double asymptote = last.param;
+    if (m >= 3) {
+      Eigen::MatrixXd a(m, 3);
+      Eigen::VectorXd rhs(m);
+      for (int i = 0; i < m; ++i) {
+        const BranchPoint& q = out->points[out->points.size() - 1 - static_cast<size_t>(i)];
+        const double w = 1.0 / q.x.norm();
+        a.row(i) << 1.0, w, w * w;
+        rhs[i] = q.param;
+      }
+      asymptote = a.colPivHouseholderQr().solve(rhs)[0];
+    }
+    last.type = PointType::kSingular;
+    sp.point = last;
+    sp.index = static_cast<int>(out->points.size()) - 1;
+    sp.param_lo = std::min(last.param, asymptote);
+    sp.param_hi = std::max(last.param, asymptote);
+    sp.s_lo = sp.s_hi = last.s;
+    sp.n_unstable_before = sp.n_unstable_after = last.n_unstable;
+    sp.values["asymptote"] = asymptote;
+    std::ostringstream os;
+    os.precision(10);
+    os << "the branch escapes to infinity (|x|_inf = " << last.x.lpNorm<Eigen::Infinity>()
+       << " > escape_limit) near the parameter value " << asymptote << " (extrapolated)";
+    sp.message = os.str();
+    out->status = ContinuationStatus::kEscaped;
+    out->message = sp.message;
+    out->specials.push_back(std::move(sp));
+  }
+
   // Locates the point where p_k reaches `bound` between a and b and polishes
   // it onto the bound. False if that fails.
   bool LocateBound(const Eval& a, const Eval& b, double sigma_b, double bound, Eval* out,
@@ -742,6 +785,10 @@ RunOutput Engine::Run(const Eval& start, double h, int step_sign) {
                                                                       : "reached p_min";
       break;
     }
+    if (b.u.head(n_).lpNorm<Eigen::Infinity>() > opt_.escape_limit) {
+      MarkEscape(&out);
+      break;
+    }
 
     // ---- step adaptation ----
     const double angle = AngleBetween(ta, b.d.tangent);
@@ -911,6 +958,7 @@ bool EquilibriumOptions::IsValid(std::string* error) const {
   if (max_bisection_steps < 1) return fail("max_bisection_steps must be >= 1");
   if (max_unexplained_retries < 0) return fail("max_unexplained_retries must be >= 0");
   if (!(divergence_limit > 0.0)) return fail("divergence_limit must be > 0");
+  if (!(escape_limit > 0.0)) return fail("escape_limit must be > 0");
   return true;
 }
 
@@ -930,6 +978,8 @@ const char* ToString(ContinuationStatus status) {
       return "observer_stopped";
     case ContinuationStatus::kDiverged:
       return "diverged";
+    case ContinuationStatus::kEscaped:
+      return "escaped";
     case ContinuationStatus::kStartFailed:
       return "start_failed";
     case ContinuationStatus::kBranchSwitchFailed:

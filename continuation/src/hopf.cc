@@ -974,4 +974,37 @@ LyapunovResult FirstLyapunovCoefficient(const VectorField& vf, const HopfResult&
                                   hopf.adjoint_eigenvector, options);
 }
 
+TestFunction HopfTestFunction(const HopfOptions& hopf, const LyapunovOptions& lyap) {
+  TestFunction t;
+  t.type = PointType::kHopf;
+  t.name = "hopf_bialternate";
+  t.eigenvalue_crossings = 2;
+  t.value = [](const PointData& d) { return BialternateHopfTest(d.jx, d.eigenvalues); };
+  t.refine = [hopf, lyap](const PointData& d, SpecialPoint* sp) {
+    if (IsNeutralSaddle(d.eigenvalues)) return false;
+    const HopfResult h = LocateHopf(*d.field, d.x, d.params, d.param_index, hopf);
+    if (h.status != HopfStatus::kConverged) {
+      sp->status = SpecialPointStatus::kGuess;
+      sp->message = std::string("Hopf refinement: ") + h.message;
+      return true;
+    }
+    sp->point.x = h.x;
+    sp->point.params = h.params;
+    sp->point.param = h.param_value;
+    sp->point.eigenvalues = h.eigenvalues;
+    sp->values["omega"] = h.omega;
+    const LyapunovResult l = FirstLyapunovCoefficient(*d.field, h, lyap);
+    if (l.status == LyapunovStatus::kOk) {
+      sp->values["l1"] = l.l1;
+      sp->values["criticality"] = l.criticality == HopfCriticality::kSupercritical  ? -1.0
+                                  : l.criticality == HopfCriticality::kSubcritical ? 1.0
+                                                                                   : 0.0;
+    } else {
+      sp->message = std::string("first Lyapunov coefficient: ") + l.message;
+    }
+    return true;
+  };
+  return t;
+}
+
 }  // namespace vbif

@@ -909,3 +909,46 @@ TEST(ContinueEquilibria, FiveHundredStepsOfFiveDimensionalSystemPassBothFolds) {
 
 }  // namespace
 }  // namespace vbif
+
+namespace vbif {
+namespace {
+
+// x' = (2 - lambda) x - 1 (plus a decoupled stable z): the equilibrium
+// x = 1/(2 - lambda) escapes to infinity as lambda -> 2. With w = 1/x,
+// lambda = 2 - w exactly, so the asymptote extrapolation is exact up to
+// the corrector's accuracy.
+struct Escape {
+  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"z", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"lambda", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    (*dx)[0] = (2.0 - p[0]) * x[0] - 1.0;
+    (*dx)[1] = -x[1];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 2>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
+};
+
+TEST(ContinueEquilibria, EscapeToInfinityEndsWithSingularPointAtTheAsymptote) {
+  const VectorField field = MakeVectorField(Escape{});
+  EquilibriumOptions o = Options(0, 0.01, 1.0);
+  o.escape_limit = 1e4;
+  o.max_steps = 100000;
+  const EquilibriumResult r =
+      ContinueEquilibria(field, Eigen::Vector2d(1.0, 0.0), Eigen::VectorXd::Constant(1, 1.0), o);
+  ASSERT_EQ(r.status, ContinuationStatus::kEscaped) << r.message;
+  const auto sing = Specials(r.branch, PointType::kSingular);
+  ASSERT_EQ(sing.size(), 1u);
+  // The fit is exact for lambda = 2 - w; the points themselves are corrected
+  // to ~1e-13 in residual, i.e. ~1e-9 in x at x ~ 1e4 (|df/dx| = 1/x).
+  EXPECT_NEAR(sing[0]->values.at("asymptote"), 2.0, 1e-8);
+  EXPECT_LE(sing[0]->param_lo, 2.0);
+  EXPECT_GE(sing[0]->param_hi, sing[0]->param_lo);
+  EXPECT_EQ(r.branch.points.back().type, PointType::kSingular);
+}
+
+}  // namespace
+}  // namespace vbif

@@ -890,3 +890,45 @@ TEST(LyapunovOptions, DefaultsAreValidAndFieldsAreChecked) {
 
 }  // namespace
 }  // namespace vbif
+
+namespace vbif {
+namespace {
+
+// The packaged Hopf test function in a continuation run: the Brusselator
+// (a = 1.5) continued in b through its Hopf point b = 1 + a^2 = 3.25 with
+// omega = a and l1 = -(a^2 + 2)/(2a(1 + 2a^2)) (derived at the top of this
+// file), and the Lorenz system through its subcritical Hopf point r = 470/19.
+TEST(HopfTestFunction, LocatesAndClassifiesHopfPointsDuringContinuation) {
+  const double a = 1.5;
+  const VectorField bru = MakeVectorField(Brusselator{});
+  EquilibriumOptions o;
+  o.param_index = 1;
+  o.ds = 0.05;
+  o.ds_max = 0.1;
+  o.p_max = 5.0;
+  ContinuationHooks hooks;
+  hooks.test_functions.push_back(HopfTestFunction());
+  Eigen::VectorXd x0(2), p0(2);
+  x0 << a, 1.0 / a;  // the equilibrium (a, b/a) at b = 1
+  p0 << a, 1.0;
+  const EquilibriumResult r = ContinueEquilibria(bru, x0, p0, o, hooks);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  int hopf = 0;
+  for (const SpecialPoint& sp : r.branch.special_points) {
+    if (sp.type != PointType::kHopf) continue;
+    ++hopf;
+    ASSERT_EQ(sp.status, SpecialPointStatus::kConverged) << sp.message;
+    // LocateHopf converges to ~1e-12 here (LocateHopf tests); 1e-10 leaves margin.
+    EXPECT_NEAR(sp.point.param, 1.0 + a * a, 1e-10);
+    EXPECT_NEAR(sp.values.at("omega"), a, 1e-10);
+    // l1 by finite differences of exact Jacobians: ~1e-9 relative (above).
+    const double l1 = -(a * a + 2.0) / (2.0 * a * (1.0 + 2.0 * a * a));
+    EXPECT_NEAR(sp.values.at("l1"), l1, 1e-7 * std::abs(l1));
+    EXPECT_EQ(sp.values.at("criticality"), -1.0);
+    EXPECT_EQ(sp.delta_unstable, 2);
+  }
+  EXPECT_EQ(hopf, 1);
+}
+
+}  // namespace
+}  // namespace vbif

@@ -155,6 +155,12 @@ struct EquilibriumOptions {
   int max_unexplained_retries = 3;
   // The run stops with kDiverged when |u|_inf exceeds this.
   double divergence_limit = 1e10;
+  // Singular point of the second kind: when an accepted point has
+  // |x|_inf > escape_limit the branch is taken to escape to infinity at a
+  // finite parameter value; the run stops with kEscaped and ends with a SING
+  // point whose values["asymptote"] is the extrapolated parameter of the
+  // vertical asymptote. Infinity (the default) disables the test.
+  double escape_limit = std::numeric_limits<double>::infinity();
   // Keep each point's eigenvalues in the branch (they are always computed).
   bool store_eigenvalues = true;
 
@@ -170,6 +176,7 @@ enum class ContinuationStatus {
   kUndefined,          // the vector field is undefined just ahead (within ds_min)
   kObserverStopped,    // the observer returned false
   kDiverged,           // |u| exceeded divergence_limit
+  kEscaped,            // |x| exceeded escape_limit: a SING point (escape to infinity)
   kStartFailed,        // Newton at the start point did not converge
   kBranchSwitchFailed, // SwitchBranchAtBp found no second branch
 };

@@ -80,6 +80,7 @@
 #include <optional>
 #include <string>
 
+#include "vbif/continuation/equilibrium.h"
 #include "vbif/core/model.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
@@ -370,5 +371,14 @@ LyapunovResult FirstLyapunovCoefficient(const VectorField& vf, const Eigen::Vect
 // hopf.status is not kConverged.
 LyapunovResult FirstLyapunovCoefficient(const VectorField& vf, const HopfResult& hopf,
                                         const LyapunovOptions& options = {});
+
+// The Hopf test function for ContinueEquilibria's hook: the scaled
+// bialternate determinant; a zero is kept only if the eigenvalues there show a
+// complex pair (neutral saddles are rejected), then refined by LocateHopf and
+// given the frequency "omega" and the first Lyapunov coefficient "l1" in
+// SpecialPoint::values ("criticality": -1 super-, +1 subcritical, 0
+// degenerate). A failed refinement keeps the bracket estimate with status
+// kGuess and the reason in the message.
+TestFunction HopfTestFunction(const HopfOptions& hopf = {}, const LyapunovOptions& lyap = {});
 
 }  // namespace vbif

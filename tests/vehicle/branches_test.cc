@@ -1,0 +1,117 @@
+// Branches of 5-DoF steady states in Md (Fig 8): the cornering/donut branch
+// with its Hopf point and two folds, the drifting branch with its singular
+// point, and the states A, E, B, D of Section 4.3 on them.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "vbif/vehicle/branches.h"
+
+namespace vbif::vehicle {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+std::vector<const SpecialPoint*> Specials(const Branch& b, PointType t) {
+  std::vector<const SpecialPoint*> v;
+  for (const auto& sp : b.special_points)
+    if (sp.type == t) v.push_back(&sp);
+  return v;
+}
+
+class Fig8Gamma10 : public testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    car_ = new SingleTrack5();
+    BranchStudyOptions o;
+    o.continuation.ds = 1.0;
+    o.continuation.ds_max = 20.0;
+    result_ = new BranchStudyResult(ContinueSteadyStates5(*car_, 10.0 * kDeg, o));
+  }
+  static void TearDownTestSuite() {
+    delete result_;
+    delete car_;
+  }
+  // The branch holding a state of the given type at Md.
+  static const Branch* BranchWith(double md, SteadyType type, Eigen::VectorXd* x) {
+    const SteadyResult sr = FindSteadyStates5(*car_, 10.0 * kDeg, md);
+    const VectorField field = MakeVectorField(*car_);
+    for (const SteadyState& s : sr.states) {
+      if (s.type != type) continue;
+      *x = s.x;
+      for (const auto& run : result_->seeded.runs)
+        // On the branch to 1e-8 (relative to 1 + |x|): Newton from the
+        // branch's own interpolation lands on the MDBM state.
+        if (SeedOnBranch(field, run.result.branch, s.x, Eigen::Vector2d(10.0 * kDeg, md), 1e-8))
+          return &run.result.branch;
+    }
+    return nullptr;
+  }
+  static SingleTrack5* car_;
+  static BranchStudyResult* result_;
+};
+SingleTrack5* Fig8Gamma10::car_ = nullptr;
+BranchStudyResult* Fig8Gamma10::result_ = nullptr;
+
+TEST_F(Fig8Gamma10, TwoBranchesCorneringDonutAndDrifting) {
+  ASSERT_EQ(result_->seeded.runs.size(), 2u);
+  Eigen::VectorXd x;
+  const Branch* a = BranchWith(54.1, SteadyType::kCornering, &x);
+  const Branch* d = BranchWith(696.7, SteadyType::kDonut, &x);
+  const Branch* c = BranchWith(696.7, SteadyType::kDrifting, &x);
+  ASSERT_NE(a, nullptr);
+  EXPECT_EQ(a, d);  // the cornering state A and the donut D share a branch
+  ASSERT_NE(c, nullptr);
+  EXPECT_NE(c, a);
+  // E (487.7 N m, just past the Hopf point) and B (541.5 N m, past the folds).
+  EXPECT_EQ(BranchWith(487.7, SteadyType::kCornering, &x), a);
+  EXPECT_EQ(BranchWith(541.5, SteadyType::kDonut, &x), a);
+}
+
+TEST_F(Fig8Gamma10, HopfThenTwoFoldsOnTheCorneringDonutBranch) {
+  Eigen::VectorXd x;
+  const Branch* b = BranchWith(54.1, SteadyType::kCornering, &x);
+  ASSERT_NE(b, nullptr);
+  const auto hb = Specials(*b, PointType::kHopf);
+  ASSERT_EQ(hb.size(), 1u);
+  EXPECT_EQ(hb[0]->status, SpecialPointStatus::kConverged) << hb[0]->message;
+  // Supercritical at 10 deg as in the paper (Fig 9): l1 < 0.
+  EXPECT_LT(hb[0]->values.at("l1"), 0.0);
+  // The Hopf point precedes the paper's state E (487.7 N m), which is
+  // already unstable, and lies near the maximum of v along the branch.
+  EXPECT_LT(hb[0]->point.param, 487.7);
+  EXPECT_GT(hb[0]->point.param, 480.0);
+  EXPECT_EQ(hb[0]->delta_unstable, 2);
+  double vmax = 0.0;
+  for (const auto& p : b->points) vmax = std::max(vmax, p.x[0]);
+  EXPECT_LT(vmax - hb[0]->point.x[0], 0.05 * vmax);
+  const auto lp = Specials(*b, PointType::kFold);
+  ASSERT_EQ(lp.size(), 2u);
+  for (const auto* f : lp) EXPECT_GT(f->point.param, hb[0]->point.param);
+  // The folds change the unstable count by one each, in opposite directions.
+  EXPECT_EQ(lp[0]->delta_unstable + lp[1]->delta_unstable, 0);
+  // The rear tire saturates between them: a nonsmooth event.
+  EXPECT_FALSE(Specials(*b, PointType::kNonsmooth).empty());
+}
+
+TEST_F(Fig8Gamma10, DriftingBranchEndsAtItsSingularPointRightOfHopf) {
+  Eigen::VectorXd x;
+  const Branch* drift = BranchWith(696.7, SteadyType::kDrifting, &x);
+  const Branch* main = BranchWith(54.1, SteadyType::kCornering, &x);
+  ASSERT_NE(drift, nullptr);
+  ASSERT_NE(main, nullptr);
+  const auto sing = Specials(*drift, PointType::kSingular);
+  ASSERT_EQ(sing.size(), 1u);
+  const double asymptote = sing[0]->values.at("asymptote");
+  // Section 4.2: the singular point lies right of the Hopf point.
+  EXPECT_GT(asymptote, Specials(*main, PointType::kHopf)[0]->point.param);
+  EXPECT_LT(asymptote, 696.7);
+  // omega -> 0 while v grows without bound along the escape.
+  const BranchPoint& end = sing[0]->point;
+  EXPECT_GT(end.x[0], 100.0);
+  EXPECT_LT(std::abs(end.x[2]), 0.05);
+  for (const auto& p : drift->points) EXPECT_GT(p.n_unstable, 0);  // drifting is always unstable
+}
+
+}  // namespace
+}  // namespace vbif::vehicle
