@@ -78,8 +78,50 @@ TEST(Cli, NumericalFailureGivesExitOne) {
   EXPECT_TRUE(r.out.empty());
 }
 
+// vbif continue writes the run folder: one CSV per branch, the special points
+// and the run record, with the schema of the README.
+TEST(Cli, ContinueWritesBranchesSpecialPointsAndRunRecord) {
+  const std::string dir = testing::TempDir() + "vbif_continue_test";
+  const RunResult r =
+      Vbif("continue --model 5dof --gamma-deg 10 --vary Md --from 1 --to 900 --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream csv(dir + "/branch-1.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header.rfind("step,s,gamma [rad],Md [N m],v [m/s],sigma [m/s],omega [rad/s]", 0), 0u)
+      << header;
+  EXPECT_NE(header.find(",n_unstable,stable,type,ds,newton_iterations"), std::string::npos);
+  std::ifstream sp_file(dir + "/special_points.json");
+  const auto sp = nlohmann::json::parse(sp_file);
+  int hb = 0, lp = 0, sing = 0;
+  for (const auto& p : sp) {
+    for (const char* k : {"branch", "type", "params", "state", "eigenvalues", "data", "bracket"})
+      EXPECT_TRUE(p.contains(k)) << k;
+    hb += p["type"] == "HB";
+    lp += p["type"] == "LP";
+    sing += p["type"] == "SING";
+    if (p["type"] == "HB") {
+      EXPECT_TRUE(p["data"].contains("omega"));
+      EXPECT_LT(p["data"]["l1"].get<double>(), 0.0);  // supercritical at 10 deg
+    }
+  }
+  EXPECT_EQ(hb, 1);
+  EXPECT_EQ(lp, 2);
+  EXPECT_EQ(sing, 1);
+  std::ifstream run_file(dir + "/run.json");
+  const auto run = nlohmann::json::parse(run_file);
+  EXPECT_EQ(run["branches"].size(), 2u);
+  EXPECT_EQ(run["parameters"]["m_v"].get<double>(), 1200.0);
+}
+
+TEST(Cli, ContinueRejectsBadRanges) {
+  ExpectBadInput("continue --gamma-deg 10 --vary Md --from 900 --to 1 --out x", "--from");
+  ExpectBadInput("continue --gamma-deg 10 --vary v --from 1 --to 900 --out x", "vary");
+  ExpectBadInput("continue --gamma-deg 10 --vary Md --from 1 --to 900", "out");
+}
+
 TEST(Cli, HelpOnEverySubcommand) {
-  for (const char* c : {"tire", "tire-grid", "steady"}) {
+  for (const char* c : {"tire", "tire-grid", "steady", "continue"}) {
     const RunResult r = Vbif(std::string(c) + " --help");
     EXPECT_EQ(r.code, 0) << c;
     EXPECT_NE(r.out.find("usage"), std::string::npos) << c;
