@@ -66,23 +66,23 @@ int RunContinue(const std::vector<std::string>& args) {
   if (!ParseOptions(args, opts, kUsage, &vm)) return 0;
   const vehicle::VehicleParams vp = ModelParamsFromOptions(vm);
   const double gamma = ParseFinite(gamma_deg, "--gamma-deg") * M_PI / 180.0;
-  vehicle::BranchStudyOptions so;
+  const bool five = model == "5dof";
+  vehicle::BranchStudyOptions so = five ? vehicle::DefaultStudy5() : vehicle::DefaultStudy25();
   so.from = ParseFinite(from, "--from");
   so.to = ParseFinite(to, "--to");
   if (!(so.from < so.to)) throw UsageError("--from " + from + " must be below --to " + to);
   if (seeds < 2 || seeds > 1000) throw UsageError("--seeds: must be in 2..1000");
   if (max_steps < 1) throw UsageError("--max-steps: must be positive");
   so.seeds = seeds;
-  const bool five = model == "5dof";
   if (!five && model != "2.5dof")
     throw UsageError("--model: '" + model + "' is not one of 5dof, 2.5dof");
   if (five && vary != "Md") throw UsageError("--vary: the 5dof model varies Md (got '" + vary + "')");
   if (!five && vary != "v") throw UsageError("--vary: the 2.5dof model varies v (got '" + vary + "')");
   if (!five && !(so.from > 0.0)) throw UsageError("--from: v must be positive, got " + from);
   EquilibriumOptions& eo = so.continuation;
-  eo.ds = vm.count("ds") ? ParseFinite(ds, "--ds") : (five ? 1.0 : 0.1);
-  eo.ds_min = vm.count("ds-min") ? ParseFinite(ds_min, "--ds-min") : 1e-8;
-  eo.ds_max = vm.count("ds-max") ? ParseFinite(ds_max, "--ds-max") : (five ? 20.0 : 1.0);
+  if (vm.count("ds")) eo.ds = ParseFinite(ds, "--ds");
+  if (vm.count("ds-min")) eo.ds_min = ParseFinite(ds_min, "--ds-min");
+  if (vm.count("ds-max")) eo.ds_max = ParseFinite(ds_max, "--ds-max");
   eo.max_steps = max_steps;
   eo.param_index = 1;
   eo.p_min = so.from;

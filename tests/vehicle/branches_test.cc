@@ -23,9 +23,7 @@ class Fig8Gamma10 : public testing::Test {
  protected:
   static void SetUpTestSuite() {
     car_ = new SingleTrack5();
-    BranchStudyOptions o;
-    o.continuation.ds = 1.0;
-    o.continuation.ds_max = 20.0;
+    const BranchStudyOptions o = DefaultStudy5();
     result_ = new BranchStudyResult(ContinueSteadyStates5(*car_, 10.0 * kDeg, o));
   }
   static void TearDownTestSuite() {
@@ -111,6 +109,40 @@ TEST_F(Fig8Gamma10, DriftingBranchEndsAtItsSingularPointRightOfHopf) {
   EXPECT_GT(end.x[0], 100.0);
   EXPECT_LT(std::abs(end.x[2]), 0.05);
   for (const auto& p : drift->points) EXPECT_GT(p.n_unstable, 0);  // drifting is always unstable
+}
+
+}  // namespace
+}  // namespace vbif::vehicle
+
+namespace vbif::vehicle {
+namespace {
+
+// No branch jumping: with ds_max ten times the default (200 instead of 20 N m
+// per unit arclength) the gamma = 10 deg study finds the same special points.
+// Each is located to the engine's tolerance (1e-12 in arclength), so the two
+// runs agree to far better than the 1e-6 N m asserted.
+TEST(Fig8, LargeMaximumStepFindsTheSameSpecialPoints) {
+  const SingleTrack5 car;
+  const BranchStudyOptions small = DefaultStudy5();
+  BranchStudyOptions large = DefaultStudy5();
+  large.continuation.ds_max = 200.0;
+  const BranchStudyResult a = ContinueSteadyStates5(car, 10.0 * M_PI / 180.0, small);
+  const BranchStudyResult b = ContinueSteadyStates5(car, 10.0 * M_PI / 180.0, large);
+  ASSERT_EQ(a.seeded.runs.size(), b.seeded.runs.size());
+  for (size_t k = 0; k < a.seeded.runs.size(); ++k) {
+    const auto& sa = a.seeded.runs[k].result.branch.special_points;
+    const auto& sb = b.seeded.runs[k].result.branch.special_points;
+    ASSERT_EQ(sa.size(), sb.size()) << "branch " << k;
+    for (size_t i = 0; i < sa.size(); ++i) {
+      EXPECT_EQ(sa[i].type, sb[i].type);
+      if (sa[i].type == PointType::kSingular) {
+        // An extrapolation from the last points, which depend on the steps.
+        EXPECT_NEAR(sa[i].values.at("asymptote"), sb[i].values.at("asymptote"), 1e-3);
+      } else {
+        EXPECT_NEAR(sa[i].point.param, sb[i].point.param, 1e-6) << ToString(sa[i].type);
+      }
+    }
+  }
 }
 
 }  // namespace

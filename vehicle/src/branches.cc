@@ -46,6 +46,28 @@ BranchStudyResult Study(const Car& car, double gamma, int param_index,
 
 }  // namespace
 
+BranchStudyOptions DefaultStudy5() {
+  BranchStudyOptions o;
+  o.from = 1.0;
+  o.to = 900.0;
+  o.continuation.ds = 1.0;
+  o.continuation.ds_min = 1e-8;
+  o.continuation.ds_max = 20.0;
+  o.continuation.max_steps = 2000;
+  return o;
+}
+
+BranchStudyOptions DefaultStudy25() {
+  BranchStudyOptions o;
+  o.from = 0.5;
+  o.to = 30.0;
+  o.continuation.ds = 0.1;
+  o.continuation.ds_min = 1e-8;
+  o.continuation.ds_max = 1.0;
+  o.continuation.max_steps = 2000;
+  return o;
+}
+
 BranchStudyResult ContinueSteadyStates5(const SingleTrack5& car, double gamma,
                                         const BranchStudyOptions& opts) {
   return Study(car, gamma, SingleTrack5::kMd, opts,

@@ -25,6 +25,12 @@ struct BranchStudyOptions {
   double escape_limit = 2e3;
 };
 
+// Study options with continuation steps suited to each model's varied input:
+// Md in N m (ds 1, ds_max 20, 2000 steps per direction, range 1..900) and v
+// in m/s (ds 0.1, ds_max 1, range 0.5..30).
+BranchStudyOptions DefaultStudy5();
+BranchStudyOptions DefaultStudy25();
+
 struct BranchStudyResult {
   SeededResult seeded;
   int seed_states = 0;  // states MDBM found over all seed values
