@@ -75,11 +75,15 @@ std::string SpecialPointsJson(const std::vector<const Branch*>& branches, int fi
         state[b.state_names[i].name] = JsonNumber(sp.point.x[Eigen::Index(i)]);
       j["params"] = params;
       j["state"] = state;
-      nlohmann::json ev = nlohmann::json::array();
-      for (Eigen::Index i = 0; i < sp.point.eigenvalues.size(); ++i)
-        ev.push_back({JsonNumber(sp.point.eigenvalues[i].real()),
-                      JsonNumber(sp.point.eigenvalues[i].imag())});
-      j["eigenvalues"] = ev;
+      auto pairs = [](const Eigen::VectorXcd& z) {
+        nlohmann::json a = nlohmann::json::array();
+        for (Eigen::Index i = 0; i < z.size(); ++i)
+          a.push_back({JsonNumber(z[i].real()), JsonNumber(z[i].imag())});
+        return a;
+      };
+      j["eigenvalues"] = pairs(sp.point.eigenvalues);
+      if (sp.eigenvalues_before.size() > 0) j["eigenvalues_before"] = pairs(sp.eigenvalues_before);
+      if (sp.eigenvalues_after.size() > 0) j["eigenvalues_after"] = pairs(sp.eigenvalues_after);
       nlohmann::json data = nlohmann::json::object();
       for (const auto& [key, value] : sp.values) data[key] = JsonNumber(value);
       j["data"] = data;

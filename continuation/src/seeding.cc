@@ -1,5 +1,6 @@
 #include "vbif/continuation/seeding.h"
 
+#include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
 
@@ -77,6 +78,23 @@ std::vector<TestFunction> SwitchingTestFunctions(const VectorField& field) {
       Eigen::VectorXd h;
       d.field->Switching(d.x, d.params, &h);
       return h[i];
+    };
+    // The one-sided Jacobians: at u -+ delta t along the unit tangent, with
+    // delta far above rounding and far below the branch's curvature scale.
+    t.refine = [](const PointData& d, SpecialPoint* sp) {
+      const Eigen::Index n = d.x.size();
+      const double delta = 1e-7 * (1.0 + d.x.cwiseAbs().maxCoeff());
+      for (int side : {-1, 1}) {
+        Eigen::VectorXd x = d.x + side * delta * d.tangent.head(n);
+        Eigen::VectorXd p = d.params;
+        p[d.param_index] += side * delta * d.tangent[n];
+        Eigen::VectorXd f;
+        Eigen::MatrixXd j;
+        if (d.field->Jacobian(x, p, &f, &j) != EvalStatus::kOk) continue;
+        Eigen::EigenSolver<Eigen::MatrixXd> es(j, false);
+        (side < 0 ? sp->eigenvalues_before : sp->eigenvalues_after) = es.eigenvalues();
+      }
+      return true;
     };
     out.push_back(t);
   }

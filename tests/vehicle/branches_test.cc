@@ -88,8 +88,18 @@ TEST_F(Fig8Gamma10, HopfThenTwoFoldsOnTheCorneringDonutBranch) {
   for (const auto* f : lp) EXPECT_GT(f->point.param, hb[0]->point.param);
   // The folds change the unstable count by one each, in opposite directions.
   EXPECT_EQ(lp[0]->delta_unstable + lp[1]->delta_unstable, 0);
-  // The rear tire saturates between them: a nonsmooth event.
-  EXPECT_FALSE(Specials(*b, PointType::kNonsmooth).empty());
+  // The rear tire saturates between them: a nonsmooth event, with the
+  // eigenvalues of the one-sided Jacobians. Model (20) is C^1 across the
+  // adhesion ellipse (the sliding share rho^2 (3 - 2 rho) and (1 - rho)^2 have
+  // zero slope at rho = 1), so J_x does not jump there: the one-sided
+  // eigenvalues, taken 1e-7 (1 + |x|) ~ 4e-6 apart along the branch, agree to
+  // O(that distance), far below 1e-4; only higher derivatives jump.
+  const auto nsm = Specials(*b, PointType::kNonsmooth);
+  ASSERT_FALSE(nsm.empty());
+  EXPECT_EQ(nsm[0]->test_name, "adhesion_rear");
+  ASSERT_EQ(nsm[0]->eigenvalues_before.size(), 5);
+  ASSERT_EQ(nsm[0]->eigenvalues_after.size(), 5);
+  EXPECT_LT((nsm[0]->eigenvalues_before - nsm[0]->eigenvalues_after).norm(), 1e-4);
 }
 
 TEST_F(Fig8Gamma10, DriftingBranchEndsAtItsSingularPointRightOfHopf) {

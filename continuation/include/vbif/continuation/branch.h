@@ -104,6 +104,9 @@ struct SpecialPoint {
   // point, (dim + 1) x 2: column 0 along the branch's tangent, column 1
   // orthogonal to it (the direction SwitchBranchAtBp starts along).
   Eigen::MatrixXd null_vectors;
+  // NSM only: eigenvalues of the one-sided Jacobians just before and just
+  // after the crossing (along the branch's order), where J_x jumps.
+  Eigen::VectorXcd eigenvalues_before, eigenvalues_after;
   // Extra scalar data set by a refine hook (e.g. "omega", "l1" for a Hopf point).
   std::map<std::string, double> values;
   // Free text: why the status is kGuess, or what a hook reported.

@@ -29,7 +29,8 @@ std::string BranchCsv(const Branch& branch, const DerivedColumns& derived = {});
 //    "eigenvalues": [[re, im], ...], "data": {key: value}, "bracket": [p_a, p_b],
 //    "status": "converged" | "guess", "delta_unstable": d, "test": name}
 // where k is the branch's index in `branches` (its number in branch-<k>.csv)
-// and "data" holds SpecialPoint::values. Non-finite numbers become null.
+// and "data" holds SpecialPoint::values; NSM points add "eigenvalues_before"
+// and "eigenvalues_after" (one-sided Jacobians). Non-finite numbers become null.
 std::string SpecialPointsJson(const std::vector<const Branch*>& branches, int first_index = 0);
 
 }  // namespace vbif
