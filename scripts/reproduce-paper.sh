@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Reproduces the paper's tables and tire figures into out/paper/ and prints a
-# comparison of computed against published values.
+# Reproduces the paper's tables, tire figures and bifurcation diagrams into
+# out/paper/ and prints a comparison of computed against published values.
 #
 #   scripts/reproduce-paper.sh            # all steps
 #   scripts/reproduce-paper.sh table2 fig7  # only the named steps
@@ -86,12 +86,38 @@ step_fig7() {
   "$PY" scripts/plot_tire.py --in "$OUT/tire" --out "$OUT"
 }
 
+# Fig 8: branches of steady states in Md at gamma = +-5, +-10, +-15 deg (one run
+# folder each; the negative steering gives the light-red drifting branches), then
+# the 3x3 bifurcation diagram from the run folders.
+step_fig8() {
+  local g dir tmp
+  mkdir -p "$OUT/fig8"
+  for g in 5 10 15 -5 -10 -15; do
+    dir="$OUT/fig8/gamma_$g"
+    # A fresh folder, renamed into place: no stale branch files from an older run.
+    tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+    chmod 755 "$tmp"
+    printf '[paper]   vbif continue --gamma-deg %s -> %s\n' "$g" "$dir"
+    if ! "$VBIF" continue --model 5dof --gamma-deg "$g" --vary Md --from 1 --to 900 \
+        --out "$tmp" >"$tmp.log"; then
+      cat "$tmp.log" >&2
+      rm -rf "$tmp" "$tmp.log"
+      printf '[paper] command failed: vbif continue --gamma-deg %s\n' "$g" >&2
+      return 1
+    fi
+    rm -f "$tmp.log"
+    rm -rf "$dir"
+    mv "$tmp" "$dir"
+  done
+  "$PY" scripts/plot_branches.py fig8 --in "$OUT/fig8" --out "$OUT"
+}
+
 # The comparison table: computed against published values (stdout).
 step_compare() {
   "$PY" scripts/compare_paper.py compare --dir "$OUT"
 }
 
-all_steps=(table2 tableB1 fig6 fig7 compare)
+all_steps=(table2 tableB1 fig6 fig7 fig8 compare)
 
 # --- main --------------------------------------------------------------------
 steps=("$@")

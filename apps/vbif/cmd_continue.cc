@@ -29,8 +29,9 @@ const char* kUsage =
     "a tire entering or leaving total sliding, a wheel speed changing sign).\n"
     "Writes DIR/branch-<k>.csv (k = 1, 2, ...), DIR/special_points.json and\n"
     "DIR/run.json (README: output schema). Units: Md in N m, v in m/s.\n"
-    "Not yet handled (issue 3, in progress): singular points where a branch escapes\n"
-    "to infinity (the drifting branches end there with their stop reason).";
+    "A branch that escapes to infinity at a finite input (the drifting branches: v\n"
+    "and sigma grow without bound as omega -> 0) stops when its states exceed 2000\n"
+    "(inf-norm) and ends with a SING point at the extrapolated asymptote.";
 
 nlohmann::json StatusJson(const EquilibriumResult& r) {
   return {{"forward", {{"status", ToString(r.status)}, {"message", r.message}}},
