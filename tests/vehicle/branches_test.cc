@@ -80,6 +80,20 @@ TEST_F(Fig8Gamma10, HopfThenTwoFoldsOnTheCorneringDonutBranch) {
   EXPECT_LT(hb[0]->point.param, 487.7);
   EXPECT_GT(hb[0]->point.param, 480.0);
   EXPECT_EQ(hb[0]->delta_unstable, 2);
+  // Located on the Hopf system: the critical pair is on the imaginary axis
+  // to 1e-10 (LocateHopf verifies this before it reports convergence).
+  // The reported frequency is that pair's imaginary part (the eigenvalues
+  // come from an independent eigen-decomposition of J_x at the point).
+  double min_re = 1e300, omega = 0.0;
+  for (int i = 0; i < hb[0]->point.eigenvalues.size(); ++i) {
+    const auto z = hb[0]->point.eigenvalues[i];
+    if (std::abs(z.imag()) > 1e-6 && std::abs(z.real()) < min_re) {
+      min_re = std::abs(z.real());
+      omega = std::abs(z.imag());
+    }
+  }
+  EXPECT_LT(min_re, 1e-10);
+  EXPECT_NEAR(hb[0]->values.at("omega"), omega, 1e-8);
   double vmax = 0.0;
   for (const auto& p : b->points) vmax = std::max(vmax, p.x[0]);
   EXPECT_LT(vmax - hb[0]->point.x[0], 0.05 * vmax);
