@@ -171,3 +171,29 @@ TEST(Fig8, LargeMaximumStepFindsTheSameSpecialPoints) {
 
 }  // namespace
 }  // namespace vbif::vehicle
+
+namespace vbif::vehicle {
+namespace {
+
+// Section 4.3: the Hopf bifurcation is supercritical for gamma = 5 and 10 deg
+// and subcritical for gamma = 15 deg (the sign of the first Lyapunov
+// coefficient; 10 deg is asserted in Fig8Gamma10).
+TEST(Fig8, HopfCriticalityChangesBetweenTenAndFifteenDegrees) {
+  const SingleTrack5 car;
+  for (double g : {5.0, 15.0}) {
+    const BranchStudyResult r = ContinueSteadyStates5(car, g * M_PI / 180.0, DefaultStudy5());
+    int hopf = 0;
+    for (const auto& run : r.seeded.runs)
+      for (const auto& sp : run.result.branch.special_points) {
+        if (sp.type != PointType::kHopf) continue;
+        ++hopf;
+        ASSERT_EQ(sp.status, SpecialPointStatus::kConverged) << sp.message;
+        if (g < 10.0) EXPECT_LT(sp.values.at("l1"), 0.0) << "gamma " << g;
+        else EXPECT_GT(sp.values.at("l1"), 0.0) << "gamma " << g;
+      }
+    EXPECT_EQ(hopf, 1) << "gamma " << g;
+  }
+}
+
+}  // namespace
+}  // namespace vbif::vehicle
