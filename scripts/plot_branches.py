@@ -2,6 +2,7 @@
 """Bifurcation diagrams of branches of steady states from `vbif continue` run folders.
 
   plot_branches.py fig8 --in out/paper/fig8 --out out/paper
+  plot_branches.py fig3 --in out/paper/fig3 --out out/paper
 
 fig8: Figure 8 of the paper. Reads the run folders gamma_5, gamma_10, gamma_15 (the
 cornering/donut and drifting branches) and gamma_-5, gamma_-10, gamma_-15 (their
@@ -23,6 +24,22 @@ nonsmooth event (NSM). Stability comes from the per-point `stable` column; each
 maximal run of equal stability and state type is one line, joined to the next run
 at their shared point. The points A-E of the paper (Section 4.3) are marked on the
 gamma = 10 deg row.
+
+fig3: Figure 3 of the paper, the traditional 2.5-DoF model at gamma = 10 deg. Reads one
+run folder written by
+
+  vbif continue --model 2.5dof --gamma-deg 10 --vary v --from 0.5 --to 30 --out DIR
+
+(run.json, branch-<k>.csv, special_points.json) and DIR/steady_v6.3.json, the output of
+`vbif steady --model 2.5dof --gamma-deg 10 --v 6.3 --json`, and renders
+fig3_traditional.png: (a) sigma and (b) omega against v (as in the paper, which uses the
+lateral velocity and yaw rate there), with the v = 6.3 m/s line dotted blue and the fold
+as a teal pentagon (the paper's blue triangle; DESIGN's fold marker); (c) the five states
+A-E at v = 6.3 m/s in the plane of sideslip angle arctan(sigma/v) [deg] and omega (green
+dot stable, red dots donuts, red circles drifting; the letters by type in order of
+|sigma|, the type of equilibrium from the eigenvalues; no trajectories, which are not
+exported); (d) the circles traced by G for A, B, C, of radius sqrt(v^2 + sigma^2)/|omega|,
+counterclockwise for omega > 0.
 
 Exits 1 with a one-line message on stderr when an input is missing or malformed.
 """
@@ -81,7 +98,7 @@ LABEL_OFFSETS = {
     "D": (5, 3, "left", "bottom"),
 }
 
-NEEDED_COLUMNS = ("Md", "v", "sigma", "omega", "stable", "type")
+STATE_COLUMNS = ("v", "sigma", "omega")
 
 
 class InputError(Exception):
@@ -111,8 +128,10 @@ def read_json(path):
         raise InputError(f"{path}: cannot read JSON ({e})") from None
 
 
-def read_branch_csv(path):
-    """The columns Md, v, sigma, omega (float arrays), stable (bool array), type (list)."""
+def read_branch_csv(path, param="Md"):
+    """The columns <param>, v, sigma, omega (float arrays), stable (bool array), type (list)."""
+    numeric = tuple(dict.fromkeys((param,) + STATE_COLUMNS))
+    needed = numeric + ("stable", "type")
     if not os.path.isfile(path):
         raise InputError(f"{path}: missing")
     try:
@@ -125,46 +144,50 @@ def read_branch_csv(path):
     # Header names carry their unit in brackets: "Md [N m]".
     header = [h.split("[")[0].strip() for h in rows[0]]
     index = {}
-    for name in NEEDED_COLUMNS:
+    for name in needed:
         if name not in header:
             raise InputError(f"{path}: no column {name!r}")
         index[name] = header.index(name)
     body = rows[1:]
     if len(body) < 2:
         raise InputError(f"{path}: fewer than 2 points")
-    out = {name: [] for name in NEEDED_COLUMNS}
+    out = {name: [] for name in needed}
     for line_no, row in enumerate(body, start=2):
         if len(row) != len(header):
             raise InputError(f"{path}:{line_no}: {len(row)} fields, header has {len(header)}")
-        for name in ("Md", "v", "sigma", "omega"):
+        for name in numeric:
             out[name].append(_finite(row[index[name]], f"{path}:{line_no}: {name}"))
         s = row[index["stable"]].strip()
         if s not in ("0", "1"):
             raise InputError(f"{path}:{line_no}: stable is {s!r}, not 0 or 1")
         out["stable"].append(s == "1")
         out["type"].append(row[index["type"]].strip())
-    data = {name: np.asarray(out[name], dtype=float) for name in ("Md", "v", "sigma", "omega")}
+    data = {name: np.asarray(out[name], dtype=float) for name in numeric}
     data["stable"] = np.asarray(out["stable"], dtype=bool)
     data["type"] = out["type"]
     return data
 
 
-def read_run(folder, gamma_deg):
-    """A run folder: gamma [rad], the branches {k: data} and the special points."""
+def read_run(folder, gamma_deg, param="Md"):
+    """A run folder of `vbif continue --vary <param>`: gamma [rad], the branches {k: data}
+    and the special points (each with <param> and the state v, sigma, omega)."""
     if not os.path.isdir(folder):
         raise InputError(f"{folder}: missing run folder")
     run = read_json(os.path.join(folder, "run.json"))
     try:
         gamma = _finite(run["inputs"]["gamma_rad"], f"{folder}/run.json: inputs.gamma_rad")
         ks = [int(b["branch"]) for b in run["branches"]]
+        vary = run["inputs"].get("vary", param)
     except (KeyError, TypeError, ValueError) as e:
         raise InputError(f"{folder}/run.json: malformed ({e!r})") from None
     if not math.isclose(gamma, math.radians(gamma_deg), rel_tol=1e-9, abs_tol=1e-12):
         raise InputError(f"{folder}/run.json: gamma is {math.degrees(gamma):g} deg, "
                          f"expected {gamma_deg:g} deg")
+    if vary != param:
+        raise InputError(f"{folder}/run.json: varies {vary!r}, expected {param!r}")
     if not ks:
         raise InputError(f"{folder}/run.json: no branches")
-    branches = {k: read_branch_csv(os.path.join(folder, f"branch-{k}.csv")) for k in ks}
+    branches = {k: read_branch_csv(os.path.join(folder, f"branch-{k}.csv"), param) for k in ks}
     sp_path = os.path.join(folder, "special_points.json")
     raw = read_json(sp_path)
     if not isinstance(raw, list):
@@ -174,9 +197,9 @@ def read_run(folder, gamma_deg):
         try:
             k = int(p["branch"])
             kind = str(p["type"])
-            md = _finite(p["params"]["Md"], f"{sp_path}[{i}]: params.Md")
+            md = _finite(p["params"][param], f"{sp_path}[{i}]: params.{param}")
             state = {q: _finite(p["state"][q], f"{sp_path}[{i}]: state.{q}")
-                     for q in ("v", "sigma", "omega")}
+                     for q in STATE_COLUMNS if q != param}
             data = p.get("data") or {}
             if not isinstance(data, dict):
                 raise TypeError("data is not an object")
@@ -184,13 +207,14 @@ def read_run(folder, gamma_deg):
             raise InputError(f"{sp_path}[{i}]: malformed ({e!r})") from None
         if k not in branches:
             raise InputError(f"{sp_path}[{i}]: branch {k} is not in run.json")
-        pt = {"branch": k, "type": kind, "Md": md, **state}
+        pt = {"branch": k, "type": kind, param: md, **state}
         if kind == "SING":
             if "asymptote" not in data:
                 raise InputError(f"{sp_path}[{i}]: SING point without data.asymptote")
             pt["asymptote"] = _finite(data["asymptote"], f"{sp_path}[{i}]: data.asymptote")
         points.append(pt)
-    return {"folder": folder, "gamma": gamma, "branches": branches, "points": points}
+    return {"folder": folder, "model": run.get("model"), "gamma": gamma, "branches": branches,
+            "points": points}
 
 
 # --- drawing -------------------------------------------------------------------
@@ -214,7 +238,7 @@ def is_drifting(omega, gamma):
     return omega * gamma < 0
 
 
-def draw_branch(axes, b, gamma, quantities, negative=False):
+def draw_branch(axes, b, gamma, quantities, negative=False, x="Md"):
     drifting = is_drifting(b["omega"], gamma)
     for i0, i1, (stable, drift) in runs(b["stable"], drifting):
         if negative and not drift:
@@ -228,10 +252,10 @@ def draw_branch(axes, b, gamma, quantities, negative=False):
             style = dict(color=RED, lw=1.1, zorder=3)
         style["ls"] = (0, (5, 2.5)) if drift else "-"
         for ax, q in zip(axes, quantities):
-            ax.plot(b["Md"][sl], b[q][sl], solid_capstyle="butt", dash_capstyle="butt", **style)
+            ax.plot(b[x][sl], b[q][sl], solid_capstyle="butt", dash_capstyle="butt", **style)
 
 
-def draw_special(axes, quantities, run, negative=False):
+def draw_special(axes, quantities, run, negative=False, x="Md"):
     gamma = run["gamma"]
     for p in run["points"]:
         drift = is_drifting(p["omega"], gamma)
@@ -240,15 +264,15 @@ def draw_special(axes, quantities, run, negative=False):
         for ax, q in zip(axes, quantities):
             kind = p["type"]
             if kind == "LP":
-                ax.plot(p["Md"], p[q], ls="none", marker="p", ms=7.5, mfc=TEAL, mec="k",
+                ax.plot(p[x], p[q], ls="none", marker="p", ms=7.5, mfc=TEAL, mec="k",
                         mew=0.5, zorder=6)
             elif kind == "HB":
-                ax.plot(p["Md"], p[q], ls="none", marker="*", ms=11, mfc=OLIVE, mec="k",
+                ax.plot(p[x], p[q], ls="none", marker="*", ms=11, mfc=OLIVE, mec="k",
                         mew=0.5, zorder=6)
             elif kind == "NSM":
                 lo, hi = ax.get_ylim()
                 dy = 0.035 * (hi - lo)
-                ax.plot([p["Md"]] * 2, [p[q] - dy, p[q] + dy], color=GRAY, lw=0.9,
+                ax.plot([p[x]] * 2, [p[q] - dy, p[q] + dy], color=GRAY, lw=0.9,
                         ls=(0, (2, 1.5)), zorder=5)
             elif kind == "SING":
                 if q == "omega":
@@ -366,6 +390,225 @@ def fig8(in_dir, out_dir):
     plt.close(fig)
     return out
 
+# --- Figure 3: the traditional 2.5-DoF model -------------------------------------
+
+FIG3_GAMMA = 10
+FIG3_V = (0.0, 30.0)
+# Axis ranges of (a), (b): the donut and drifting branches reach |omega| ~ 12 rad/s and
+# |sigma| ~ 12 m/s as v -> 0 (turning radius -> 0); the window keeps the v = 6.3 m/s states
+# and the fold legible.
+FIG3_YLIM = {"sigma": (-12.0, 24.0), "omega": (-2.0, 2.0)}
+FIG3_COLUMNS = [("sigma", r"$\sigma$ [m/s]"), ("omega", r"$\omega$ [rad/s]")]
+# Letters of the paper (Section 2.2) by state type, in order of increasing |sigma|.
+FIG3_LETTERS = {"cornering": "A", "donut": "BD", "drifting": "CE"}
+BLUE = "#1f4fd8"
+# Letters on (a), (b): B and D (C and E) have nearly equal omega, so D and E go right.
+FIG3_LABEL_RIGHT = {("D", "omega"), ("E", "omega")}
+FIG3_STATE_TYPES = ("cornering", "donut", "drifting")
+
+
+def read_steady(path, gamma):
+    """`vbif steady --model 2.5dof --json`: v [m/s] and the states (sigma, omega, type,
+    eigenvalues, n_unstable), each with a letter A-E as in the paper."""
+    raw = read_json(path)
+    try:
+        model = str(raw["model"])
+        g = _finite(raw["inputs"]["gamma_rad"], f"{path}: inputs.gamma_rad")
+        v = _finite(raw["inputs"]["v_mps"], f"{path}: inputs.v_mps")
+        states = []
+        for i, st in enumerate(raw["states"]):
+            kind = str(st["type"])
+            if kind not in FIG3_STATE_TYPES:
+                raise InputError(f"{path}: states[{i}]: unknown type {kind!r}")
+            eig = [complex(_finite(e[0], f"{path}: states[{i}].eigenvalues"),
+                           _finite(e[1], f"{path}: states[{i}].eigenvalues"))
+                   for e in st["eigenvalues"]]
+            if len(eig) != 2:
+                raise InputError(f"{path}: states[{i}]: {len(eig)} eigenvalues, expected 2")
+            states.append({
+                "sigma": _finite(st["sigma"], f"{path}: states[{i}].sigma"),
+                "omega": _finite(st["omega"], f"{path}: states[{i}].omega"),
+                "type": kind, "eigenvalues": eig, "n_unstable": int(st["n_unstable"]),
+            })
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise InputError(f"{path}: malformed ({e!r})") from None
+    if model != "2.5dof":
+        raise InputError(f"{path}: model is {model!r}, expected '2.5dof'")
+    if not math.isclose(g, gamma, rel_tol=1e-9, abs_tol=1e-12):
+        raise InputError(f"{path}: gamma is {math.degrees(g):g} deg, run has {math.degrees(gamma):g} deg")
+    if v <= 0:
+        raise InputError(f"{path}: v is {v:g} m/s, not positive")
+    if not states:
+        raise InputError(f"{path}: no steady states")
+    for kind, letters in FIG3_LETTERS.items():
+        group = sorted((s for s in states if s["type"] == kind), key=lambda s: abs(s["sigma"]))
+        for s, letter in zip(group, letters):
+            s["label"] = letter
+    for s in states:
+        s["kind"] = classify(s["eigenvalues"])
+        s["sideslip"] = math.degrees(math.atan(s["sigma"] / v))
+    return {"v": v, "states": sorted(states, key=lambda s: s.get("label", "~"))}
+
+
+def classify(eig):
+    """The type of a planar equilibrium from its two eigenvalues."""
+    re = sorted(e.real for e in eig)
+    if any(abs(e.imag) > 1e-12 for e in eig):
+        return "stable focus" if re[1] < 0 else "unstable focus" if re[0] > 0 else "center"
+    if re[1] < 0:
+        return "stable node"
+    if re[0] > 0:
+        return "unstable node"
+    return "saddle"
+
+
+def state_marker(s):
+    """Green dot (stable), red dot (unstable donut/cornering), red circle (drifting)."""
+    color = GREEN if s["n_unstable"] == 0 else RED
+    if s["type"] == "drifting":
+        return dict(marker="o", mfc="white", mec=color, mew=1.6)
+    return dict(marker="o", mfc=color, mec="k", mew=0.5)
+
+
+def trace(s, v, n=400):
+    """The circle traced by G for a steady state, starting at the origin with the body
+    x axis along the world x axis: radius sqrt(v^2 + sigma^2) / |omega|, counterclockwise
+    for omega > 0 (last three equations of (1))."""
+    speed = math.hypot(v, s["sigma"])
+    beta = math.atan2(s["sigma"], v)
+    t = np.linspace(0.0, 2 * math.pi / abs(s["omega"]), n)
+    w = s["omega"]
+    x = speed / w * (np.sin(w * t + beta) - math.sin(beta))
+    y = speed / w * (np.cos(beta) - np.cos(w * t + beta))
+    return x, y, speed / abs(w)
+
+
+def fig3_legend_handles():
+    return [
+        Line2D([], [], color=GREEN, lw=2.4, label="stable (cornering)"),
+        Line2D([], [], color=RED, lw=1.1, label="unstable (donut)"),
+        Line2D([], [], color=RED, lw=1.1, ls=(0, (5, 2.5)), label=r"drifting ($\omega\gamma<0$)"),
+        Line2D([], [], ls="none", marker="p", ms=7.5, mfc=TEAL, mec="k", mew=0.5, label="fold (LP)"),
+        Line2D([], [], color=GRAY, lw=0.9, ls=(0, (2, 1.5)), label="nonsmooth (NSM, rear saturation)"),
+        Line2D([], [], color=BLUE, lw=1.0, ls=":", label=r"$v = 6.3$ m/s"),
+        Line2D([], [], ls="none", ms=6, label="stable state", **state_marker({"n_unstable": 0, "type": "cornering"})),
+        Line2D([], [], ls="none", ms=6, label="donut state", **state_marker({"n_unstable": 1, "type": "donut"})),
+        Line2D([], [], ls="none", ms=6, label="drifting state", **state_marker({"n_unstable": 1, "type": "drifting"})),
+    ]
+
+
+def fig3(in_dir, out_dir):
+    run = read_run(in_dir, FIG3_GAMMA, param="v")
+    if run["model"] != "2.5dof":
+        raise InputError(f"{in_dir}/run.json: model is {run['model']!r}, expected '2.5dof'")
+    steady_path = os.path.join(in_dir, "steady_v6.3.json")
+    steady = read_steady(steady_path, run["gamma"])
+    v0 = steady["v"]
+    if not math.isclose(v0, 6.3, abs_tol=1e-9):
+        raise InputError(f"{steady_path}: v is {v0:g} m/s, expected 6.3 m/s")
+
+    fig, axs = plt.subplots(2, 2, figsize=(11.5, 9.2))
+    (ax_s, ax_w), (ax_c, ax_d) = axs
+    branch_axes = [ax_s, ax_w]
+    quantities = [q for q, _ in FIG3_COLUMNS]
+    for ax, (q, label) in zip(branch_axes, FIG3_COLUMNS):
+        ax.set_xlim(*FIG3_V)
+        ax.set_ylim(*FIG3_YLIM[q])
+        ax.set_xlabel(r"$v$ [m/s]")
+        ax.set_ylabel(label)
+        ax.axhline(0.0, color="0.6", lw=0.5, zorder=0)
+        ax.axvline(v0, color=BLUE, lw=1.0, ls=":", zorder=1)
+    for b in run["branches"].values():
+        draw_branch(branch_axes, b, run["gamma"], quantities, x="v")
+    draw_special(branch_axes, quantities, run, x="v")
+    for s in steady["states"]:
+        for ax, q in zip(branch_axes, quantities):
+            ax.plot(v0, s[q], ls="none", ms=4.5, zorder=7, **state_marker(s))
+            if "label" in s:
+                right = (s["label"], q) in FIG3_LABEL_RIGHT
+                ax.annotate(s["label"], (v0, s[q]), xytext=(5 if right else -5, 0),
+                            textcoords="offset points", ha="left" if right else "right",
+                            va="center", fontsize=9, fontweight="bold", zorder=8)
+    folds = [p for p in run["points"] if p["type"] == "LP"]
+    for p in folds:
+        ax_w.annotate(f"fold\n$v = {p['v']:.2f}$ m/s", (p["v"], p["omega"]), xytext=(8, 14),
+                      textcoords="offset points", ha="left", va="bottom", fontsize=8.5, color=TEAL)
+
+    # (c) The steady states in the plane of sideslip angle and yaw rate at v = 6.3 m/s.
+    for s in steady["states"]:
+        ax_c.plot(s["sideslip"], s["omega"], ls="none", ms=9, zorder=5, **state_marker(s))
+        if "label" in s:
+            ax_c.annotate(s["label"], (s["sideslip"], s["omega"]), xytext=(0, 8),
+                          textcoords="offset points", ha="center", va="bottom", fontsize=10,
+                          fontweight="bold")
+        ax_c.annotate(s["kind"], (s["sideslip"], s["omega"]), xytext=(0, -9),
+                      textcoords="offset points", ha="center", va="top", fontsize=8.5)
+    ax_c.axhline(0.0, color="0.6", lw=0.5, zorder=0)
+    ax_c.axvline(0.0, color="0.6", lw=0.5, zorder=0)
+    xs = [s["sideslip"] for s in steady["states"]]
+    ws = [s["omega"] for s in steady["states"]]
+    pad_x = 0.12 * (max(xs) - min(xs) or 1.0)
+    pad_w = 0.25 * (max(ws) - min(ws) or 1.0)
+    ax_c.set_xlim(min(xs) - pad_x, max(xs) + pad_x)
+    ax_c.set_ylim(min(ws) - pad_w, max(ws) + pad_w)
+    ax_c.set_xlabel(r"sideslip angle $\arctan(\sigma/v)$ [deg]")
+    ax_c.set_ylabel(r"$\omega$ [rad/s]")
+    ax_c.set_title(rf"steady states at $v = {v0:g}$ m/s (no trajectories drawn)", fontsize=9.5)
+
+    # (d) Traces of G for A, B, C (D and E: very large tire slip, not drawn in the paper).
+    lo = np.array([0.0, 0.0])
+    hi = np.array([0.0, 0.0])
+    for s in steady["states"]:
+        if s.get("label") not in ("A", "B", "C"):
+            continue
+        x, y, radius = trace(s, v0)
+        color = GREEN if s["n_unstable"] == 0 else RED
+        ls = (0, (5, 2.5)) if s["type"] == "drifting" else "-"
+        ax_d.plot(x, y, color=color, lw=2.0 if color == GREEN else 1.4, ls=ls, zorder=3,
+                  label=f"{s['label']}: $R = {radius:.2f}$ m, "
+                        f"{'counterclockwise' if s['omega'] > 0 else 'clockwise'}")
+        # Direction of travel: an arrow a quarter turn after the start.
+        i = len(x) // 4
+        ax_d.annotate("", xy=(x[i + 1], y[i + 1]), xytext=(x[i - 1], y[i - 1]),
+                      arrowprops=dict(arrowstyle="-|>", color=color, lw=1.2, mutation_scale=14))
+        # The letter just inside the point farthest from the start.
+        j = int(np.argmax(x * x + y * y))
+        ax_d.annotate(s["label"], (x[j], y[j]), xytext=(0, -6 if y[j] > 0 else 6),
+                      textcoords="offset points", ha="center", va="top" if y[j] > 0 else "bottom",
+                      fontsize=9, fontweight="bold")
+        lo = np.minimum(lo, [x.min(), y.min()])
+        hi = np.maximum(hi, [x.max(), y.max()])
+    ax_d.plot(0, 0, ls="none", marker="o", ms=4, mfc="k", mec="k", zorder=6)
+    ax_d.set_xlabel(r"$x_G$ [m]")
+    ax_d.set_ylabel(r"$y_G$ [m]")
+    ax_d.legend(loc="lower left", fontsize=8, frameon=True)
+    ax_d.set_title("traces of G (start at the origin, heading along x)", fontsize=9.5)
+
+    for ax, letter in zip([ax_s, ax_w, ax_c, ax_d], "abcd"):
+        ax.grid(True, lw=0.3, color="0.85")
+        ax.text(0.015, 0.975, f"({letter})", transform=ax.transAxes, ha="left", va="top",
+                fontsize=10, fontweight="bold")
+    fig.suptitle(rf"Fig 3: traditional 2.5-DoF single track model, $\gamma = {FIG3_GAMMA}^\circ$",
+                 y=0.995)
+    fig.tight_layout(rect=(0, 0.07, 1, 0.98))
+    # (d) at equal scale filling its box, with room below the circles for the legend.
+    span = hi - lo
+    y0, y1 = lo[1] - 0.3 * span[1], hi[1] + 0.08 * span[1]
+    box = ax_d.get_position()
+    w, h = fig.get_size_inches()
+    half = 0.5 * (y1 - y0) * (box.width * w) / (box.height * h)
+    xc = 0.5 * (lo[0] + hi[0])
+    ax_d.set_xlim(xc - half, xc + half)
+    ax_d.set_ylim(y0, y1)
+    ax_d.set_aspect("equal", adjustable="box")
+    fig.legend(handles=fig3_legend_handles(), loc="lower center", ncol=5, fontsize=9,
+               frameon=False, bbox_to_anchor=(0.5, 0.0))
+    os.makedirs(out_dir, exist_ok=True)
+    out = os.path.join(out_dir, "fig3_traditional.png")
+    save_atomic(fig, out, dpi=130)
+    plt.close(fig)
+    return out
+
 
 def main(argv):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -373,9 +616,14 @@ def main(argv):
     f8 = sub.add_parser("fig8", help="Figure 8: v, sigma, omega against Md at gamma = 5, 10, 15 deg")
     f8.add_argument("--in", dest="in_dir", required=True, help="folder with the gamma_<G> run folders")
     f8.add_argument("--out", dest="out_dir", required=True, help="folder for fig8_branches.png")
+    f3 = sub.add_parser("fig3", help="Figure 3: the 2.5-DoF model, sigma and omega against v at "
+                        "gamma = 10 deg, the states at v = 6.3 m/s and their traces")
+    f3.add_argument("--in", dest="in_dir", required=True,
+                    help="run folder of vbif continue --vary v, with steady_v6.3.json")
+    f3.add_argument("--out", dest="out_dir", required=True, help="folder for fig3_traditional.png")
     a = p.parse_args(argv)
     try:
-        out = fig8(a.in_dir, a.out_dir)
+        out = {"fig8": fig8, "fig3": fig3}[a.figure](a.in_dir, a.out_dir)
     except InputError as e:
         print(f"plot_branches.py: {e}", file=sys.stderr)
         return 1

@@ -67,6 +67,32 @@ step_tableB1() {
   "$PY" scripts/compare_paper.py tableB1 --dir "$OUT"
 }
 
+# Fig 3: the traditional 2.5-DoF model at gamma = 10 deg: branches of steady
+# states in v (one fresh run folder, renamed into place), the five steady states
+# at v = 6.3 m/s saved beside them, then the plot from these files.
+step_fig3() {
+  local dir="$OUT/fig3" tmp
+  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+  chmod 755 "$tmp"
+  printf '[paper]   vbif continue --model 2.5dof --gamma-deg 10 --vary v -> %s\n' "$dir"
+  if ! "$VBIF" continue --model 2.5dof --gamma-deg 10 --vary v --from 0.5 --to 30 \
+      --out "$tmp" >"$tmp.log"; then
+    cat "$tmp.log" >&2
+    rm -rf "$tmp" "$tmp.log"
+    printf '[paper] command failed: vbif continue --model 2.5dof --gamma-deg 10\n' >&2
+    return 1
+  fi
+  rm -f "$tmp.log"
+  if ! capture "$tmp/steady_v6.3.json" \
+      "$VBIF" steady --model 2.5dof --gamma-deg 10 --v 6.3 --json; then
+    rm -rf "$tmp"
+    return 1
+  fi
+  rm -rf "$dir"
+  mv "$tmp" "$dir"
+  "$PY" scripts/plot_branches.py fig3 --in "$dir" --out "$OUT"
+}
+
 # Fig 6: the adhesion ellipse (18) at Fz = 5000 N.
 step_fig6() {
   mkdir -p "$OUT/tire"
@@ -117,7 +143,7 @@ step_compare() {
   "$PY" scripts/compare_paper.py compare --dir "$OUT"
 }
 
-all_steps=(table2 tableB1 fig6 fig7 fig8 compare)
+all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 compare)
 
 # --- main --------------------------------------------------------------------
 steps=("$@")
