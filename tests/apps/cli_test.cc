@@ -2,6 +2,7 @@
 // JSON output schemas.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdio>
@@ -20,7 +21,10 @@ struct RunResult {
 // Runs build/bin/vbif with `args` (a shell-quoted string), capturing stdout,
 // stderr and the exit code.
 RunResult Vbif(const std::string& args) {
-  const std::string err_file = testing::TempDir() + "vbif_cli_stderr.txt";
+  // A file per call: ctest runs the tests of this file in parallel processes.
+  static int calls = 0;
+  const std::string err_file = testing::TempDir() + "vbif_cli_stderr_" +
+                               std::to_string(::getpid()) + "_" + std::to_string(++calls) + ".txt";
   const std::string cmd = std::string(VBIF_BIN_DIR) + "/vbif " + args + " 2>" + err_file;
   RunResult r;
   FILE* p = popen(cmd.c_str(), "r");
@@ -34,6 +38,7 @@ RunResult Vbif(const std::string& args) {
   std::stringstream ss;
   ss << e.rdbuf();
   r.err = ss.str();
+  std::remove(err_file.c_str());
   return r;
 }
 
