@@ -12,6 +12,7 @@ int RunTire(const std::vector<std::string>& args);
 int RunTireGrid(const std::vector<std::string>& args);
 int RunSteady(const std::vector<std::string>& args);
 int RunContinue(const std::vector<std::string>& args);
+int RunHopfCurve(const std::vector<std::string>& args);
 
 const std::vector<Command>& Commands() {
   static const std::vector<Command> kCommands = {
@@ -20,6 +21,8 @@ const std::vector<Command>& Commands() {
       {"steady", "every steady state in a box, with stability (MDBM, no initial guess)", RunSteady},
       {"continue", "branches of steady states while Md (or v) varies, with LP, BP, HB, NSM points",
        RunContinue},
+      {"hopf-curve", "the Hopf curve in (Md, gamma) with generalized Hopf points (Fig 9a)",
+       RunHopfCurve},
   };
   return kCommands;
 }

@@ -119,6 +119,30 @@ TEST(Cli, ContinueWritesBranchesSpecialPointsAndRunRecord) {
   EXPECT_EQ(run["parameters"]["m_v"].get<double>(), 1200.0);
 }
 
+// vbif hopf-curve: the Hopf curve over 3..20 deg with its GH point between
+// 10 and 15 deg (Section 4.3: super- at 10 deg, subcritical at 15 deg).
+TEST(Cli, HopfCurveWritesCurveWithGeneralizedHopfPoint) {
+  const std::string dir = testing::TempDir() + "vbif_hopf_curve_test";
+  const RunResult r = Vbif("hopf-curve --model 5dof --gamma-deg-range 3:20 --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream sp_file(dir + "/special_points.json");
+  const auto sp = nlohmann::json::parse(sp_file);
+  int gh = 0;
+  for (const auto& p : sp) {
+    if (p["type"] != "GH") continue;
+    ++gh;
+    const double g = p["params"]["gamma"].get<double>() * 180.0 / M_PI;
+    EXPECT_GT(g, 10.0);
+    EXPECT_LT(g, 15.0);
+  }
+  EXPECT_EQ(gh, 1);
+  std::ifstream csv(dir + "/hopf_curve.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header.rfind("step,gamma [rad],Md [N m],v [m/s]", 0), 0u) << header;
+  ExpectBadInput("hopf-curve --gamma-deg-range 20:3 --out " + dir, "gamma-deg-range");
+}
+
 TEST(Cli, ContinueRejectsBadRanges) {
   ExpectBadInput("continue --gamma-deg 10 --vary Md --from 900 --to 1 --out x", "--from");
   ExpectBadInput("continue --gamma-deg 10 --vary v --from 1 --to 900 --out x", "vary");
@@ -126,7 +150,7 @@ TEST(Cli, ContinueRejectsBadRanges) {
 }
 
 TEST(Cli, HelpOnEverySubcommand) {
-  for (const char* c : {"tire", "tire-grid", "steady", "continue"}) {
+  for (const char* c : {"tire", "tire-grid", "steady", "continue", "hopf-curve"}) {
     const RunResult r = Vbif(std::string(c) + " --help");
     EXPECT_EQ(r.code, 0) << c;
     EXPECT_NE(r.out.find("usage"), std::string::npos) << c;
