@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "vbif/continuation/hopf.h"
+#include "vbif/continuation/hopf_curve.h"
 #include "vbif/continuation/seeding.h"
 #include "vbif/vehicle/branches.h"
 
@@ -60,5 +61,37 @@ int main() {
       std::printf("Fig 8 (6 steering angles): %zu branches, %zu special points\n", branches, specials);
   }
   std::printf("Fig 8 studies incl. MDBM seeding: median %.1f ms\n", Median(all));
+  // The Hopf curve for gamma in [3, 20] deg from the gamma = 10 deg Hopf point
+  // (both directions, l1 at every point, GH located).
+  {
+    const VectorField field = MakeVectorField(car);
+    const BranchStudyResult r = ContinueSteadyStates5(car, 10 * deg, DefaultStudy5());
+    const SpecialPoint* hb = nullptr;
+    for (const auto& run : r.seeded.runs)
+      for (const auto& sp : run.result.branch.special_points)
+        if (sp.type == PointType::kHopf && !hb) hb = &sp;
+    if (!hb) return 1;
+    const HopfResult start = LocateHopf(field, hb->point.x, hb->point.params, 1);
+    HopfCurveOptions o;
+    o.pb_min = 3 * deg;
+    o.pb_max = 20 * deg;
+    o.ds = 1.0;
+    o.ds_max = 10.0;
+    o.max_steps = 2000;
+    std::vector<double> ms;
+    size_t points = 0, gh = 0;
+    for (int rep = 0; rep < 7; ++rep) {
+      const auto t0 = std::chrono::steady_clock::now();
+      points = gh = 0;
+      for (int dir : {-1, 1}) {
+        o.direction = dir;
+        const HopfCurveResult c = ContinueHopfCurve(field, start, 1, 0, o);
+        points += c.points.size();
+        for (const auto& sp : c.special_points) gh += sp.type == HopfCurveSpecialType::kGeneralizedHopf;
+      }
+      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+    std::printf("Hopf curve gamma 3..20 deg: %zu points, %zu GH, median %.1f ms\n", points, gh, Median(ms));
+  }
   return 0;
 }
