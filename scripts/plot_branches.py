@@ -3,6 +3,7 @@
 
   plot_branches.py fig8 --in out/paper/fig8 --out out/paper
   plot_branches.py fig3 --in out/paper/fig3 --out out/paper
+  plot_branches.py fig9a --in out/paper/fig9a --out out/paper
 
 fig8: Figure 8 of the paper. Reads the run folders gamma_5, gamma_10, gamma_15 (the
 cornering/donut and drifting branches) and gamma_-5, gamma_-10, gamma_-15 (their
@@ -40,6 +41,17 @@ dot stable, red dots donuts, red circles drifting; the letters by type in order 
 |sigma|, the type of equilibrium from the eigenvalues; no trajectories, which are not
 exported); (d) the circles traced by G for A, B, C, of radius sqrt(v^2 + sigma^2)/|omega|,
 counterclockwise for omega > 0.
+
+fig9a: Figure 9(a) of the paper, the stability diagram of the cornering/donut steady state
+of the 5-DoF model. Reads one folder written by
+
+  vbif hopf-curve --model 5dof --gamma-deg-range 3:20 --out DIR
+
+(hopf_curve.csv, special_points.json, run.json) and renders fig9a_hopf_curve.png: the Hopf
+curve in the (Md, gamma [deg]) plane in gold, solid where supercritical (l1 < 0) and dashed
+where subcritical (l1 > 0), the generalized Hopf point (GH) as a black dot, light green
+shading on the stable side (smaller Md) and light red on the unstable side, and the dashed
+segments gamma = 5, 10, 15 deg along which the paper continues the periodic orbits.
 
 Exits 1 with a one-line message on stderr when an input is missing or malformed.
 """
@@ -340,6 +352,7 @@ def save_atomic(fig, path, dpi):
     try:
         with os.fdopen(fd, "wb") as f:
             fig.savefig(f, format="png", dpi=dpi)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; outputs are ordinary files
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -609,6 +622,151 @@ def fig3(in_dir, out_dir):
     plt.close(fig)
     return out
 
+# --- Figure 9(a): the Hopf curve in the (Md, gamma) plane ---------------------------
+
+GOLD = "#d4a000"
+FIG9A_MD = (440.0, 560.0)
+FIG9A_GAMMA_DEG = (3.0, 20.0)
+# The horizontal segments along which the paper continues the periodic orbits
+# (Section 4.3, Fig 9(b)-(g)): (gamma [deg], Md from, Md to [N m]).
+FIG9A_SEGMENTS = [(5, 460.0, 530.0), (10, 480.0, 550.0), (15, 500.0, 550.0)]
+HOPF_COLUMNS = ("gamma", "Md", "l1")
+
+
+def read_hopf_curve(folder):
+    """A folder of `vbif hopf-curve`: gamma [rad], Md [N m] and l1 along the curve (in
+    gamma order) and the generalized Hopf points (GH) as {gamma, Md}."""
+    if not os.path.isdir(folder):
+        raise InputError(f"{folder}: missing run folder")
+    run = read_json(os.path.join(folder, "run.json"))
+    if not isinstance(run, dict) or run.get("command") != "hopf-curve":
+        raise InputError(f"{folder}/run.json: not a hopf-curve run")
+    path = os.path.join(folder, "hopf_curve.csv")
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: missing")
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise InputError(f"{path}: cannot read CSV ({e})") from None
+    if not rows:
+        raise InputError(f"{path}: empty")
+    header = [h.split("[")[0].strip() for h in rows[0]]
+    index = {}
+    for name in HOPF_COLUMNS:
+        if name not in header:
+            raise InputError(f"{path}: no column {name!r}")
+        index[name] = header.index(name)
+    body = rows[1:]
+    if len(body) < 2:
+        raise InputError(f"{path}: fewer than 2 points")
+    out = {name: [] for name in HOPF_COLUMNS}
+    for line_no, row in enumerate(body, start=2):
+        if len(row) != len(header):
+            raise InputError(f"{path}:{line_no}: {len(row)} fields, header has {len(header)}")
+        for name in HOPF_COLUMNS:
+            out[name].append(_finite(row[index[name]], f"{path}:{line_no}: {name}"))
+    data = {name: np.asarray(v, dtype=float) for name, v in out.items()}
+    if np.any(np.diff(data["gamma"]) <= 0):
+        raise InputError(f"{path}: rows are not in increasing gamma")
+    sp_path = os.path.join(folder, "special_points.json")
+    raw = read_json(sp_path)
+    if not isinstance(raw, list):
+        raise InputError(f"{sp_path}: not an array")
+    gh = []
+    for i, p in enumerate(raw):
+        try:
+            if str(p["type"]) != "GH":
+                continue
+            gh.append({q: _finite(p["params"][q], f"{sp_path}[{i}]: params.{q}")
+                       for q in ("gamma", "Md")})
+        except (KeyError, TypeError) as e:
+            raise InputError(f"{sp_path}[{i}]: malformed ({e!r})") from None
+    data["gh"] = gh
+    return data
+
+
+def criticality_pieces(gamma, md, l1):
+    """Maximal runs of equal sign of l1 as (gamma, Md, supercritical?), consecutive runs
+    joined at the zero of l1 interpolated linearly between their neighbouring points."""
+    sup = l1 < 0
+    pieces = []
+    start_g, start_m = [], []
+    i0 = 0
+    for i in range(1, len(l1) + 1):
+        if i < len(l1) and sup[i] == sup[i0]:
+            continue
+        g = start_g + list(gamma[i0:i])
+        m = start_m + list(md[i0:i])
+        if i < len(l1):
+            t = l1[i - 1] / (l1[i - 1] - l1[i])
+            gz = gamma[i - 1] + t * (gamma[i] - gamma[i - 1])
+            mz = md[i - 1] + t * (md[i] - md[i - 1])
+            g.append(gz)
+            m.append(mz)
+            start_g, start_m = [gz], [mz]
+        pieces.append((np.asarray(g), np.asarray(m), bool(sup[i0])))
+        i0 = i
+    return pieces
+
+
+def fig9a_legend_handles():
+    from matplotlib.patches import Patch
+    return [
+        Line2D([], [], color=GOLD, lw=2.4, label=r"Hopf, supercritical ($l_1 < 0$)"),
+        Line2D([], [], color=GOLD, lw=2.4, ls=(0, (4, 2)), label=r"Hopf, subcritical ($l_1 > 0$)"),
+        Line2D([], [], ls="none", marker="o", ms=7, mfc="k", mec="w", mew=0.8,
+               label="generalized Hopf (GH)"),
+        Patch(facecolor=GREEN, alpha=0.18, edgecolor="none", label="steady state stable"),
+        Patch(facecolor=RED, alpha=0.18, edgecolor="none", label="steady state unstable"),
+        Line2D([], [], color="k", lw=1.0, ls=(0, (5, 3)), label="continuation of orbits, Fig 9(b)–(g)"),
+    ]
+
+
+def fig9a(in_dir, out_dir):
+    h = read_hopf_curve(in_dir)
+    gdeg = np.degrees(h["gamma"])
+    md = h["Md"]
+    fig, ax = plt.subplots(figsize=(7.6, 6.2))
+    x0, x1 = FIG9A_MD
+    y0, y1 = FIG9A_GAMMA_DEG
+    # The steady state is stable for Md below the Hopf curve's Md (left / above it).
+    ax.fill_betweenx(gdeg, x0, md, color=GREEN, alpha=0.18, lw=0, zorder=0)
+    ax.fill_betweenx(gdeg, md, x1, color=RED, alpha=0.18, lw=0, zorder=0)
+    ax.text(0.06, 0.80, "stable", transform=ax.transAxes, color=GREEN, fontsize=11,
+            fontweight="bold", ha="left")
+    ax.text(0.95, 0.25, "unstable", transform=ax.transAxes, color=RED, fontsize=11,
+            fontweight="bold", ha="right")
+    for g, m, sup in criticality_pieces(gdeg, md, h["l1"]):
+        ax.plot(m, g, color=GOLD, lw=2.4, ls="-" if sup else (0, (4, 2)), zorder=4,
+                solid_capstyle="butt", dash_capstyle="butt")
+    for g, a, b in FIG9A_SEGMENTS:
+        ax.plot([a, b], [g, g], color="k", lw=1.0, ls=(0, (5, 3)), zorder=3)
+        ax.annotate(rf"$\gamma = {g}^\circ$", (b, g), xytext=(4, 0), textcoords="offset points",
+                    ha="left", va="center", fontsize=8.5)
+    for p in h["gh"]:
+        gd = math.degrees(p["gamma"])
+        ax.plot(p["Md"], gd, ls="none", marker="o", ms=7, mfc="k", mec="w", mew=0.8, zorder=6)
+        ax.annotate("GH", (p["Md"], gd), xytext=(-7, 5), textcoords="offset points",
+                    ha="right", va="bottom", fontsize=10, fontweight="bold", zorder=7)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_xlabel(r"$M_d$ [N m]")
+    ax.set_ylabel(r"$\gamma$ [deg]")
+    ax.grid(True, lw=0.3, color="0.85")
+    ax.text(0.015, 0.975, "(a)", transform=ax.transAxes, ha="left", va="top", fontsize=10,
+            fontweight="bold")
+    ax.set_title("Fig 9(a): stability of the cornering/donut steady state, 5-DoF model",
+                 fontsize=10.5)
+    fig.tight_layout(rect=(0, 0.11, 1, 1))
+    fig.legend(handles=fig9a_legend_handles(), loc="lower center", ncol=2, fontsize=8.5,
+               frameon=False, bbox_to_anchor=(0.5, 0.0))
+    os.makedirs(out_dir, exist_ok=True)
+    out = os.path.join(out_dir, "fig9a_hopf_curve.png")
+    save_atomic(fig, out, dpi=130)
+    plt.close(fig)
+    return out
+
 
 def main(argv):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -621,9 +779,14 @@ def main(argv):
     f3.add_argument("--in", dest="in_dir", required=True,
                     help="run folder of vbif continue --vary v, with steady_v6.3.json")
     f3.add_argument("--out", dest="out_dir", required=True, help="folder for fig3_traditional.png")
+    f9 = sub.add_parser("fig9a", help="Figure 9(a): the Hopf curve of the cornering/donut "
+                        "steady state in the (Md, gamma) plane")
+    f9.add_argument("--in", dest="in_dir", required=True,
+                    help="folder of vbif hopf-curve (hopf_curve.csv, special_points.json, run.json)")
+    f9.add_argument("--out", dest="out_dir", required=True, help="folder for fig9a_hopf_curve.png")
     a = p.parse_args(argv)
     try:
-        out = {"fig8": fig8, "fig3": fig3}[a.figure](a.in_dir, a.out_dir)
+        out = {"fig8": fig8, "fig3": fig3, "fig9a": fig9a}[a.figure](a.in_dir, a.out_dir)
     except InputError as e:
         print(f"plot_branches.py: {e}", file=sys.stderr)
         return 1

@@ -18,6 +18,7 @@ figB3_differences.png.
 import argparse
 import os
 import sys
+import tempfile
 
 import matplotlib
 
@@ -27,6 +28,21 @@ import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d import Axes3D  # noqa: E402,F401  (registers the 3d projection)
 
 QUANTITIES = [("Fx_N", r"$F_x$ [N]"), ("Fy_N", r"$F_y$ [N]"), ("Mz_Nm", r"$M_z$ [Nm]")]
+
+
+def save_atomic(fig, path, dpi):
+    """Writes the figure to a temporary file beside path, then renames it."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png")
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 def read_csv(path):
@@ -81,7 +97,7 @@ def fig6(in_dir, out_dir, sx, sy, grid):
     ax.set_ylabel(r"$S_y$ [-]")
     ax.set_title("Fig 6: adhesion ellipse (18), $F_z$ = 5000 N\n(inside: adhesion region; outside: total sliding)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "fig6_adhesion_ellipse.png"), dpi=150)
+    save_atomic(fig, os.path.join(out_dir, "fig6_adhesion_ellipse.png"), 150)
     plt.close(fig)
 
 
@@ -131,7 +147,7 @@ def fig7(in_dir, out_dir, sx, sy, grid):
         ax2.set_title(f"({letters[2 * row + 1]}) {label}")
     fig.suptitle("Fig 7: combined-slip brush model (20), $F_z$ = 5000 N")
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "fig7_forces.png"), dpi=130)
+    save_atomic(fig, os.path.join(out_dir, "fig7_forces.png"), 130)
     plt.close(fig)
 
 
@@ -162,7 +178,7 @@ def figb3(in_dir, out_dir, sx, sy, grid):
         ax2.set_title(f"({letters[2 * row + 1]}) max |{dlabel}| = {lim:.3g} (black: ellipse)")
     fig.suptitle("Fig B3: exact (App. B) minus analytical (20), $F_z$ = 5000 N")
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "figB3_differences.png"), dpi=130)
+    save_atomic(fig, os.path.join(out_dir, "figB3_differences.png"), 130)
     plt.close(fig)
     return True
 

@@ -138,12 +138,32 @@ step_fig8() {
   "$PY" scripts/plot_branches.py fig8 --in "$OUT/fig8" --out "$OUT"
 }
 
+# Fig 9(a): the Hopf curve of the cornering/donut steady state in the (Md, gamma)
+# plane for gamma = 3..20 deg (one fresh run folder, renamed into place), then the
+# stability diagram from it.
+step_fig9a() {
+  local dir="$OUT/fig9a" tmp
+  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+  chmod 755 "$tmp"
+  printf '[paper]   vbif hopf-curve --model 5dof --gamma-deg-range 3:20 -> %s\n' "$dir"
+  if ! "$VBIF" hopf-curve --model 5dof --gamma-deg-range 3:20 --out "$tmp" >"$tmp.log"; then
+    cat "$tmp.log" >&2
+    rm -rf "$tmp" "$tmp.log"
+    printf '[paper] command failed: vbif hopf-curve --model 5dof --gamma-deg-range 3:20\n' >&2
+    return 1
+  fi
+  rm -f "$tmp.log"
+  rm -rf "$dir"
+  mv "$tmp" "$dir"
+  "$PY" scripts/plot_branches.py fig9a --in "$dir" --out "$OUT"
+}
+
 # The comparison table: computed against published values (stdout).
 step_compare() {
   "$PY" scripts/compare_paper.py compare --dir "$OUT"
 }
 
-all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 compare)
+all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a compare)
 
 # --- main --------------------------------------------------------------------
 steps=("$@")
