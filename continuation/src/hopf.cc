@@ -1,5 +1,7 @@
 #include "vbif/continuation/hopf.h"
 
+#include "hopf_internal.h"
+
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <algorithm>
@@ -12,6 +14,9 @@
 
 namespace vbif {
 namespace {
+
+using internal::AdjointEigenvector;
+using internal::CanonicalPhase;
 
 using Eigen::MatrixXcd;
 using Eigen::MatrixXd;
@@ -179,6 +184,28 @@ void CheckDifferenceOptions(const MultilinearOptions& options, Eigen::Index n) {
 // ---------------------------------------------------------------------------
 // Hopf helpers.
 
+std::optional<int> NearestComplex(const VectorXcd& eigenvalues, double imag_tol,
+                                  const std::function<double(const Complex&)>& distance) {
+  const double s = SpectralScale(eigenvalues);
+  std::optional<int> best;
+  double best_d = 0.0, best_im = 0.0;
+  for (Eigen::Index i = 0; i < eigenvalues.size(); ++i) {
+    const Complex l = eigenvalues[i];
+    if (!(l.imag() > imag_tol * s)) continue;
+    const double d = distance(l);
+    if (!best || d < best_d || (d == best_d && l.imag() < best_im)) {
+      best = static_cast<int>(i);
+      best_d = d;
+      best_im = l.imag();
+    }
+  }
+  return best;
+}
+
+}  // namespace
+
+namespace internal {
+
 // Rotates q by a unit complex factor so that q^T q (unconjugated) is real and
 // >= 0, i.e. Re q is orthogonal to Im q and ||Re q|| >= ||Im q||.
 VectorXcd CanonicalPhase(const VectorXcd& q) {
@@ -214,25 +241,7 @@ bool AdjointEigenvector(const MatrixXd& j, double omega, const VectorXcd& q, Vec
   return p->allFinite();
 }
 
-std::optional<int> NearestComplex(const VectorXcd& eigenvalues, double imag_tol,
-                                  const std::function<double(const Complex&)>& distance) {
-  const double s = SpectralScale(eigenvalues);
-  std::optional<int> best;
-  double best_d = 0.0, best_im = 0.0;
-  for (Eigen::Index i = 0; i < eigenvalues.size(); ++i) {
-    const Complex l = eigenvalues[i];
-    if (!(l.imag() > imag_tol * s)) continue;
-    const double d = distance(l);
-    if (!best || d < best_d || (d == best_d && l.imag() < best_im)) {
-      best = static_cast<int>(i);
-      best_d = d;
-      best_im = l.imag();
-    }
-  }
-  return best;
-}
-
-}  // namespace
+}  // namespace internal
 
 // ---------------------------------------------------------------------------
 // Test functions.

@@ -1,5 +1,7 @@
 #include "vbif/continuation/hopf_curve.h"
 
+#include "hopf_internal.h"
+
 #include <Eigen/LU>
 #include <Eigen/SVD>
 #include <algorithm>
@@ -11,6 +13,9 @@
 
 namespace vbif {
 namespace {
+
+using internal::AdjointEigenvector;
+using internal::CanonicalPhase;
 
 using Eigen::MatrixXcd;
 using Eigen::MatrixXd;
@@ -117,13 +122,6 @@ class HopfCurveSystem {
   VectorXd c_;
 };
 
-// Rotates q (unit norm) so that q^T q is real >= 0 (Re q orthogonal to Im q).
-VectorXcd CanonicalPhase(const VectorXcd& q) {
-  const Complex qq = q.transpose() * q;
-  if (std::abs(qq) == 0.0) return q;
-  return q * std::polar(1.0, -0.5 * std::arg(qq));
-}
-
 // Renews c from the point's eigenvector and rescales that eigenvector in u.
 void Renormalise(HopfCurveSystem* sys, VectorXd* u) {
   const int n = sys->n();
@@ -146,25 +144,6 @@ bool Tangent(const HopfCurveSystem& sys, const VectorXd& u, VectorXd* t) {
   if (!(s[s.size() - 1] > 1e-12 * s[0])) return false;
   *t = svd.matrixV().col(sys.unknowns() - 1);
   return t->allFinite();
-}
-
-// Adjoint eigenvector p (J^T p = -i omega p, <p, q> = 1) by the bordered
-// system [J^T + i omega I, q; q^H, 0] [p; s] = [0; 1] (as in hopf.cc).
-bool Adjoint(const MatrixXd& j, double omega, const VectorXcd& q, VectorXcd* p) {
-  const Eigen::Index n = j.rows();
-  MatrixXcd m = MatrixXcd::Zero(n + 1, n + 1);
-  m.topLeftCorner(n, n) = j.transpose().cast<Complex>();
-  m.topLeftCorner(n, n).diagonal().array() += Complex(0.0, omega);
-  m.topRightCorner(n, 1) = q;
-  m.bottomLeftCorner(1, n) = q.adjoint();
-  VectorXcd rhs = VectorXcd::Zero(n + 1);
-  rhs[n] = 1.0;
-  Eigen::PartialPivLU<MatrixXcd> lu(m);
-  if (!(lu.rcond() > 1e-14)) return false;
-  VectorXcd sol = lu.solve(rhs);
-  sol += lu.solve(VectorXcd(rhs - m * sol));
-  *p = sol.head(n);
-  return p->allFinite();
 }
 
 HopfCurvePoint MakePoint(const VectorField& vf, const HopfCurveSystem& sys, const VectorXd& u,
@@ -190,7 +169,7 @@ HopfCurvePoint MakePoint(const VectorField& vf, const HopfCurveSystem& sys, cons
   MatrixXd j;
   VectorXcd p;
   if (om > 0.0 && vf.Jacobian(pt.x, pt.params, nullptr, &j) == EvalStatus::kOk &&
-      Adjoint(j, om, q / q.norm(), &p)) {
+      AdjointEigenvector(j, om, q / q.norm(), &p)) {
     if (richardson) {
       // l1 with second-difference steps h and 2 h: the O(h^2) truncation
       // cancels in (4 l1(h) - l1(2h)) / 3, leaving O(h^4 + eps / h^2).
