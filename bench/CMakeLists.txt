@@ -6,5 +6,7 @@ foreach(src IN LISTS VBIF_BENCH_SOURCES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(bench_${name} ${src})
   target_link_libraries(bench_${name} PRIVATE vbif::vehicle)
+  # The textbook models shared with the tests.
+  target_include_directories(bench_${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_compile_options(bench_${name} PRIVATE ${VBIF_WARNINGS})
 endforeach()

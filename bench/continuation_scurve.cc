@@ -8,39 +8,10 @@
 
 #include "vbif/continuation/equilibrium.h"
 #include "vbif/core/vector_field.h"
-
-namespace {
-
-// x0' = lambda + x0 - x0^3, x_i' = x_{i-1} - (1 + i/2) x_i: an S-shaped branch
-// with two folds, a chain of stable modes attached.
-struct SCurveChain {
-  static constexpr int kDim = 5, kNumParams = 1, kNumSwitching = 0;
-  std::vector<vbif::VariableInfo> States() const {
-    std::vector<vbif::VariableInfo> s;
-    for (int i = 0; i < kDim; ++i) {
-      std::string name = "x";  // (not "x" + ...: a false -Wrestrict of g++ 12)
-      name += std::to_string(i);
-      s.push_back({name, "1", ""});
-    }
-    return s;
-  }
-  std::vector<vbif::VariableInfo> Params() const { return {{"lambda", "1", ""}}; }
-  std::vector<vbif::VariableInfo> SwitchingNames() const { return {}; }
-  template <class T>
-  vbif::EvalStatus Rhs(const vbif::Vec<T, 5>& x, const vbif::Vec<T, 1>& p,
-                       vbif::Vec<T, 5>* dx) const {
-    (*dx)[0] = p[0] + x[0] - x[0] * x[0] * x[0];
-    for (int i = 1; i < kDim; ++i) (*dx)[i] = x[i - 1] - (1.0 + 0.5 * i) * x[i];
-    return vbif::EvalStatus::kOk;
-  }
-  template <class T>
-  void Switching(const vbif::Vec<T, 5>&, const vbif::Vec<T, 1>&, vbif::Vec<T, 0>*) const {}
-};
-
-}  // namespace
+#include "reference_models.h"
 
 int main() {
-  const vbif::VectorField field = vbif::MakeVectorField(SCurveChain{});
+  const vbif::VectorField field = vbif::MakeVectorField(vbif::reference::SCurveChain<5>{});
   vbif::EquilibriumOptions o;
   o.param_index = 0;
   o.ds = 0.01;

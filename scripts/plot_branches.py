@@ -140,10 +140,9 @@ def read_json(path):
         raise InputError(f"{path}: cannot read JSON ({e})") from None
 
 
-def read_branch_csv(path, param="Md"):
-    """The columns <param>, v, sigma, omega (float arrays), stable (bool array), type (list)."""
-    numeric = tuple(dict.fromkeys((param,) + STATE_COLUMNS))
-    needed = numeric + ("stable", "type")
+def read_csv_rows(path, needed):
+    """The data rows of a vbif CSV and the column index of each name in needed.
+    Header names carry their unit in brackets ("Md [N m]"), which is dropped."""
     if not os.path.isfile(path):
         raise InputError(f"{path}: missing")
     try:
@@ -153,7 +152,6 @@ def read_branch_csv(path, param="Md"):
         raise InputError(f"{path}: cannot read CSV ({e})") from None
     if not rows:
         raise InputError(f"{path}: empty")
-    # Header names carry their unit in brackets: "Md [N m]".
     header = [h.split("[")[0].strip() for h in rows[0]]
     index = {}
     for name in needed:
@@ -163,10 +161,19 @@ def read_branch_csv(path, param="Md"):
     body = rows[1:]
     if len(body) < 2:
         raise InputError(f"{path}: fewer than 2 points")
-    out = {name: [] for name in needed}
     for line_no, row in enumerate(body, start=2):
         if len(row) != len(header):
             raise InputError(f"{path}:{line_no}: {len(row)} fields, header has {len(header)}")
+    return body, index
+
+
+def read_branch_csv(path, param="Md"):
+    """The columns <param>, v, sigma, omega (float arrays), stable (bool array), type (list)."""
+    numeric = tuple(dict.fromkeys((param,) + STATE_COLUMNS))
+    needed = numeric + ("stable", "type")
+    body, index = read_csv_rows(path, needed)
+    out = {name: [] for name in needed}
+    for line_no, row in enumerate(body, start=2):
         for name in numeric:
             out[name].append(_finite(row[index[name]], f"{path}:{line_no}: {name}"))
         s = row[index["stable"]].strip()
@@ -642,28 +649,9 @@ def read_hopf_curve(folder):
     if not isinstance(run, dict) or run.get("command") != "hopf-curve":
         raise InputError(f"{folder}/run.json: not a hopf-curve run")
     path = os.path.join(folder, "hopf_curve.csv")
-    if not os.path.isfile(path):
-        raise InputError(f"{path}: missing")
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except (OSError, UnicodeDecodeError, csv.Error) as e:
-        raise InputError(f"{path}: cannot read CSV ({e})") from None
-    if not rows:
-        raise InputError(f"{path}: empty")
-    header = [h.split("[")[0].strip() for h in rows[0]]
-    index = {}
-    for name in HOPF_COLUMNS:
-        if name not in header:
-            raise InputError(f"{path}: no column {name!r}")
-        index[name] = header.index(name)
-    body = rows[1:]
-    if len(body) < 2:
-        raise InputError(f"{path}: fewer than 2 points")
+    body, index = read_csv_rows(path, HOPF_COLUMNS)
     out = {name: [] for name in HOPF_COLUMNS}
     for line_no, row in enumerate(body, start=2):
-        if len(row) != len(header):
-            raise InputError(f"{path}:{line_no}: {len(row)} fields, header has {len(header)}")
         for name in HOPF_COLUMNS:
             out[name].append(_finite(row[index[name]], f"{path}:{line_no}: {name}"))
     data = {name: np.asarray(v, dtype=float) for name, v in out.items()}

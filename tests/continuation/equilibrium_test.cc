@@ -14,9 +14,12 @@
 #include "vbif/core/model.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
+#include "reference_models.h"
 
 namespace vbif {
 namespace {
+
+using reference::SCurveChain;
 
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
@@ -109,31 +112,6 @@ struct Monotone2d {
   void Switching(const Vec<T, 2>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
 
-// S-curve x' = lambda + x - x^3 (folds at lambda = -+2/(3 sqrt 3)) driving a
-// stable linear chain of length kDim - 1.
-template <int D>
-struct SCurveChain {
-  static constexpr int kDim = D, kNumParams = 1, kNumSwitching = 0;
-  std::vector<VariableInfo> States() const {
-    std::vector<VariableInfo> s;
-    for (int i = 0; i < D; ++i) {
-      std::string name = "x";
-      name += std::to_string(i);
-      s.push_back({name, "1", ""});
-    }
-    return s;
-  }
-  std::vector<VariableInfo> Params() const { return {{"lambda", "1", ""}}; }
-  std::vector<VariableInfo> SwitchingNames() const { return {}; }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, D>& x, const Vec<T, 1>& p, Vec<T, D>* dx) const {
-    (*dx)[0] = p[0] + x[0] - x[0] * x[0] * x[0];
-    for (int i = 1; i < D; ++i) (*dx)[i] = x[i - 1] - (1.0 + 0.5 * i) * x[i];
-    return EvalStatus::kOk;
-  }
-  template <class T>
-  void Switching(const Vec<T, D>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
-};
 
 // Three parallel branches x = g, g + delta, g + 2 delta, g = sin(lambda):
 // x' = -(x - g)(x - g - delta)(x - g - 2 delta). The outer two are stable,

@@ -23,9 +23,12 @@
 #include "vbif/continuation/hopf.h"
 #include "vbif/core/model.h"
 #include "vbif/core/vector_field.h"
+#include "reference_models.h"
 
 namespace vbif {
 namespace {
+
+using reference::Brusselator;
 
 struct Bautin {
   static constexpr int kDim = 2, kNumParams = 2, kNumSwitching = 0;
@@ -44,21 +47,6 @@ struct Bautin {
   void Switching(const Vec<T, 2>&, const Vec<T, 2>&, Vec<T, 0>*) const {}
 };
 
-struct Brusselator {
-  static constexpr int kDim = 2, kNumParams = 2, kNumSwitching = 0;
-  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}}; }
-  std::vector<VariableInfo> Params() const { return {{"a", "1", ""}, {"b", "1", ""}}; }
-  std::vector<VariableInfo> SwitchingNames() const { return {}; }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 2>& p, Vec<T, 2>* dx) const {
-    const T x2y = x[0] * x[0] * x[1];
-    (*dx)[0] = p[0] - (p[1] + 1.0) * x[0] + x2y;
-    (*dx)[1] = p[1] * x[0] - x2y;
-    return EvalStatus::kOk;
-  }
-  template <class T>
-  void Switching(const Vec<T, 2>&, const Vec<T, 2>&, Vec<T, 0>*) const {}
-};
 
 TEST(HopfCurve, OptionsValidation) {
   HopfCurveOptions o;

@@ -56,9 +56,12 @@
 
 #include "vbif/core/model.h"
 #include "vbif/core/vector_field.h"
+#include "reference_models.h"
 
 namespace vbif {
 namespace {
+
+using reference::Brusselator;
 
 using Eigen::MatrixXcd;
 using Eigen::MatrixXd;
@@ -184,21 +187,6 @@ struct Lorenz {
   void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
 };
 
-struct Brusselator {
-  static constexpr int kDim = 2, kNumParams = 2, kNumSwitching = 0;
-  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}}; }
-  std::vector<VariableInfo> Params() const { return {{"a", "1", ""}, {"b", "1", ""}}; }
-  std::vector<VariableInfo> SwitchingNames() const { return {}; }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 2>& p, Vec<T, 2>* dx) const {
-    const T x2y = x[0] * x[0] * x[1];
-    (*dx)[0] = p[0] - (p[1] + 1.0) * x[0] + x2y;
-    (*dx)[1] = p[1] * x[0] - x2y;
-    return EvalStatus::kOk;
-  }
-  template <class T>
-  void Switching(const Vec<T, 2>&, const Vec<T, 2>&, Vec<T, 0>*) const {}
-};
 
 // f_i(x) = sum_jk Q_ijk x_j x_k + sum_jkl T_ijkl x_j x_k x_l + L x (n = 3),
 // coefficients from a fixed seed. Its exact forms are below.

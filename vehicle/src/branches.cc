@@ -86,7 +86,7 @@ DerivedColumns DerivedColumns5(const SingleTrack5& car) {
   d.names = {{"Sx_r", "-", ""}, {"Sy_r", "-", ""}, {"Sx_f", "-", ""}, {"Sy_f", "-", ""},
              {"saturated_rear", "-", ""}, {"saturated_front", "-", ""}};
   d.compute = [&car](const BranchPoint& pt) {
-    const SteadyState s = Describe5(car, pt.x, pt.params[0], pt.params[1]);
+    const SteadyState s = DescribeTires5(car, pt.x, pt.params[0], pt.params[1]);
     return std::vector<double>{s.Sx_r, s.Sy_r, s.Sx_f, s.Sy_f, double(s.saturated_rear),
                                double(s.saturated_front)};
   };
@@ -98,7 +98,7 @@ DerivedColumns DerivedColumns25(const SingleTrack25& car) {
   d.names = {{"alpha_r", "rad", ""}, {"alpha_f", "rad", ""}, {"saturated_rear", "-", ""},
              {"saturated_front", "-", ""}};
   d.compute = [&car](const BranchPoint& pt) {
-    const SteadyState s = Describe25(car, pt.x, pt.params[0], pt.params[1]);
+    const SteadyState s = DescribeTires25(car, pt.x, pt.params[0], pt.params[1]);
     return std::vector<double>{std::atan(s.Sy_r), std::atan(s.Sy_f), double(s.saturated_rear),
                                double(s.saturated_front)};
   };

@@ -153,8 +153,8 @@ std::vector<BoxRange> EffectiveBox25(const SteadyOptions& opts) {
   return MergeBox({{"sigma", -15.0, 15.0}, {"omega", -4.0, 4.0}}, opts.box);
 }
 
-SteadyState Describe5(const SingleTrack5& car, const Eigen::VectorXd& x, double gamma, double md,
-                      double tol_stability) {
+SteadyState DescribeTires5(const SingleTrack5& car, const Eigen::VectorXd& x, double gamma,
+                           double md) {
   SteadyState s;
   s.x = x;
   const Vec<double, 5> xs = x;
@@ -167,13 +167,19 @@ SteadyState Describe5(const SingleTrack5& car, const Eigen::VectorXd& x, double 
   s.Sy_f = rf > 0 ? -w.vy_f / rf : 0.0;
   s.saturated_rear = w.rear.total_sliding;
   s.saturated_front = w.front.total_sliding;
-  Linearize(car, xs, p, tol_stability, &s);
   s.type = Classify(s.saturated_rear, s.saturated_front, x[2], gamma);
   return s;
 }
 
-SteadyState Describe25(const SingleTrack25& car, const Eigen::VectorXd& x, double gamma, double v,
-                       double tol_stability) {
+SteadyState Describe5(const SingleTrack5& car, const Eigen::VectorXd& x, double gamma, double md,
+                      double tol_stability) {
+  SteadyState s = DescribeTires5(car, x, gamma, md);
+  Linearize(car, Vec<double, 5>(x), Vec<double, 2>(gamma, md), tol_stability, &s);
+  return s;
+}
+
+SteadyState DescribeTires25(const SingleTrack25& car, const Eigen::VectorXd& x, double gamma,
+                            double v) {
   SteadyState s;
   s.x = x;
   const Vec<double, 2> xs = x;
@@ -185,8 +191,14 @@ SteadyState Describe25(const SingleTrack25& car, const Eigen::VectorXd& x, doubl
   car.Switching<double>(xs, p, &h);
   s.saturated_rear = h[0] > 0.0;
   s.saturated_front = h[1] > 0.0;
-  Linearize(car, xs, p, tol_stability, &s);
   s.type = Classify(s.saturated_rear, s.saturated_front, x[1], gamma);
+  return s;
+}
+
+SteadyState Describe25(const SingleTrack25& car, const Eigen::VectorXd& x, double gamma, double v,
+                       double tol_stability) {
+  SteadyState s = DescribeTires25(car, x, gamma, v);
+  Linearize(car, Vec<double, 2>(x), Vec<double, 2>(gamma, v), tol_stability, &s);
   return s;
 }
 

@@ -89,8 +89,14 @@ SteadyResult FindSteadyStates5(const SingleTrack5& car, double gamma, double md,
 SteadyResult FindSteadyStates25(const SingleTrack25& car, double gamma, double v,
                                 const SteadyOptions& opts = SteadyOptions());
 
-// Fills slips, saturation, eigenvalues, n_unstable and the type of a 5-DoF
-// state x at (gamma, Md).
+// Slips, saturation and type of a state x (no linearization): what branch
+// tables need at every point.
+SteadyState DescribeTires5(const SingleTrack5& car, const Eigen::VectorXd& x, double gamma,
+                           double md);
+SteadyState DescribeTires25(const SingleTrack25& car, const Eigen::VectorXd& x, double gamma,
+                            double v);
+
+// DescribeTires plus the residual, the eigenvalues of J_x and n_unstable.
 SteadyState Describe5(const SingleTrack5& car, const Eigen::VectorXd& x, double gamma, double md,
                       double tol_stability = 1e-9);
 SteadyState Describe25(const SingleTrack25& car, const Eigen::VectorXd& x, double gamma,
