@@ -7,6 +7,7 @@
 
 #include <boost/program_options.hpp>
 #include <map>
+#include <ostream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -22,12 +23,13 @@ struct NumericalError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// One subcommand: `args` are the words after the subcommand's name. Returns the
-// exit code; throws UsageError / NumericalError.
+// One subcommand: `args` are the words after the subcommand's name; its report
+// goes to `os` (std::cout from main; a task's log in a batch study). Returns
+// the exit code; throws UsageError / NumericalError.
 struct Command {
   const char* name;
   const char* summary;
-  int (*run)(const std::vector<std::string>& args);
+  int (*run)(const std::vector<std::string>& args, std::ostream& os);
 };
 
 // The registry of subcommands (defined in main.cc).
@@ -48,6 +50,9 @@ bool ParseOptions(const std::vector<std::string>& args,
 // a rename, so that a failed run never leaves a half-written file. The folder
 // must exist (a mistyped path is an error, not a new folder).
 void WriteFileAtomic(const std::string& path, const std::string& content);
+
+// printf-style formatting onto a stream.
+void Print(std::ostream& os, const char* format, ...) __attribute__((format(printf, 2, 3)));
 
 // Formats a double with 17 significant digits (round-trip), "null" if not finite.
 std::string Num(double x);

@@ -45,7 +45,7 @@ nlohmann::json StatusJson(const EquilibriumResult& r) {
 
 }  // namespace
 
-int RunContinue(const std::vector<std::string>& args) {
+int RunContinue(const std::vector<std::string>& args, std::ostream& os) {
   po::options_description opts("options");
   std::string model, gamma_deg, vary, from, to, out;
   int seeds = 5, max_steps = 2000;
@@ -142,20 +142,20 @@ int RunContinue(const std::vector<std::string>& args) {
   run["wall_time_s"] = seconds;
   WriteFileAtomic(out + "/run.json", run.dump(2) + "\n");
 
-  std::printf("%zu branch(es) from %d MDBM seed state(s) (%d on known branches), %.1f ms -> %s/\n",
+  Print(os, "%zu branch(es) from %d MDBM seed state(s) (%d on known branches), %.1f ms -> %s/\n",
               res.seeded.runs.size(), res.seed_states, res.seeded.skipped_seeds, 1e3 * seconds,
               out.c_str());
   for (size_t k = 0; k < res.seeded.runs.size(); ++k) {
     const EquilibriumResult& r = res.seeded.runs[k].result;
-    std::printf("branch %zu: %zu points; ends: %s / %s\n", k + 1, r.branch.points.size(),
+    Print(os, "branch %zu: %zu points; ends: %s / %s\n", k + 1, r.branch.points.size(),
                 ToString(r.backward_status), ToString(r.status));
     for (const SpecialPoint& sp : r.branch.special_points) {
       if (sp.type == PointType::kEndPoint) continue;
-      std::printf("  %-4s %s = %.6f", ToString(sp.type), vary.c_str(), sp.point.param);
-      if (sp.type == PointType::kNonsmooth) std::printf("  (%s)", sp.test_name.c_str());
-      for (const auto& [key, value] : sp.values) std::printf("  %s = %.6g", key.c_str(), value);
-      if (sp.status == SpecialPointStatus::kGuess) std::printf("  [guess: %s]", sp.message.c_str());
-      std::printf("\n");
+      Print(os, "  %-4s %s = %.6f", ToString(sp.type), vary.c_str(), sp.point.param);
+      if (sp.type == PointType::kNonsmooth) Print(os, "  (%s)", sp.test_name.c_str());
+      for (const auto& [key, value] : sp.values) Print(os, "  %s = %.6g", key.c_str(), value);
+      if (sp.status == SpecialPointStatus::kGuess) Print(os, "  [guess: %s]", sp.message.c_str());
+      Print(os, "\n");
     }
   }
   return 0;

@@ -37,7 +37,7 @@ nlohmann::json Point(const HopfCurvePoint& p, const std::vector<VariableInfo>& s
 
 }  // namespace
 
-int RunHopfCurve(const std::vector<std::string>& args) {
+int RunHopfCurve(const std::vector<std::string>& args, std::ostream& os) {
   po::options_description opts("options");
   std::string model, range, out;
   opts.add_options()
@@ -150,12 +150,12 @@ int RunHopfCurve(const std::vector<std::string>& args) {
   run["wall_time_s"] = seconds;
   WriteFileAtomic(out + "/run.json", run.dump(2) + "\n");
 
-  std::printf("Hopf curve: %zu points, gamma %.3f..%.3f deg, %.1f ms -> %s/\n", pts.size(),
+  Print(os, "Hopf curve: %zu points, gamma %.3f..%.3f deg, %.1f ms -> %s/\n", pts.size(),
               pts.empty() ? 0.0 : pts.front().params[0] / deg,
               pts.empty() ? 0.0 : pts.back().params[0] / deg, 1e3 * seconds, out.c_str());
   for (const auto& sp : specials)
     if (sp.type == HopfCurveSpecialType::kGeneralizedHopf)
-      std::printf("  GH   gamma = %.6f deg, Md = %.6f N m, omega = %.6f rad/s%s\n",
+      Print(os, "  GH   gamma = %.6f deg, Md = %.6f N m, omega = %.6f rad/s%s\n",
                   sp.point.params[0] / deg, sp.point.params[1], sp.point.omega,
                   sp.converged ? "" : "  [not converged]");
   return 0;

@@ -56,7 +56,7 @@ std::vector<vehicle::BoxRange> ParseBox(const std::string& spec) {
 
 }  // namespace
 
-int RunSteady(const std::vector<std::string>& args) {
+int RunSteady(const std::vector<std::string>& args, std::ostream& os) {
   po::options_description opts("options");
   std::string model, gamma_deg, md, v, box;
   int grid = 0, depth = 3;
@@ -140,39 +140,39 @@ int RunSteady(const std::vector<std::string>& args) {
   out["states"] = states;
 
   if (json) {
-    std::cout << out.dump(2) << "\n";
+    os << out.dump(2) << "\n";
     return 0;
   }
-  std::cout << (five ? "5-DoF" : "2.5-DoF") << " steady states at gamma = " << gamma_deg
+  os << (five ? "5-DoF" : "2.5-DoF") << " steady states at gamma = " << gamma_deg
             << " deg, " << (five ? "Md = " + md + " N m" : "v = " + v + " m/s") << ": "
             << res.states.size() << " found (" << res.evaluations << " MDBM evaluations, "
             << std::fixed << std::setprecision(1) << res.seconds * 1e3 << " ms)\n";
-  std::cout << std::setprecision(4);
+  os << std::setprecision(4);
   for (size_t i = 0; i < res.states.size(); ++i) {
     const auto& s = res.states[i];
-    std::cout << "\n[" << i + 1 << "] " << vehicle::ToString(s.type) << ", "
+    os << "\n[" << i + 1 << "] " << vehicle::ToString(s.type) << ", "
               << (s.n_unstable == 0
                       ? std::string("stable")
                       : "unstable (" + std::to_string(s.n_unstable) + " unstable eigenvalue" +
                             (s.n_unstable > 1 ? "s)" : ")"))
               << "\n    ";
     if (five) {
-      std::cout << "v = " << s.x[0] << " m/s, sigma = " << s.x[1] << " m/s, omega = " << s.x[2]
+      os << "v = " << s.x[0] << " m/s, sigma = " << s.x[1] << " m/s, omega = " << s.x[2]
                 << " rad/s, Omega_r = " << s.x[3] << " rad/s, Omega_f = " << s.x[4] << " rad/s\n"
                 << "    Sx_r = " << s.Sx_r << ", Sy_r = " << s.Sy_r << ", Sx_f = " << s.Sx_f
                 << ", Sy_f = " << s.Sy_f;
     } else {
-      std::cout << "sigma = " << s.x[0] << " m/s, omega = " << s.x[1] << " rad/s, "
+      os << "sigma = " << s.x[0] << " m/s, omega = " << s.x[1] << " rad/s, "
                 << "alpha_r = " << std::atan(s.Sy_r) * 180 / M_PI
                 << " deg, alpha_f = " << std::atan(s.Sy_f) * 180 / M_PI << " deg";
     }
-    std::cout << "\n    rear " << (s.saturated_rear ? "saturated" : "adhering") << ", front "
+    os << "\n    rear " << (s.saturated_rear ? "saturated" : "adhering") << ", front "
               << (s.saturated_front ? "saturated" : "adhering") << "\n    eigenvalues:";
     for (int k = 0; k < s.eigenvalues.size(); ++k) {
       const auto z = s.eigenvalues[k];
-      std::cout << " " << z.real() << (z.imag() >= 0 ? "+" : "-") << std::abs(z.imag()) << "i";
+      os << " " << z.real() << (z.imag() >= 0 ? "+" : "-") << std::abs(z.imag()) << "i";
     }
-    std::cout << "\n";
+    os << "\n";
   }
   return 0;
 }

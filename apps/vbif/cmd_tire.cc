@@ -101,7 +101,7 @@ std::vector<double> ParseRange(const std::string& text, const std::string& flag)
 
 }  // namespace
 
-int RunTire(const std::vector<std::string>& args) {
+int RunTire(const std::vector<std::string>& args, std::ostream& os) {
   po::options_description opts("options");
   opts.add_options()
       ("Fz", po::value<std::string>()->required(), "normal force [N], > 0")
@@ -144,9 +144,9 @@ int RunTire(const std::vector<std::string>& args) {
     j["Mz"] = e.forces.Mz;
     j["adhesion_length"] = e.adhesion_length;
     j["total_sliding"] = e.total_sliding;
-    std::cout << j.dump() << "\n";
+    os << j.dump() << "\n";
   } else {
-    std::cout << "Fx              " << Num(e.forces.Fx) << " N\n"
+    os << "Fx              " << Num(e.forces.Fx) << " N\n"
               << "Fy              " << Num(e.forces.Fy) << " N\n"
               << "Mz              " << Num(e.forces.Mz) << " N m\n"
               << "adhesion_length " << Num(e.adhesion_length) << " m\n"
@@ -155,7 +155,7 @@ int RunTire(const std::vector<std::string>& args) {
   return 0;
 }
 
-int RunTireGrid(const std::vector<std::string>& args) {
+int RunTireGrid(const std::vector<std::string>& args, std::ostream& os) {
   po::options_description opts("options");
   opts.add_options()
       ("Fz", po::value<std::string>()->required(), "normal force [N], > 0")
@@ -232,9 +232,9 @@ int RunTireGrid(const std::vector<std::string>& args) {
   // Both files are complete before either is written.
   WriteFileAtomic(out, csv);
   if (ellipse_points > 0) WriteFileAtomic(vm["ellipse-out"].as<std::string>(), ellipse);
-  std::cout << "wrote " << sxs.size() * sys.size() << " rows to " << out;
-  if (ellipse_points > 0) std::cout << " and " << ellipse_points << " ellipse points to " << vm["ellipse-out"].as<std::string>();
-  std::cout << "\n";
+  os << "wrote " << sxs.size() * sys.size() << " rows to " << out;
+  if (ellipse_points > 0) os << " and " << ellipse_points << " ellipse points to " << vm["ellipse-out"].as<std::string>();
+  os << "\n";
   return 0;
 }
 

@@ -8,11 +8,11 @@
 
 namespace vbif::cli {
 // Subcommands, each in its own cmd_*.cc.
-int RunTire(const std::vector<std::string>& args);
-int RunTireGrid(const std::vector<std::string>& args);
-int RunSteady(const std::vector<std::string>& args);
-int RunContinue(const std::vector<std::string>& args);
-int RunHopfCurve(const std::vector<std::string>& args);
+int RunTire(const std::vector<std::string>& args, std::ostream& os);
+int RunTireGrid(const std::vector<std::string>& args, std::ostream& os);
+int RunSteady(const std::vector<std::string>& args, std::ostream& os);
+int RunContinue(const std::vector<std::string>& args, std::ostream& os);
+int RunHopfCurve(const std::vector<std::string>& args, std::ostream& os);
 
 const std::vector<Command>& Commands() {
   static const std::vector<Command> kCommands = {
@@ -51,7 +51,7 @@ int main(int argc, char** argv) {
   for (const auto& c : Commands()) {
     if (name != c.name) continue;
     try {
-      return c.run(args);
+      return c.run(args, std::cout);
     } catch (const UsageError& e) {
       std::cerr << "vbif " << name << ": " << e.what() << "\n";
       return 2;
