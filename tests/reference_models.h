@@ -53,4 +53,27 @@ struct Brusselator {
   void Switching(const Vec<T, 2>&, const Vec<T, 2>&, Vec<T, 0>*) const {}
 };
 
+// Lorenz x' = sigma (y - x), y' = r x - y - x z, z' = x y - b z; parameters
+// (sigma, r, b). The origin has a pitchfork at r = 1, where the pair C+- =
+// (+-s, +-s, r - 1), s = sqrt(b (r - 1)), branches off; C+- lose stability in
+// a subcritical Hopf bifurcation at r = sigma (sigma + b + 3)/(sigma - b - 1)
+// (470/19 for sigma = 10, b = 8/3).
+struct Lorenz {
+  static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
+  std::vector<VariableInfo> Params() const {
+    return {{"sigma", "1", ""}, {"r", "1", ""}, {"b", "1", ""}};
+  }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
+    (*dx)[0] = p[0] * (x[1] - x[0]);
+    (*dx)[1] = p[1] * x[0] - x[1] - x[0] * x[2];
+    (*dx)[2] = x[0] * x[1] - p[2] * x[2];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
+};
+
 }  // namespace vbif::reference

@@ -62,6 +62,7 @@ namespace vbif {
 namespace {
 
 using reference::Brusselator;
+using reference::Lorenz;
 
 using Eigen::MatrixXcd;
 using Eigen::MatrixXd;
@@ -168,25 +169,6 @@ struct EmbeddedHopf {
   template <class T>
   void Switching(const Vec<T, N>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
-
-struct Lorenz {
-  static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
-  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
-  std::vector<VariableInfo> Params() const {
-    return {{"sigma", "1", ""}, {"r", "1", ""}, {"b", "1", ""}};
-  }
-  std::vector<VariableInfo> SwitchingNames() const { return {}; }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
-    (*dx)[0] = p[0] * (x[1] - x[0]);
-    (*dx)[1] = p[1] * x[0] - x[1] - x[0] * x[2];
-    (*dx)[2] = x[0] * x[1] - p[2] * x[2];
-    return EvalStatus::kOk;
-  }
-  template <class T>
-  void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
-};
-
 
 // f_i(x) = sum_jk Q_ijk x_j x_k + sum_jkl T_ijkl x_j x_k x_l + L x (n = 3),
 // coefficients from a fixed seed. Its exact forms are below.
@@ -885,7 +867,7 @@ namespace {
 // The packaged Hopf test function in a continuation run: the Brusselator
 // (a = 1.5) continued in b through its Hopf point b = 1 + a^2 = 3.25 with
 // omega = a and l1 = -(a^2 + 2)/(2a(1 + 2a^2)) (derived at the top of this
-// file), and the Lorenz system through its subcritical Hopf point r = 470/19.
+// file). The Lorenz system's subcritical Hopf point is in LorenzBranches below.
 TEST(HopfTestFunction, LocatesAndClassifiesHopfPointsDuringContinuation) {
   const double a = 1.5;
   const VectorField bru = MakeVectorField(Brusselator{});
@@ -916,6 +898,69 @@ TEST(HopfTestFunction, LocatesAndClassifiesHopfPointsDuringContinuation) {
     EXPECT_EQ(sp.delta_unstable, 2);
   }
   EXPECT_EQ(hopf, 1);
+}
+
+
+// The Lorenz system (sigma = 10, b = 8/3) as a user meets it: the origin
+// continued in r has a pitchfork (BP) at r = 1 exactly (J_x there has the
+// eigenvalue r - 1 crossing zero along e_x + e_y, by symmetry the branch
+// point of the pair C+-); switching branches at it gives C+- with
+// x^2 = y^2 = b (r - 1), z = r - 1, which lose stability in a subcritical
+// Hopf bifurcation at r = sigma (sigma + b + 3) / (sigma - b - 1) = 470/19
+// with omega^2 = b (sigma + r) = 1760/19 (Sparrow, The Lorenz Equations,
+// 1982; the characteristic polynomial of C+- is lambda^3 + (sigma + b + 1)
+// lambda^2 + b (sigma + r) lambda + 2 b sigma (r - 1)).
+TEST(LorenzBranches, PitchforkAtOneThenSubcriticalHopfAt470Over19) {
+  const VectorField vf = MakeVectorField(Lorenz{});
+  const double b = 8.0 / 3.0;
+  EquilibriumOptions o;
+  o.param_index = 1;
+  o.ds = 0.1;
+  o.ds_max = 1.0;
+  o.p_min = 0.0;
+  o.p_max = 30.0;
+  ContinuationHooks hooks;
+  hooks.test_functions.push_back(HopfTestFunction());
+  Eigen::VectorXd p0(3);
+  p0 << 10.0, 0.5, b;
+  const EquilibriumResult origin = ContinueEquilibria(vf, Eigen::VectorXd::Zero(3), p0, o, hooks);
+  ASSERT_EQ(origin.status, ContinuationStatus::kReachedPMax) << origin.message;
+  const SpecialPoint* bp = nullptr;
+  int others = 0;
+  for (const SpecialPoint& sp : origin.branch.special_points) {
+    if (sp.type == PointType::kBranchPoint) bp = &sp;
+    else if (sp.type != PointType::kEndPoint) ++others;
+  }
+  ASSERT_NE(bp, nullptr);
+  // The origin has no other special point: its eigenvalues -b and
+  // (-(sigma + 1) +- sqrt((sigma - 1)^2 + 4 sigma r)) / 2 are real for r > 0.
+  EXPECT_EQ(others, 0);
+  // The bracket is 1e-12 in the arclength, which is r on the trivial branch.
+  EXPECT_NEAR(bp->point.param, 1.0, 1e-10);
+  EXPECT_EQ(bp->delta_unstable, 1);
+
+  EquilibriumOptions os = o;
+  os.ds = 0.05;
+  const EquilibriumResult c = SwitchBranchAtBp(vf, *bp, os, hooks);
+  ASSERT_EQ(c.status, ContinuationStatus::kReachedPMax) << c.message;
+  for (const BranchPoint& pt : c.branch.points) {
+    if (pt.param < 1.0 + 1e-3) continue;
+    // On C+- (corrector residual 1e-10, J = O(10)): 1e-9 absolute.
+    EXPECT_NEAR(pt.x[0] * pt.x[0], b * (pt.param - 1.0), 1e-8 * (1.0 + pt.param));
+    EXPECT_NEAR(pt.x[2], pt.param - 1.0, 1e-9 * (1.0 + pt.param));
+  }
+  std::vector<const SpecialPoint*> hopf;
+  for (const SpecialPoint& sp : c.branch.special_points)
+    if (sp.type == PointType::kHopf) hopf.push_back(&sp);
+  ASSERT_EQ(hopf.size(), 1u);
+  const SpecialPoint& hb = *hopf[0];
+  ASSERT_EQ(hb.status, SpecialPointStatus::kConverged) << hb.message;
+  // LocateHopf's Newton converges to ~1e-12 (LocateHopf tests above).
+  EXPECT_NEAR(hb.point.param, 470.0 / 19.0, 1e-9);
+  EXPECT_NEAR(hb.values.at("omega"), std::sqrt(1760.0 / 19.0), 1e-9);
+  EXPECT_GT(hb.values.at("l1"), 0.0);  // subcritical
+  EXPECT_EQ(hb.values.at("criticality"), 1.0);
+  EXPECT_EQ(hb.delta_unstable, 2);
 }
 
 }  // namespace
