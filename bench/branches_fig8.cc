@@ -46,21 +46,34 @@ int main() {
     std::printf("branch gamma=10 deg, Md 1..900 N m: %zu points, %zu special points, median %.1f ms\n",
                 r.branch.points.size(), r.branch.special_points.size(), Median(ms));
   }
-  // Whole studies (MDBM seeds at 5 torques + continuation of every branch).
-  std::vector<double> all;
-  for (int rep = 0; rep < 3; ++rep) {
+  // Whole studies (MDBM seeds at 5 torques + continuation of every branch),
+  // with the two phases timed apart: the MDBM seed searches, and the
+  // continuation of all branches from the seeds with every special point.
+  std::vector<double> all, seeding, continuation;
+  for (int rep = 0; rep < 5; ++rep) {
     const auto t0 = std::chrono::steady_clock::now();
-    size_t branches = 0, specials = 0;
+    size_t branches = 0, specials = 0, points = 0;
+    double seed_s = 0.0, cont_s = 0.0;
     for (double g : {5.0, 10.0, 15.0, -5.0, -10.0, -15.0}) {
       const BranchStudyResult r = ContinueSteadyStates5(car, g * deg, DefaultStudy5());
       branches += r.seeded.runs.size();
-      for (const auto& run : r.seeded.runs) specials += run.result.branch.special_points.size();
+      for (const auto& run : r.seeded.runs) {
+        specials += run.result.branch.special_points.size();
+        points += run.result.branch.points.size();
+      }
+      seed_s += r.seeding_seconds;
+      cont_s += r.seeded.wall_time;
     }
     all.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    seeding.push_back(1e3 * seed_s);
+    continuation.push_back(1e3 * cont_s);
     if (rep == 0)
-      std::printf("Fig 8 (6 steering angles): %zu branches, %zu special points\n", branches, specials);
+      std::printf("Fig 8 (6 steering angles): %zu branches, %zu points, %zu special points\n",
+                  branches, points, specials);
   }
-  std::printf("Fig 8 studies incl. MDBM seeding: median %.1f ms\n", Median(all));
+  std::printf("Fig 8 studies: median %.1f ms in all = MDBM seeding %.1f ms (30 searches) + "
+              "continuation of all branches %.1f ms\n",
+              Median(all), Median(seeding), Median(continuation));
   // The Hopf curve for gamma in [3, 20] deg from the gamma = 10 deg Hopf point
   // (both directions, l1 at every point, GH located).
   {

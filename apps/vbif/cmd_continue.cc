@@ -140,6 +140,9 @@ int RunContinue(const std::vector<std::string>& args, std::ostream& os) {
   run["messages"] = res.seeded.messages;
   run["branches"] = runs;
   run["wall_time_s"] = seconds;
+  // The two phases: MDBM seed searches, continuation of every branch.
+  run["phases"] = {{"seeding", {{"wall_time_s", res.seeding_seconds}}},
+                   {"continuation", {{"wall_time_s", res.seeded.wall_time}}}};
   WriteFileAtomic(out + "/run.json", run.dump(2) + "\n");
 
   Print(os, "%zu branch(es) from %d MDBM seed state(s) (%d on known branches), %.1f ms -> %s/\n",

@@ -1,5 +1,6 @@
 #include "vbif/vehicle/branches.h"
 
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 
@@ -22,6 +23,7 @@ BranchStudyResult Study(const Car& car, double gamma, int param_index,
   const VectorField field = MakeVectorField(car);
   std::vector<Seed> seeds;
   BranchStudyResult out;
+  const auto t0 = std::chrono::steady_clock::now();
   for (double value : SeedValues(opts)) {
     const SteadyResult sr = find(value);
     for (const SteadyState& s : sr.states) {
@@ -32,6 +34,8 @@ BranchStudyResult Study(const Car& car, double gamma, int param_index,
       ++out.seed_states;
     }
   }
+  out.seeding_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EquilibriumOptions eo = opts.continuation;
   eo.param_index = param_index;
   eo.p_min = opts.from;

@@ -34,6 +34,9 @@ BranchStudyOptions DefaultStudy25();
 struct BranchStudyResult {
   SeededResult seeded;
   int seed_states = 0;  // states MDBM found over all seed values
+  // Wall time [s] of the MDBM seed searches and of the continuation of every
+  // branch from the seeds (seeded.wall_time).
+  double seeding_seconds = 0.0;
 };
 
 // 5-DoF model varying Md (param "Md") at fixed gamma [rad].
