@@ -1,8 +1,11 @@
 #include "vbif/vehicle/branches.h"
 
+#include <algorithm>
 #include <chrono>
+#include <exception>
 #include <cmath>
 #include <stdexcept>
+#include <thread>
 
 #include "vbif/continuation/hopf.h"
 
@@ -24,12 +27,33 @@ BranchStudyResult Study(const Car& car, double gamma, int param_index,
   std::vector<Seed> seeds;
   BranchStudyResult out;
   const auto t0 = std::chrono::steady_clock::now();
-  for (double value : SeedValues(opts)) {
-    const SteadyResult sr = find(value);
-    for (const SteadyState& s : sr.states) {
+  const std::vector<double> values = SeedValues(opts);
+  std::vector<SteadyResult> found(values.size());
+  {
+    // Seed value i goes to thread i mod threads; each writes only found[i].
+    const int hw = static_cast<int>(std::thread::hardware_concurrency());
+    const int threads = std::clamp(opts.threads > 0 ? opts.threads : std::max(hw, 1), 1,
+                                   static_cast<int>(values.size()));
+    std::vector<std::exception_ptr> errors(threads);
+    auto work = [&](int t) {
+      try {
+        for (size_t i = t; i < values.size(); i += threads) found[i] = find(values[i]);
+      } catch (...) {
+        errors[t] = std::current_exception();
+      }
+    };
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(work, t);
+    work(0);
+    for (std::thread& th : pool) th.join();
+    for (const std::exception_ptr& e : errors)
+      if (e) std::rethrow_exception(e);
+  }
+  for (size_t i = 0; i < values.size(); ++i) {
+    for (const SteadyState& s : found[i].states) {
       Seed seed;
       seed.x = s.x;
-      seed.params = Eigen::Vector2d(gamma, value);
+      seed.params = Eigen::Vector2d(gamma, values[i]);
       seeds.push_back(seed);
       ++out.seed_states;
     }

@@ -17,6 +17,10 @@ struct BranchStudyOptions {
   double from = 1.0, to = 900.0;  // range of the varied parameter (SI units)
   int seeds = 5;                  // MDBM seeding at this many values, both ends included
   SteadyOptions steady;           // the MDBM search at each seed value
+  // Threads for the MDBM searches at the seed values (independent, so they run
+  // concurrently; the seeds are collected in seed-value order, so the result
+  // does not depend on it). 0: std::thread::hardware_concurrency().
+  int threads = 0;
   EquilibriumOptions continuation;  // param_index, p_min, p_max are set from the study
   // A branch whose states exceed this (inf-norm; the wheel speeds in rad/s
   // dominate) escapes to infinity: the drifting branches of Fig 8, whose v and
