@@ -1,0 +1,177 @@
+// Periodic orbits of dx/dt = f(x, p) by orthogonal collocation (Doedel's AUTO
+// notes; Ascher, Mattheij & Russell, Numerical Solution of BVPs for ODEs,
+// Ch. 5), and the structured linear algebra that also yields the monodromy
+// matrix (Doedel, Keller & Kernevez 1991, Part II; Lust, IJBC 11 (2001)
+// 2389, "Improved numerical Floquet multipliers").
+//
+// Time is rescaled to tau = t / T in [0, 1]. The mesh 0 = tau_0 < ... <
+// tau_ntst = 1 (not necessarily uniform) has ntst intervals of widths h_j;
+// on interval j the orbit is the polynomial of degree ncol interpolating its
+// values at the ncol + 1 equally spaced nodes tau_{j,i} = tau_j + (i / ncol) h_j
+// (Lagrange basis), continuous across intervals, so the profile has
+// N = ntst * ncol + 1 node values (the last one is u(1)). The collocation
+// equations hold at the ncol Gauss-Legendre points z_{j,k} of every interval:
+//     u'(z_{j,k}) = T f(u(z_{j,k}), p),
+// with periodicity u(1) = u(0) and two border equations: the integral phase
+// condition int_0^1 <u(tau) - u_ref(tau), u_ref'(tau)> dtau = 0 and the
+// pseudo-arclength equation; integrals are Gauss-Legendre quadratures on the
+// collocation points (exact for the degree-2 ncol - 1 products of the basis).
+//
+// Linear solves (AUTO's condensation of parameters): on every interval the
+// interior nodes are eliminated by Gaussian elimination with partial pivoting
+// within the interval's n ncol collocation rows, which leaves n equations
+// A_j v_j + B_j v_{j+1} + C_j (dT, dp) = c_j in the mesh values v_j; the
+// border rows are eliminated alongside (never pivot rows). The block-
+// bidiagonal reduced system is then eliminated sequentially (v_1, v_2, ...,
+// each by partial pivoting over the 2n rows of the carried equation and the
+// next interval's), leaving A* v_0 + B* v_ntst + C* (dT, dp) = c*. With the
+// periodicity rows and the border rows this is a (2n + 2)-square system. The
+// homogeneous part of the final equation, A* v_0 + B* v_ntst = 0, is the
+// discrete variational equation over one period: the monodromy matrix is
+// M = -B*^{-1} A*, and the Floquet multipliers are the generalised
+// eigenvalues of the pencil (A*, -B*) (QZ, so that a nearly singular B* of a
+// strongly unstable orbit gives a large multiplier, not a failed inversion).
+// Cost: O(ntst (n ncol)^3), no heap allocation per collocation point.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "vbif/core/model.h"
+#include "vbif/core/vector_field.h"
+
+namespace vbif {
+
+// The collocation constants of one interval (on [0, 1]).
+struct CollocationBasis {
+  int ncol = 0;
+  // Gauss-Legendre points and weights on [0, 1] (ncol of each).
+  Eigen::VectorXd points, weights;
+  // l(k, i) = L_i(z_k) and d(k, i) = L_i'(z_k): the Lagrange basis on the
+  // nodes i / ncol (i = 0..ncol) and its derivative at the Gauss points.
+  Eigen::MatrixXd l, d;
+  // Throws std::invalid_argument ("ncol") unless 1 <= ncol <= 7.
+  static CollocationBasis Make(int ncol);
+};
+
+// A periodic orbit on a collocation mesh.
+struct PeriodicOrbit {
+  // ntst + 1 strictly increasing mesh points, mesh[0] = 0, mesh[ntst] = 1.
+  Eigen::VectorXd mesh;
+  // Collocation points per interval.
+  int ncol = 4;
+  // n x N node values, N = ntst * ncol + 1; column j * ncol + i is u at
+  // tau_{j,i} = mesh[j] + (i / ncol) (mesh[j + 1] - mesh[j]).
+  Eigen::MatrixXd profile;
+  // The period T > 0.
+  double period = 0.0;
+  // All parameters (the continuation parameter included).
+  Eigen::VectorXd params;
+
+  int ntst() const { return static_cast<int>(mesh.size()) - 1; }
+  int num_nodes() const { return static_cast<int>(profile.cols()); }
+  // tau of node `node` (0 <= node < num_nodes()).
+  double NodeTime(int node) const;
+  // u(tau) by the interval's Lagrange interpolation, tau in [0, 1] (taken
+  // modulo 1 outside).
+  Eigen::VectorXd Evaluate(double tau) const;
+  // Throws std::invalid_argument naming the inconsistent field ("mesh",
+  // "ncol", "profile", "period", "params") against a field of dimension n
+  // with num_params parameters.
+  void Validate(int n, int num_params) const;
+};
+
+// A uniform mesh of ntst intervals. Throws std::invalid_argument ("ntst") if
+// ntst < 1.
+Eigen::VectorXd UniformMesh(int ntst);
+
+// The collocation system of a field on a fixed mesh, with its condensed
+// linear algebra (see the file comment). The unknown vector is
+// U = (u_0, ..., u_{N-1}, T, p) with u_k = profile.col(k) (size n N + 2);
+// p = params[param_index]. Not thread-safe (it is a workspace); the field
+// must outlive it.
+class CollocationSystem {
+ public:
+  // Throws std::invalid_argument ("mesh", "ncol", "param_index") on
+  // inconsistent input.
+  CollocationSystem(const VectorField& vf, int param_index, const Eigen::VectorXd& mesh, int ncol);
+
+  int n() const { return n_; }
+  int ntst() const { return ntst_; }
+  int ncol() const { return ncol_; }
+  int num_nodes() const { return nodes_; }
+  int size() const { return nodes_ * n_ + 2; }
+  int param_index() const { return pidx_; }
+  const Eigen::VectorXd& mesh() const { return mesh_; }
+  const CollocationBasis& basis() const { return basis_; }
+
+  // Packing between a PeriodicOrbit (with this mesh) and U.
+  Eigen::VectorXd Pack(const PeriodicOrbit& orbit) const;
+  PeriodicOrbit Unpack(const Eigen::VectorXd& u, const Eigen::VectorXd& params) const;
+
+  // Evaluates the collocation and periodicity residuals and their Jacobian
+  // blocks at U (params: all parameters; its param_index entry is replaced
+  // by U's p). kUndefined if f is undefined at a collocation point.
+  EvalStatus Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params);
+  // The infinity norm of the last Linearize's collocation and periodicity residual.
+  double ResidualNorm() const { return residual_norm_; }
+
+  // Solves J dU = rhs, where J is the last Linearize's Jacobian bordered by
+  // the two rows `border` (2 x size()), and rhs is minus the last residual
+  // (or zero if homogeneous) with border_rhs in the two border rows. false if
+  // the system is numerically singular. After a successful solve,
+  // Monodromy() and the multipliers refer to this linearisation.
+  bool Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs, bool homogeneous,
+             Eigen::VectorXd* du);
+
+  // The monodromy matrix M = -B*^{-1} A* of the last solve.
+  Eigen::MatrixXd Monodromy() const;
+  // The Floquet multipliers: generalised eigenvalues of (A*, -B*). A
+  // multiplier with beta ~ 0 is returned as a large finite number (1e300).
+  Eigen::VectorXcd Multipliers() const;
+  // The profile (n x N) of the solution of the homogeneous variational
+  // equation with v(0) = v0 and v(1) = mu v0 (mu a real multiplier,
+  // v0 its eigenvector of M), by back-substitution through the saved
+  // elimination (the Floquet eigenfunction of mu).
+  Eigen::MatrixXd EigenFunction(const Eigen::VectorXd& v0, double mu) const;
+
+  // Row of the integral inner product over the profile: the coefficients c
+  // (*row, resized to n N) with c . w = int_0^1 <w(tau), v(tau)> dtau for every profile w
+  // (v given by its node values, n N); with derivative = true, against
+  // v'(tau) instead of v(tau).
+  void IntegralRow(const Eigen::VectorXd& v, bool derivative, Eigen::VectorXd* row) const;
+
+ private:
+  void BackSubstitute(const Eigen::VectorXd& v0, const Eigen::VectorXd& vn,
+                      const Eigen::Vector2d& g, bool homogeneous, Eigen::VectorXd* du) const;
+
+  // Row-major: the eliminations work on contiguous rows.
+  using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+  const VectorField& vf_;
+  int pidx_ = 0, n_ = 0, ntst_ = 0, ncol_ = 0, nodes_ = 0;
+  Eigen::VectorXd mesh_;
+  CollocationBasis basis_;
+  // Per interval: the raw Jacobian (n ncol rows; columns interior | left |
+  // right | T p) and residual, and the work copy after condensation (rows:
+  // n (ncol - 1) pivot rows, n condensed rows, 2 border rows; columns as raw
+  // plus rhs).
+  std::vector<Eigen::MatrixXd> raw_;
+  std::vector<RowMatrix> work_;
+  std::vector<Eigen::VectorXd> res_;
+  Eigen::VectorXd per_res_;  // u_N - u_0
+  double residual_norm_ = 0.0;
+  // Reduced elimination: saved pivot rows per mesh point k = 1..ntst-1
+  // (columns v_k | v_0 | v_{k+1} | g | rhs), the stacked work matrix, the
+  // carried equation and border rows, the final system.
+  std::vector<RowMatrix> pivots_;
+  RowMatrix stack_;
+  Eigen::MatrixXd carry_, carry_border_, mesh_border_;
+  Eigen::MatrixXd a_star_, b_star_;
+  // Buffers for the field evaluations.
+  Eigen::VectorXd x_, f_, pfull_;
+  Eigen::MatrixXd jx_, jp_;
+};
+
+}  // namespace vbif

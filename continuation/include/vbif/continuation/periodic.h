@@ -1,0 +1,277 @@
+// Periodic orbits: Floquet multipliers, continuation in one parameter from a
+// Hopf point or from a given orbit, detection and location of period
+// doubling (PD), fold of cycles (LPC), Neimark-Sacker (NS) and grazing of
+// switching surfaces (NSM), and branch switching at a PD point. The
+// discretisation and its linear algebra are in collocation.h.
+//
+// Continuation (pseudo-arclength, Doedel's AUTO notes): unknowns
+// U = (u(.), T, p) with the inner product
+//     <U, V> = int_0^1 <u(tau), v(tau)> dtau + period_weight T_U T_V
+//              + param_weight p_U p_V,
+// predictor U_a + ds t_a, corrector on the plane <U - U_a, t_a> = ds, phase
+// condition int_0^1 <u - u_pred, u_pred'> dtau = 0 against the predicted
+// profile (so that it also holds at a Hopf start, where u_a is constant). The
+// tangent t_b solves the Jacobian bordered by the phase row and t_a, and is
+// normalised in <., .>.
+//
+// Floquet multipliers come from the condensed collocation Jacobian at every
+// accepted point (collocation.h; Lust 2001). The trivial multiplier is the
+// one nearest 1; n_unstable counts the others with |mu| > 1 + tol_stability.
+// Test functions (sign changes between consecutive points, located by the
+// Illinois variant of regula falsi on the arclength, every trial re-corrected):
+//  - PD:  prod_i (mu_i + 1) / (|mu_i| + 1) (det(M + I), scaled so that every
+//         factor has modulus <= 1; its sign is that of det(M + I), so it
+//         changes when an odd number of real multipliers passes -1, however
+//         far a multiplier jumps in one step);
+//  - LPC: the parameter component of the unit tangent (fold of cycles);
+//  - NS:  prod_{i<j} (mu_i mu_j - 1) / (|mu_i mu_j| + 1) over the
+//         non-trivial multipliers (the bialternate product of M - "pair
+//         product" - Kuznetsov EABT 3rd ed. Sec. 10.3.2); a zero with a real
+//         pair (a neutral saddle, mu_i mu_j = 1 with real mu) is dropped;
+//  - NSM: for every switching function h_k, min_tau h_k and max_tau h_k over
+//         the orbit (node values refined by a parabola through the extremal
+//         node and its neighbours): a sign change is a grazing of h_k = 0.
+// Each located point carries n_unstable before and after; a PD, LPC or NS
+// without the expected change (1, 1, 2) says so in its message.
+//
+// Invalid input throws std::invalid_argument naming the field; numerical
+// outcomes are statuses (ContinuationStatus of equilibrium.h).
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <limits>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "vbif/continuation/branch.h"
+#include "vbif/continuation/collocation.h"
+#include "vbif/continuation/equilibrium.h"
+#include "vbif/continuation/hopf.h"
+#include "vbif/core/cvode.h"
+#include "vbif/core/vector_field.h"
+
+namespace vbif {
+
+// ---------------------------------------------------------------------------
+// Floquet multipliers.
+
+struct FloquetResult {
+  bool ok = false;
+  std::string message;
+  // The monodromy matrix (from u(0) to u(1) in the state coordinates).
+  Eigen::MatrixXd monodromy;
+  // The multipliers, sorted by decreasing modulus.
+  Eigen::VectorXcd multipliers;
+  // Index of the trivial multiplier (nearest 1) and |mu_trivial - 1|.
+  int trivial_index = -1;
+  double trivial_distance = 0.0;
+  // Non-trivial multipliers with |mu| > 1 + tol_stability.
+  int n_unstable = 0;
+};
+
+// Multipliers from the collocation system at a solution `orbit` (its mesh,
+// ncol, period and params; param_index only selects the border column and
+// does not affect the result). Throws std::invalid_argument on an orbit
+// inconsistent with vf ("orbit.<field>"), or on param_index out of range.
+FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
+                                 int param_index = 0, double tol_stability = 1e-6);
+
+// Classifies multipliers (sorting, trivial one, n_unstable) into a result.
+FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability);
+
+// Independent check: the monodromy by CVODE on the variational equation
+// x' = T f(x, p), Phi' = T J_x(x, p) Phi, Phi(0) = I, over tau in [0, 1]
+// from x(0) = u(0), against the collocation monodromy.
+struct MonodromyCheck {
+  FloquetResult collocation, integration;
+  // max_ij |M_coll - M_cvode| / max(1, max_ij |M_cvode|).
+  double matrix_difference = 0.0;
+  // Largest distance between matched multipliers (greedy nearest matching),
+  // relative to max(1, |mu|).
+  double multiplier_difference = 0.0;
+  // ||x(1) - u(0)||_inf of the integrated orbit (how periodic it is for CVODE).
+  double closure = 0.0;
+  bool agree = false;  // both differences <= tol and CVODE succeeded
+  std::string message;
+};
+
+// Throws like FloquetMultipliers, and std::invalid_argument ("tol") unless tol > 0.
+MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol = 1e-6,
+                              const CvodeOptions& cvode = [] {
+                                CvodeOptions o;
+                                o.rtol = 1e-11;
+                                o.atol = 1e-13;
+                                o.max_steps = 1000000;
+                                return o;
+                              }());
+
+// ---------------------------------------------------------------------------
+// Continuation.
+
+struct PeriodicOptions {
+  // Index of the continuation parameter; -1: look it up by param_name.
+  int param_index = -1;
+  std::string param_name;
+  // Mesh intervals and collocation points for starts from a Hopf point
+  // (ContinuePeriodicOrbits keeps the start orbit's mesh).
+  int ntst = 50;
+  int ncol = 4;
+  // Initial step (its sign: the direction of the parameter for
+  // ContinuePeriodicOrbits; from a Hopf or PD point the first step always
+  // increases the amplitude and |ds| is used), smallest and largest steps,
+  // all in the norm of the file comment.
+  double ds = 0.01;
+  double ds_min = 1e-8;
+  double ds_max = 0.1;
+  // Bounds of the continuation parameter: the run ends exactly on a bound (EP).
+  double p_min = -std::numeric_limits<double>::infinity();
+  double p_max = std::numeric_limits<double>::infinity();
+  // Maximum accepted steps.
+  int max_steps = 200;
+  // The run stops (kDiverged) when the period exceeds this (e.g. a homoclinic orbit).
+  double period_max = 1e6;
+  // Weights of T and p in the arclength inner product.
+  double period_weight = 1.0;
+  double param_weight = 1.0;
+  // Corrector: Newton until ||dU||_inf <= newton_tol * max(1, ||U||_inf)
+  // and the collocation residual <= residual_tol * max(1, ||T f||), at most
+  // max_newton_iterations iterations.
+  int max_newton_iterations = 10;
+  double newton_tol = 1e-12;
+  double residual_tol = 1e-7;
+  // Step control: grow by step_grow after fewer than target_iterations
+  // Newton iterations, shrink by step_shrink after more; halve on failure.
+  int target_iterations = 4;
+  double step_grow = 1.5;
+  double step_shrink = 0.7;
+  // Largest angle between successive tangents [rad] (beyond: step halved).
+  double max_angle = 0.3;
+  // |mu| > 1 + tol_stability counts as unstable.
+  double tol_stability = 1e-6;
+  // Detection of special points.
+  bool detect_pd = true;
+  bool detect_lpc = true;
+  bool detect_ns = true;
+  bool detect_nonsmooth = true;
+  // Location stops when the arclength bracket is below
+  // location_tol * max(1, |ds|), or after max_location_steps corrector solves.
+  double location_tol = 1e-10;
+  int max_location_steps = 60;
+  // Mesh adaptation (equidistribution of the ncol-th derivative, AUTO)
+  // every adapt_every accepted steps; 0: never.
+  int adapt_every = 0;
+  // Keep each point's profile in the branch (the special points always keep theirs).
+  bool store_profiles = true;
+
+  bool IsValid(std::string* error) const;
+};
+
+// One orbit of a branch.
+struct OrbitPoint {
+  int step = 0;
+  // Cumulative arclength, 0 at the first corrected orbit.
+  double s = 0.0;
+  Eigen::VectorXd params;
+  double param = 0.0;
+  double period = 0.0;
+  // The orbit (mesh, profile, period, params); the profile is empty when
+  // store_profiles is false (except for special points).
+  PeriodicOrbit orbit;
+  // Per-state min and max over the nodes; amplitude = max over nodes of
+  // ||u(tau) - mean u||_2 (the radius for a circle).
+  Eigen::VectorXd x_min, x_max;
+  double amplitude = 0.0;
+  // Floquet multipliers (sorted by decreasing modulus), trivial distance, stability.
+  Eigen::VectorXcd multipliers;
+  double trivial_distance = 0.0;
+  int n_unstable = 0;
+  bool stable = true;
+  // Per switching function: min and max over the orbit.
+  Eigen::VectorXd switching_min, switching_max;
+  // Test functions at the point.
+  double test_pd = 0.0, test_lpc = 0.0, test_ns = 0.0;
+  PointType type = PointType::kRegular;
+  double ds = 0.0;
+  int newton_iterations = 0;
+};
+
+struct OrbitSpecialPoint {
+  PointType type = PointType::kRegular;
+  // "period_doubling", "fold_of_cycles", "neimark_sacker", "end_point",
+  // "graze_min:<h name>", "graze_max:<h name>".
+  std::string test_name;
+  SpecialPointStatus status = SpecialPointStatus::kConverged;
+  OrbitPoint point;
+  int index = -1;  // in PeriodicBranch::points
+  double param_lo = 0.0, param_hi = 0.0, s_lo = 0.0, s_hi = 0.0;
+  double test_value = 0.0;
+  int n_unstable_before = 0, n_unstable_after = 0, delta_unstable = 0;
+  int location_iterations = 0;
+  // The unit tangent at the point (for branch switching).
+  Eigen::VectorXd tangent;
+  std::string message;
+};
+
+struct PeriodicBranch {
+  int param_index = 0;
+  std::vector<VariableInfo> state_names, param_names, switching_names;
+  std::vector<OrbitPoint> points;
+  std::vector<OrbitSpecialPoint> special_points;
+};
+
+using OrbitObserver = std::function<bool(const OrbitPoint&)>;
+
+struct PeriodicDiagnostics {
+  int steps = 0;
+  int corrector_failures = 0;
+  int angle_rejections = 0;
+  int newton_iterations = 0;
+  int corrector_solves = 0;
+  int mesh_adaptations = 0;
+  double wall_time = 0.0;  // [s]
+};
+
+struct PeriodicResult {
+  ContinuationStatus status = ContinuationStatus::kMaxSteps;
+  std::string message;
+  PeriodicBranch branch;
+  PeriodicDiagnostics diagnostics;
+};
+
+// The small-amplitude orbit at a Hopf point: u(tau) = x + amplitude (Re q
+// cos 2 pi tau - Im q sin 2 pi tau), T = 2 pi / omega, on a uniform mesh.
+// Throws std::invalid_argument ("hopf", "amplitude", "ntst", "ncol").
+PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, int ncol = 4);
+
+// Continues the orbits born at a converged Hopf point (HopfResult of
+// LocateHopf) in params[options.param_index] (which should be hopf.param_index);
+// the first step leaves the Hopf point along the amplitude direction with
+// step |ds|. Throws std::invalid_argument on invalid options or a Hopf
+// result that is not converged ("hopf").
+PeriodicResult ContinueOrbitsFromHopf(const VectorField& vf, const HopfResult& hopf,
+                                      const PeriodicOptions& options,
+                                      const OrbitObserver& observer = {});
+
+// Continues from an (approximate) orbit: it is corrected at fixed parameter,
+// then continued in the direction sign(ds) of the parameter.
+PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit& start,
+                                      const PeriodicOptions& options,
+                                      const OrbitObserver& observer = {});
+
+// Starts the period-doubled branch at a located PD point (type
+// kPeriodDoubling): the orbit traversed twice (period 2T, 2 ntst intervals)
+// plus a step along the Floquet eigenfunction of -1, sign-flipped on the
+// second half. Throws std::invalid_argument ("pd") for another type.
+PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialPoint& pd,
+                                      const PeriodicOptions& options,
+                                      const OrbitObserver& observer = {});
+
+// An adapted mesh for `orbit`: AUTO's equidistribution of |u^(ncol)|^(1/ncol)
+// (ncol-th derivatives from the interval polynomials, averaged at mesh
+// points), with the profile interpolated onto it. ntst may differ from the
+// orbit's (0: keep).
+PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst = 0);
+
+}  // namespace vbif

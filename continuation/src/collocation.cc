@@ -1,0 +1,425 @@
+#include "vbif/continuation/collocation.h"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+namespace vbif {
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+[[noreturn]] void Invalid(const std::string& what) { throw std::invalid_argument(what); }
+
+// Gauss-Legendre points and weights on [-1, 1] by Newton on P_m (three-term
+// recurrence), from the Tricomi-type initial guess cos(pi (k - 1/4) / (m + 1/2)).
+void GaussLegendre(int m, VectorXd* x, VectorXd* w) {
+  x->resize(m);
+  w->resize(m);
+  for (int k = 0; k < m; ++k) {
+    double z = std::cos(std::numbers::pi * (k + 0.75) / (m + 0.5));
+    double dp = 1.0;
+    for (int it = 0; it < 100; ++it) {
+      double p0 = 1.0, p1 = z;
+      for (int j = 2; j <= m; ++j) {
+        const double p2 = ((2.0 * j - 1.0) * z * p1 - (j - 1.0) * p0) / j;
+        p0 = p1;
+        p1 = p2;
+      }
+      dp = m * (z * p1 - p0) / (z * z - 1.0);
+      const double dz = p1 / dp;
+      z -= dz;
+      if (std::abs(dz) < 1e-16) break;
+    }
+    // Recompute P_m' at the converged point for the weight.
+    double p0 = 1.0, p1 = z;
+    for (int j = 2; j <= m; ++j) {
+      const double p2 = ((2.0 * j - 1.0) * z * p1 - (j - 1.0) * p0) / j;
+      p0 = p1;
+      p1 = p2;
+    }
+    dp = m * (z * p1 - p0) / (z * z - 1.0);
+    (*x)[m - 1 - k] = z;
+    (*w)[m - 1 - k] = 2.0 / ((1.0 - z * z) * dp * dp);
+  }
+}
+
+// Lagrange basis on the nodes i / m (i = 0..m): L_i(z) and L_i'(z).
+void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
+  l->resize(m + 1);
+  d->resize(m + 1);
+  for (int i = 0; i <= m; ++i) {
+    const double si = static_cast<double>(i) / m;
+    double prod = 1.0, deriv = 0.0;
+    for (int j = 0; j <= m; ++j) {
+      if (j == i) continue;
+      const double sj = static_cast<double>(j) / m;
+      prod *= (z - sj) / (si - sj);
+    }
+    for (int q = 0; q <= m; ++q) {
+      if (q == i) continue;
+      const double sq = static_cast<double>(q) / m;
+      double term = 1.0 / (si - sq);
+      for (int j = 0; j <= m; ++j) {
+        if (j == i || j == q) continue;
+        const double sj = static_cast<double>(j) / m;
+        term *= (z - sj) / (si - sj);
+      }
+      deriv += term;
+    }
+    (*l)[i] = prod;
+    (*d)[i] = deriv;
+  }
+}
+
+// Gaussian elimination with partial row pivoting of the first npiv columns
+// of m, pivots chosen among rows [0, ncand); rows >= ncand are eliminated but
+// never pivot. Afterwards rows [0, npiv) hold an upper-triangular block in
+// those columns and every other row is zero there. false on an exact zero pivot.
+bool Eliminate(RowMatrix& m, int npiv, int ncand) {
+  const int rows = static_cast<int>(m.rows()), cols = static_cast<int>(m.cols());
+  double* a = m.data();
+  for (int c = 0; c < npiv; ++c) {
+    int p = c;
+    double best = std::abs(a[c * cols + c]);
+    for (int r = c + 1; r < ncand; ++r) {
+      const double v = std::abs(a[r * cols + c]);
+      if (v > best) best = v, p = r;
+    }
+    if (!(best > 0.0)) return false;
+    if (p != c) std::swap_ranges(a + c * cols + c, a + (c + 1) * cols, a + p * cols + c);
+    const double* pr = a + c * cols;
+    const double inv = 1.0 / pr[c];
+    for (int r = c + 1; r < rows; ++r) {
+      double* rr = a + r * cols;
+      const double fac = rr[c] * inv;
+      if (fac == 0.0) continue;
+      rr[c] = 0.0;
+      for (int q = c + 1; q < cols; ++q) rr[q] -= fac * pr[q];
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+CollocationBasis CollocationBasis::Make(int ncol) {
+  if (ncol < 1 || ncol > 7) Invalid("ncol must lie in [1, 7]");
+  CollocationBasis b;
+  b.ncol = ncol;
+  VectorXd x, w;
+  GaussLegendre(ncol, &x, &w);
+  b.points = (x.array() + 1.0) / 2.0;
+  b.weights = w / 2.0;
+  b.l.resize(ncol, ncol + 1);
+  b.d.resize(ncol, ncol + 1);
+  VectorXd l, d;
+  for (int k = 0; k < ncol; ++k) {
+    Lagrange(ncol, b.points[k], &l, &d);
+    b.l.row(k) = l.transpose();
+    b.d.row(k) = d.transpose();
+  }
+  return b;
+}
+
+Eigen::VectorXd UniformMesh(int ntst) {
+  if (ntst < 1) Invalid("ntst must be >= 1");
+  VectorXd m = VectorXd::LinSpaced(ntst + 1, 0.0, 1.0);
+  m[0] = 0.0;
+  m[ntst] = 1.0;
+  return m;
+}
+
+double PeriodicOrbit::NodeTime(int node) const {
+  const int j = std::min(node / ncol, ntst() - 1);
+  const int i = node - j * ncol;
+  return mesh[j] + (static_cast<double>(i) / ncol) * (mesh[j + 1] - mesh[j]);
+}
+
+Eigen::VectorXd PeriodicOrbit::Evaluate(double tau) const {
+  tau -= std::floor(tau);
+  const int nt = ntst();
+  int j = static_cast<int>(std::upper_bound(mesh.data(), mesh.data() + nt + 1, tau) - mesh.data()) - 1;
+  j = std::clamp(j, 0, nt - 1);
+  const double h = mesh[j + 1] - mesh[j];
+  VectorXd l, d;
+  Lagrange(ncol, (tau - mesh[j]) / h, &l, &d);
+  return profile.middleCols(j * ncol, ncol + 1) * l;
+}
+
+void PeriodicOrbit::Validate(int n, int num_params) const {
+  if (ncol < 1 || ncol > 7) Invalid("ncol must lie in [1, 7]");
+  if (mesh.size() < 2 || mesh[0] != 0.0 || mesh[mesh.size() - 1] != 1.0)
+    Invalid("mesh must start at 0, end at 1 and have >= 2 points");
+  for (int j = 0; j + 1 < mesh.size(); ++j)
+    if (!(mesh[j + 1] > mesh[j])) Invalid("mesh must be strictly increasing");
+  if (profile.rows() != n || profile.cols() != ntst() * ncol + 1)
+    Invalid("profile must be n x (ntst * ncol + 1)");
+  if (!profile.allFinite()) Invalid("profile must be finite");
+  if (!(std::isfinite(period) && period > 0.0)) Invalid("period must be finite and > 0");
+  if (params.size() != num_params || !params.allFinite())
+    Invalid("params must have the field's number of parameters, all finite");
+}
+
+CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
+                                     const Eigen::VectorXd& mesh, int ncol)
+    : vf_(vf), pidx_(param_index), n_(vf.dim()), mesh_(mesh) {
+  if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
+  basis_ = CollocationBasis::Make(ncol);
+  ncol_ = ncol;
+  ntst_ = static_cast<int>(mesh.size()) - 1;
+  if (ntst_ < 1 || mesh[0] != 0.0 || mesh[ntst_] != 1.0) Invalid("mesh must run from 0 to 1");
+  for (int j = 0; j < ntst_; ++j)
+    if (!(mesh[j + 1] > mesh[j])) Invalid("mesh must be strictly increasing");
+  nodes_ = ntst_ * ncol_ + 1;
+  const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
+  const int raw_cols = npiv + 2 * n + 2;
+  raw_.assign(ntst_, MatrixXd::Zero(nm, raw_cols));
+  work_.assign(ntst_, RowMatrix::Zero(nm + 2, raw_cols + 1));
+  res_.assign(ntst_, VectorXd::Zero(nm));
+  per_res_ = VectorXd::Zero(n);
+  pivots_.assign(ntst_, RowMatrix::Zero(n, 3 * n + 3));
+  stack_ = RowMatrix::Zero(2 * n + 2, 3 * n + 3);
+  carry_ = MatrixXd::Zero(n, 2 * n + 3);
+  carry_border_ = MatrixXd::Zero(2, 2 * n + 3);
+  mesh_border_ = MatrixXd::Zero(2, n * (ntst_ + 1));
+  a_star_ = MatrixXd::Zero(n, n);
+  b_star_ = MatrixXd::Zero(n, n);
+  x_ = VectorXd::Zero(n);
+  f_ = VectorXd::Zero(n);
+  jx_ = MatrixXd::Zero(n, n);
+  jp_ = MatrixXd::Zero(n, vf.num_params());
+}
+
+Eigen::VectorXd CollocationSystem::Pack(const PeriodicOrbit& orbit) const {
+  if (orbit.profile.rows() != n_ || orbit.profile.cols() != nodes_ || orbit.ncol != ncol_)
+    Invalid("orbit: profile does not match the collocation mesh");
+  VectorXd u(size());
+  u.head(n_ * nodes_) = Eigen::Map<const VectorXd>(orbit.profile.data(), n_ * nodes_);
+  u[n_ * nodes_] = orbit.period;
+  u[n_ * nodes_ + 1] = orbit.params[pidx_];
+  return u;
+}
+
+PeriodicOrbit CollocationSystem::Unpack(const Eigen::VectorXd& u,
+                                        const Eigen::VectorXd& params) const {
+  PeriodicOrbit o;
+  o.mesh = mesh_;
+  o.ncol = ncol_;
+  o.profile = Eigen::Map<const MatrixXd>(u.data(), n_, nodes_);
+  o.period = u[n_ * nodes_];
+  o.params = params;
+  o.params[pidx_] = u[n_ * nodes_ + 1];
+  return o;
+}
+
+EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
+  const int n = n_, m = ncol_, npiv = n * (m - 1);
+  const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n;
+  const Eigen::Map<const MatrixXd> prof(u.data(), n, nodes_);
+  const double period = u[n * nodes_];
+  pfull_ = params;
+  pfull_[pidx_] = u[n * nodes_ + 1];
+  const auto col_of = [&](int i) { return i == 0 ? cl : (i == m ? cr : (i - 1) * n); };
+  double rnorm = 0.0;
+  for (int j = 0; j < ntst_; ++j) {
+    const double h = mesh_[j + 1] - mesh_[j];
+    MatrixXd& a = raw_[j];
+    VectorXd& r = res_[j];
+    for (int k = 0; k < m; ++k) {
+      x_.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
+      if (vf_.Jacobian(x_, pfull_, &f_, &jx_, &jp_) != EvalStatus::kOk) return EvalStatus::kUndefined;
+      for (int i = 0; i <= m; ++i) {
+        auto blk = a.block(k * n, col_of(i), n, n);
+        blk.noalias() = (-period * basis_.l(k, i)) * jx_;
+        blk.diagonal().array() += basis_.d(k, i) / h;
+      }
+      a.block(k * n, cg, n, 1) = -f_;
+      a.block(k * n, cg + 1, n, 1) = -period * jp_.col(pidx_);
+      auto rk = r.segment(k * n, n);
+      rk.noalias() = prof.middleCols(j * m, m + 1) * basis_.d.row(k).transpose();
+      rk /= h;
+      rk -= period * f_;
+      rnorm = std::max(rnorm, rk.lpNorm<Eigen::Infinity>());
+    }
+  }
+  per_res_ = prof.col(nodes_ - 1) - prof.col(0);
+  residual_norm_ = std::max(rnorm, per_res_.lpNorm<Eigen::Infinity>());
+  if (!std::isfinite(residual_norm_)) return EvalStatus::kUndefined;
+  return EvalStatus::kOk;
+}
+
+bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
+                              bool homogeneous, Eigen::VectorXd* du) {
+  const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
+  const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
+  const int nn = n * nodes_;
+  // Border coefficients on the mesh values (node j m), on g, and its rhs.
+  for (int j = 0; j <= ntst_; ++j) mesh_border_.middleCols(j * n, n) = border.middleCols(j * m * n, n);
+  Eigen::Matrix2d g_border = border.middleCols(nn, 2);
+  Eigen::Vector2d rhs_border = border_rhs;
+  for (int j = 0; j < ntst_; ++j) {
+    RowMatrix& w = work_[j];
+    w.topLeftCorner(nm, cb) = raw_[j];
+    if (homogeneous)
+      w.col(cb).head(nm).setZero();
+    else
+      w.col(cb).head(nm) = -res_[j];
+    w.bottomRows(2).setZero();
+    for (int i = 1; i < m; ++i)
+      w.block(nm, (i - 1) * n, 2, n) = border.middleCols((j * m + i) * n, n);
+    if (!Eliminate(w, npiv, nm)) return false;
+    mesh_border_.middleCols(j * n, n) += w.block(nm, cl, 2, n);
+    mesh_border_.middleCols((j + 1) * n, n) += w.block(nm, cr, 2, n);
+    g_border += w.block(nm, cg, 2, 2);
+    rhs_border += w.block(nm, cb, 2, 1);
+  }
+  // Reduced block-bidiagonal system, eliminated sequentially.
+  // carry_ columns: v_0 | v_cur | g | rhs.
+  {
+    const RowMatrix& w0 = work_[0];
+    carry_.middleCols(0, n) = w0.block(npiv, cl, n, n);
+    carry_.middleCols(n, n) = w0.block(npiv, cr, n, n);
+    carry_.middleCols(2 * n, 3) = w0.block(npiv, cg, n, 3);
+    carry_border_.middleCols(0, n) = mesh_border_.middleCols(0, n);
+    carry_border_.middleCols(n, n) = mesh_border_.middleCols(n, n);
+    carry_border_.middleCols(2 * n, 2) = g_border;
+    carry_border_.col(2 * n + 2) = rhs_border;
+  }
+  for (int k = 1; k < ntst_; ++k) {
+    const RowMatrix& wk = work_[k];
+    // stack_ columns: v_k | v_0 | v_{k+1} | g | rhs.
+    stack_.setZero();
+    stack_.block(0, 0, n, n) = carry_.middleCols(n, n);
+    stack_.block(0, n, n, n) = carry_.middleCols(0, n);
+    stack_.block(0, 3 * n, n, 3) = carry_.middleCols(2 * n, 3);
+    stack_.block(n, 0, n, n) = wk.block(npiv, cl, n, n);
+    stack_.block(n, 2 * n, n, n) = wk.block(npiv, cr, n, n);
+    stack_.block(n, 3 * n, n, 3) = wk.block(npiv, cg, n, 3);
+    stack_.block(2 * n, 0, 2, n) = carry_border_.middleCols(n, n);
+    stack_.block(2 * n, n, 2, n) = carry_border_.middleCols(0, n);
+    stack_.block(2 * n, 2 * n, 2, n) = mesh_border_.middleCols((k + 1) * n, n);
+    stack_.block(2 * n, 3 * n, 2, 3) = carry_border_.middleCols(2 * n, 3);
+    if (!Eliminate(stack_, n, 2 * n)) return false;
+    pivots_[k] = stack_.topRows(n);
+    carry_.middleCols(0, n) = stack_.block(n, n, n, n);
+    carry_.middleCols(n, n) = stack_.block(n, 2 * n, n, n);
+    carry_.middleCols(2 * n, 3) = stack_.block(n, 3 * n, n, 3);
+    carry_border_.middleCols(0, n) = stack_.block(2 * n, n, 2, n);
+    carry_border_.middleCols(n, n) = stack_.block(2 * n, 2 * n, 2, n);
+    carry_border_.middleCols(2 * n, 3) = stack_.block(2 * n, 3 * n, 2, 3);
+  }
+  a_star_ = carry_.middleCols(0, n);
+  b_star_ = carry_.middleCols(n, n);
+  // Final (2n + 2) system in (v_0, v_N, g).
+  const int fs = 2 * n + 2;
+  MatrixXd fin = MatrixXd::Zero(fs, fs);
+  VectorXd frhs(fs);
+  fin.block(0, 0, n, 2 * n + 2) = carry_.leftCols(2 * n + 2);
+  frhs.head(n) = carry_.col(2 * n + 2);
+  fin.block(n, 0, n, n) = -MatrixXd::Identity(n, n);
+  fin.block(n, n, n, n) = MatrixXd::Identity(n, n);
+  if (homogeneous)
+    frhs.segment(n, n).setZero();
+  else
+    frhs.segment(n, n) = -per_res_;
+  fin.block(2 * n, 0, 2, 2 * n + 2) = carry_border_.leftCols(2 * n + 2);
+  frhs.tail(2) = carry_border_.col(2 * n + 2);
+  Eigen::FullPivLU<MatrixXd> lu(fin);
+  if (!lu.isInvertible()) return false;
+  const VectorXd z = lu.solve(frhs);
+  if (!z.allFinite()) return false;
+  BackSubstitute(z.head(n), z.segment(n, n), z.tail<2>(), homogeneous, du);
+  return du->allFinite();
+}
+
+void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::VectorXd& vn,
+                                       const Eigen::Vector2d& g, bool homogeneous,
+                                       Eigen::VectorXd* du) const {
+  const int n = n_, m = ncol_, npiv = n * (m - 1);
+  const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
+  du->resize(size());
+  Eigen::Map<MatrixXd> prof(du->data(), n, nodes_);
+  prof.col(0) = v0;
+  prof.col(nodes_ - 1) = vn;
+  (*du)[n * nodes_] = g[0];
+  (*du)[n * nodes_ + 1] = g[1];
+  VectorXd rhs(n);
+  for (int k = ntst_ - 1; k >= 1; --k) {
+    const RowMatrix& p = pivots_[k];
+    if (homogeneous)
+      rhs.setZero();
+    else
+      rhs = p.col(3 * n + 2);
+    rhs.noalias() -= p.middleCols(n, n) * v0;
+    rhs.noalias() -= p.middleCols(2 * n, n) * prof.col((k + 1) * m);
+    rhs.noalias() -= p.middleCols(3 * n, 2) * g;
+    prof.col(k * m) = p.leftCols(n).triangularView<Eigen::Upper>().solve(rhs);
+  }
+  if (npiv == 0) return;
+  VectorXd ri(npiv);
+  for (int j = 0; j < ntst_; ++j) {
+    const RowMatrix& w = work_[j];
+    if (homogeneous)
+      ri.setZero();
+    else
+      ri = w.col(cb).head(npiv);
+    ri.noalias() -= w.block(0, cl, npiv, n) * prof.col(j * m);
+    ri.noalias() -= w.block(0, cr, npiv, n) * prof.col((j + 1) * m);
+    ri.noalias() -= w.block(0, cg, npiv, 2) * g;
+    w.topLeftCorner(npiv, npiv).triangularView<Eigen::Upper>().solveInPlace(ri);
+    for (int i = 1; i < m; ++i) prof.col(j * m + i) = ri.segment((i - 1) * n, n);
+  }
+}
+
+Eigen::MatrixXd CollocationSystem::Monodromy() const {
+  return -b_star_.partialPivLu().solve(a_star_);
+}
+
+Eigen::VectorXcd CollocationSystem::Multipliers() const {
+  Eigen::GeneralizedEigenSolver<MatrixXd> ges(a_star_, -b_star_, false);
+  const Eigen::VectorXcd alpha = ges.alphas();
+  const VectorXd beta = ges.betas();
+  Eigen::VectorXcd mu(n_);
+  for (int i = 0; i < n_; ++i) {
+    if (std::abs(beta[i]) <= 1e-300 * std::max(1.0, std::abs(alpha[i])))
+      mu[i] = std::complex<double>(1e300, 0.0);
+    else
+      mu[i] = alpha[i] / beta[i];
+  }
+  return mu;
+}
+
+Eigen::MatrixXd CollocationSystem::EigenFunction(const Eigen::VectorXd& v0, double mu) const {
+  VectorXd du;
+  BackSubstitute(v0, mu * v0, Eigen::Vector2d::Zero(), true, &du);
+  return Eigen::Map<const MatrixXd>(du.data(), n_, nodes_);
+}
+
+void CollocationSystem::IntegralRow(const Eigen::VectorXd& v, bool derivative,
+                                    Eigen::VectorXd* out) const {
+  const int n = n_, m = ncol_;
+  const Eigen::Map<const MatrixXd> prof(v.data(), n, nodes_);
+  out->setZero(n * nodes_);
+  VectorXd& row = *out;
+  VectorXd val(n);
+  for (int j = 0; j < ntst_; ++j) {
+    const double h = mesh_[j + 1] - mesh_[j];
+    for (int k = 0; k < m; ++k) {
+      if (derivative)
+        val.noalias() = prof.middleCols(j * m, m + 1) * (basis_.d.row(k).transpose() / h);
+      else
+        val.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
+      const double wk = h * basis_.weights[k];
+      for (int i = 0; i <= m; ++i) row.segment((j * m + i) * n, n) += (wk * basis_.l(k, i)) * val;
+    }
+  }
+}
+
+}  // namespace vbif

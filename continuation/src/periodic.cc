@@ -1,0 +1,955 @@
+#include "vbif/continuation/periodic.h"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/SVD>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <complex>
+#include <memory>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+
+namespace vbif {
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXcd;
+using Eigen::VectorXd;
+using Complex = std::complex<double>;
+
+[[noreturn]] void Invalid(const std::string& what) { throw std::invalid_argument(what); }
+
+int ResolveParam(const VectorField& vf, const PeriodicOptions& o) {
+  int idx = o.param_index;
+  if (idx < 0) idx = vf.ParamIndex(o.param_name);
+  if (idx < 0 || idx >= vf.num_params()) Invalid("param_index / param_name: no such parameter");
+  return idx;
+}
+
+void ValidateOptions(const PeriodicOptions& o) {
+  std::string err;
+  if (!o.IsValid(&err)) Invalid(err);
+}
+
+// Test functions from the multipliers (see the header comment).
+double PdTest(const VectorXcd& mu) {
+  Complex prod = 1.0;
+  for (int i = 0; i < mu.size(); ++i) prod *= (mu[i] + 1.0) / (std::abs(mu[i]) + 1.0);
+  return prod.real();
+}
+
+double NsTest(const VectorXcd& mu, int trivial) {
+  Complex prod = 1.0;
+  for (int i = 0; i < mu.size(); ++i)
+    for (int j = i + 1; j < mu.size(); ++j) {
+      if (i == trivial || j == trivial) continue;
+      const Complex pij = mu[i] * mu[j];
+      prod *= (pij - 1.0) / (std::abs(pij) + 1.0);
+    }
+  return prod.real();
+}
+
+// True if the non-trivial pair nearest mu_i mu_j = 1 is a complex pair (NS),
+// false if it is real (a neutral saddle of the map).
+bool NsPairIsComplex(const VectorXcd& mu, int trivial) {
+  double best = std::numeric_limits<double>::infinity();
+  bool complex_pair = false;
+  for (int i = 0; i < mu.size(); ++i)
+    for (int j = i + 1; j < mu.size(); ++j) {
+      if (i == trivial || j == trivial) continue;
+      const double d = std::abs(mu[i] * mu[j] - 1.0);
+      if (d < best) {
+        best = d;
+        complex_pair = std::abs(mu[i].imag()) > 1e-6 * std::max(1.0, std::abs(mu[i]));
+      }
+    }
+  return complex_pair;
+}
+
+// Extremum of node values y (cyclic, y[N-1] == y[0]) refined by a parabola
+// through the extremal node and its neighbours (in node index).
+double RefinedExtremum(const std::vector<double>& y, bool minimum) {
+  const int m = static_cast<int>(y.size()) - 1;  // distinct nodes
+  if (m < 3) return minimum ? *std::min_element(y.begin(), y.end()) : *std::max_element(y.begin(), y.end());
+  int best = 0;
+  for (int i = 1; i < m; ++i)
+    if (minimum ? y[i] < y[best] : y[i] > y[best]) best = i;
+  const double ym = y[(best - 1 + m) % m], y0 = y[best], yp = y[(best + 1) % m];
+  const double curv = ym - 2.0 * y0 + yp;
+  double v = y0;
+  if ((minimum && curv > 0.0) || (!minimum && curv < 0.0)) {
+    const double shift = (ym - yp) / (2.0 * curv);
+    if (std::abs(shift) <= 1.0) v = y0 - 0.125 * (yp - ym) * (yp - ym) / curv;
+  }
+  return minimum ? std::min(v, y0) : std::max(v, y0);
+}
+
+// One point of the continuation: packed unknowns, unit tangent and data.
+struct State {
+  VectorXd u, t;
+  FloquetResult floquet;
+  double pd = 0.0, lpc = 0.0, ns = 0.0;
+  VectorXd hmin, hmax;
+  int newton_iterations = 0;
+};
+
+// The predictor-corrector on one mesh.
+class Engine {
+ public:
+  Engine(const VectorField& vf, const VectorXd& params, int pidx, const VectorXd& mesh, int ncol,
+         const PeriodicOptions& o, PeriodicDiagnostics* diag)
+      : vf_(vf), params_(params), pidx_(pidx), o_(o), diag_(diag) {
+    Rebuild(mesh, ncol);
+  }
+
+  void Rebuild(const VectorXd& mesh, int ncol) {
+    sys_ = std::make_unique<CollocationSystem>(vf_, pidx_, mesh, ncol);
+    border_ = MatrixXd::Zero(2, sys_->size());
+  }
+
+  CollocationSystem& sys() { return *sys_; }
+  int nn() const { return sys_->n() * sys_->num_nodes(); }
+
+  double Inner(const VectorXd& a, const VectorXd& b) {
+    sys_->IntegralRow(b.head(nn()), false, &row_);
+    const VectorXd& row = row_;
+    return row.dot(a.head(nn())) + o_.period_weight * a[nn()] * b[nn()] +
+           o_.param_weight * a[nn() + 1] * b[nn() + 1];
+  }
+
+  void SetArclengthRow(const VectorXd& t) {
+    sys_->IntegralRow(t.head(nn()), false, &row_);
+    border_.row(1).head(nn()) = row_.transpose();
+    border_(1, nn()) = o_.period_weight * t[nn()];
+    border_(1, nn() + 1) = o_.param_weight * t[nn() + 1];
+  }
+  void SetParamRow() {
+    border_.row(1).setZero();
+    border_(1, nn() + 1) = 1.0;
+  }
+  void SetPhaseRow(const VectorXd& ref) {
+    sys_->IntegralRow(ref.head(nn()), true, &row_);
+    border_.row(0).head(nn()) = row_.transpose();
+    border_(0, nn()) = border_(0, nn() + 1) = 0.0;
+  }
+
+  // Newton on collocation + phase (against `ref`) + row 1 of border_
+  // (residual row1 . (u - base) - target). On success *u is the solution.
+  bool Newton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
+              std::string* why) {
+    SetPhaseRow(ref);
+    VectorXd du;
+    for (int it = 1; it <= o_.max_newton_iterations; ++it) {
+      if (sys_->Linearize(*u, params_) != EvalStatus::kOk) {
+        *why = "the vector field is undefined on the orbit";
+        return false;
+      }
+      const Eigen::Vector2d rb(-border_.row(0).dot(*u - ref), -(border_.row(1).dot(*u - base) - target));
+      ++diag_->corrector_solves;
+      if (!sys_->Solve(border_, rb, false, &du)) {
+        *why = "singular collocation system";
+        return false;
+      }
+      *u += du;
+      ++diag_->newton_iterations;
+      *its = it;
+      if (!u->allFinite() || (*u)[nn()] <= 0.0) {
+        *why = "Newton diverged (non-finite iterate or period <= 0)";
+        return false;
+      }
+      const double scale = std::max(1.0, u->lpNorm<Eigen::Infinity>());
+      if (du.lpNorm<Eigen::Infinity>() <= o_.newton_tol * scale) return true;
+    }
+    *why = "Newton did not converge in max_newton_iterations";
+    return false;
+  }
+
+  // At a solution u: tangent (bordered by the phase row against u itself and
+  // border row 1 as set), multipliers and test functions. The Jacobian is
+  // the one of Newton's last iterate, a step of <= newton_tol relative from
+  // u: its tangent and multipliers differ from those at u by O(newton_tol).
+  bool Finish(const VectorXd& u, State* s, std::string* why) {
+    const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
+    if (!(sys_->ResidualNorm() <= o_.residual_tol * scale)) {
+      std::ostringstream m;
+      m << "collocation residual " << sys_->ResidualNorm() << " above residual_tol";
+      *why = m.str();
+      return false;
+    }
+    SetPhaseRow(u);
+    VectorXd t;
+    ++diag_->corrector_solves;
+    if (!sys_->Solve(border_, Eigen::Vector2d(0.0, 1.0), true, &t)) {
+      *why = "singular collocation system at the solution";
+      return false;
+    }
+    const double nt = std::sqrt(Inner(t, t));
+    if (!(nt > 0.0) || !std::isfinite(nt)) {
+      *why = "degenerate tangent";
+      return false;
+    }
+    s->u = u;
+    s->t = t / nt;
+    s->floquet = ClassifyMultipliers(sys_->Multipliers(), o_.tol_stability);
+    s->pd = PdTest(s->floquet.multipliers);
+    s->ns = NsTest(s->floquet.multipliers, s->floquet.trivial_index);
+    s->lpc = s->t[nn() + 1];
+    Switching(u, s);
+    return true;
+  }
+
+  void Switching(const VectorXd& u, State* s) {
+    const int ns = vf_.num_switching(), n = sys_->n(), nodes = sys_->num_nodes();
+    s->hmin.resize(ns);
+    s->hmax.resize(ns);
+    if (ns == 0) return;
+    VectorXd p = params_, x(n), h(ns);
+    p[pidx_] = u[nn() + 1];
+    std::vector<std::vector<double>> vals(ns, std::vector<double>(nodes));
+    for (int k = 0; k < nodes; ++k) {
+      x = u.segment(k * n, n);
+      vf_.Switching(x, p, &h);
+      for (int q = 0; q < ns; ++q) vals[q][k] = h[q];
+    }
+    for (int q = 0; q < ns; ++q) {
+      s->hmin[q] = RefinedExtremum(vals[q], true);
+      s->hmax[q] = RefinedExtremum(vals[q], false);
+    }
+  }
+
+  // Predictor from `a` with step ds, corrector, tangent, Floquet, tests.
+  bool Step(const State& a, double ds, State* b, bool check_angle, std::string* why) {
+    const VectorXd pred = a.u + ds * a.t;
+    VectorXd u = pred;
+    SetArclengthRow(a.t);
+    int its = 0;
+    if (!Newton(&u, pred, a.u, ds, &its, why)) return false;
+    if (!Finish(u, b, why)) return false;
+    b->newton_iterations = its;
+    if (check_angle) {
+      const double c = std::clamp(Inner(b->t, a.t), -1.0, 1.0);
+      if (std::acos(c) > o_.max_angle) {
+        ++diag_->angle_rejections;
+        *why = "tangent angle above max_angle";
+        return false;
+      }
+    }
+    return true;
+  }
+
+  // Corrects u0 at fixed parameter; tangent with dp = 1 oriented by sign.
+  bool Start(const VectorXd& u0, double sign, State* s, std::string* why) {
+    VectorXd u = u0;
+    SetParamRow();
+    int its = 0;
+    if (!Newton(&u, u0, u0, 0.0, &its, why)) return false;
+    if (!Finish(u, s, why)) return false;
+    s->newton_iterations = its;
+    if (sign < 0) s->t = -s->t, s->lpc = -s->lpc;
+    return true;
+  }
+
+  double Param(const State& s) const { return s.u[s.u.size() - 1]; }
+
+  OrbitPoint MakePoint(const State& s, bool keep_profile) {
+    OrbitPoint p;
+    const int n = sys_->n();
+    const PeriodicOrbit orbit = sys_->Unpack(s.u, params_);
+    p.params = orbit.params;
+    p.param = orbit.params[pidx_];
+    p.period = orbit.period;
+    p.x_min = orbit.profile.rowwise().minCoeff();
+    p.x_max = orbit.profile.rowwise().maxCoeff();
+    // Mean by the collocation quadrature.
+    VectorXd mean = VectorXd::Zero(n);
+    const CollocationBasis& b = sys_->basis();
+    const int m = b.ncol;
+    for (int j = 0; j < sys_->ntst(); ++j) {
+      const double h = sys_->mesh()[j + 1] - sys_->mesh()[j];
+      for (int k = 0; k < m; ++k)
+        mean.noalias() += (h * b.weights[k]) * (orbit.profile.middleCols(j * m, m + 1) * b.l.row(k).transpose());
+    }
+    double amp = 0.0;
+    for (int k = 0; k < orbit.num_nodes(); ++k) amp = std::max(amp, (orbit.profile.col(k) - mean).norm());
+    p.amplitude = amp;
+    p.multipliers = s.floquet.multipliers;
+    p.trivial_distance = s.floquet.trivial_distance;
+    p.n_unstable = s.floquet.n_unstable;
+    p.stable = p.n_unstable == 0;
+    p.switching_min = s.hmin;
+    p.switching_max = s.hmax;
+    p.test_pd = s.pd;
+    p.test_lpc = s.lpc;
+    p.test_ns = s.ns;
+    p.newton_iterations = s.newton_iterations;
+    p.orbit = orbit;
+    if (!keep_profile) p.orbit.profile.resize(n, 0);
+    return p;
+  }
+
+  const VectorXd& params() const { return params_; }
+
+ private:
+  const VectorField& vf_;
+  VectorXd params_;
+  int pidx_;
+  PeriodicOptions o_;
+  PeriodicDiagnostics* diag_;
+  std::unique_ptr<CollocationSystem> sys_;
+  MatrixXd border_;
+  VectorXd row_;
+};
+
+// A test function of a State, with its special-point type and name.
+struct TestSpec {
+  PointType type;
+  std::string name;
+  std::function<double(const State&)> value;
+  int expected_delta;  // expected |change| of n_unstable (-1: none)
+};
+
+// The continuation loop shared by every start.
+class Runner {
+ public:
+  Runner(const VectorField& vf, Engine* eng, const PeriodicOptions& o, const OrbitObserver& obs,
+         PeriodicResult* res)
+      : eng_(eng), o_(o), obs_(obs), res_(res) {
+    if (o.detect_pd)
+      tests_.push_back({PointType::kPeriodDoubling, "period_doubling",
+                        [](const State& s) { return s.pd; }, 1});
+    if (o.detect_lpc)
+      tests_.push_back({PointType::kFoldOfCycles, "fold_of_cycles",
+                        [](const State& s) { return s.lpc; }, 1});
+    if (o.detect_ns)
+      tests_.push_back({PointType::kNeimarkSacker, "neimark_sacker",
+                        [](const State& s) { return s.ns; }, 2});
+    if (o.detect_nonsmooth)
+      for (int k = 0; k < vf.num_switching(); ++k) {
+        const std::string nm = vf.switching_names()[k].name;
+        tests_.push_back({PointType::kNonsmooth, "graze_min:" + nm,
+                          [k](const State& s) { return s.hmin[k]; }, -1});
+        tests_.push_back({PointType::kNonsmooth, "graze_max:" + nm,
+                          [k](const State& s) { return s.hmax[k]; }, -1});
+      }
+  }
+
+  bool AddPoint(const State& s, PointType type, double ds) {
+    OrbitPoint p = eng_->MakePoint(s, o_.store_profiles || type != PointType::kRegular);
+    p.step = step_;
+    p.s = s_;
+    p.type = type;
+    p.ds = ds;
+    res_->branch.points.push_back(std::move(p));
+    if (obs_ && !obs_(res_->branch.points.back())) return false;
+    return true;
+  }
+
+  // Illinois on sigma in (0, hi) for fn(State from a) = 0.
+  bool Locate(const State& a, double hi, double ga, double gb,
+              const std::function<double(const State&)>& fn, State* out, double* sig,
+              double* lo_out, double* hi_out, int* its, std::string* msg) {
+    double lo = 0.0, flo = ga, fhi = gb;
+    int side = 0;
+    bool have = false;
+    *its = 0;
+    const double tol = o_.location_tol * std::max(1.0, std::abs(hi));
+    for (int it = 0; it < o_.max_location_steps; ++it) {
+      double sigma = (fhi != flo) ? (lo * fhi - hi * flo) / (fhi - flo) : 0.5 * (lo + hi);
+      if (!(sigma > lo && sigma < hi)) sigma = 0.5 * (lo + hi);
+      State trial;
+      std::string why;
+      ++*its;
+      if (!eng_->Step(a, sigma, &trial, false, &why)) {
+        *msg = "location corrector failed: " + why;
+        break;
+      }
+      const double g = fn(trial);
+      *out = trial;
+      *sig = sigma;
+      have = true;
+      if (g == 0.0) {
+        lo = hi = sigma;
+        break;
+      }
+      if ((g > 0) == (flo > 0)) {
+        lo = sigma, flo = g;
+        if (side == -1) fhi *= 0.5;
+        side = -1;
+      } else {
+        hi = sigma, fhi = g;
+        if (side == 1) flo *= 0.5;
+        side = 1;
+      }
+      if (hi - lo <= tol) break;
+    }
+    *lo_out = lo;
+    *hi_out = hi;
+    if (!have) return false;
+    return hi - lo <= tol;
+  }
+
+  void Run(State cur, double ds) {
+    const auto t0 = std::chrono::steady_clock::now();
+    ds = std::abs(ds);
+    res_->status = ContinuationStatus::kMaxSteps;
+    bool go = AddPoint(cur, PointType::kEndPoint, 0.0);
+    if (!go) {
+      Stop(ContinuationStatus::kObserverStopped, "the observer stopped the run", t0);
+      return;
+    }
+    int since_adapt = 0;
+    while (true) {
+      if (step_ >= o_.max_steps) {
+        res_->branch.points.back().type = PointType::kEndPoint;
+        Stop(ContinuationStatus::kMaxSteps, "max_steps reached", t0);
+        return;
+      }
+      State next;
+      std::string why;
+      if (!eng_->Step(cur, ds, &next, true, &why)) {
+        ++res_->diagnostics.corrector_failures;
+        ds *= 0.5;
+        if (ds < o_.ds_min) {
+          res_->branch.points.back().type = PointType::kEndPoint;
+          Stop(ContinuationStatus::kStepTooSmall, "step below ds_min: " + why, t0);
+          return;
+        }
+        continue;
+      }
+      double sigma_end = ds;
+      // A parameter bound inside the step: locate it and end there.
+      const double pn = eng_->Param(next), pc = eng_->Param(cur);
+      int bound = 0;
+      if (pn > o_.p_max || pn < o_.p_min) {
+        const double pb = pn > o_.p_max ? o_.p_max : o_.p_min;
+        bound = pn > o_.p_max ? 1 : -1;
+        State at;
+        double sg = ds, lo, hi;
+        int its;
+        std::string msg;
+        const auto fn = [this, pb](const State& s) { return eng_->Param(s) - pb; };
+        if (Locate(cur, ds, pc - pb, pn - pb, fn, &at, &sg, &lo, &hi, &its, &msg) ||
+            std::abs(eng_->Param(at) - pb) <= 1e-9 * std::max(1.0, std::abs(pb))) {
+          next = at;
+          sigma_end = sg;
+          next.u[next.u.size() - 1] = pb;  // exact bound (within the location tolerance)
+        } else {
+          bound = 0;  // could not land on the bound: halve the step instead
+          ds *= 0.5;
+          if (ds < o_.ds_min) {
+            Stop(ContinuationStatus::kStepTooSmall, "cannot land on the parameter bound", t0);
+            return;
+          }
+          continue;
+        }
+      }
+      Events(cur, next, sigma_end);
+      s_ += sigma_end;
+      ++step_;
+      ++res_->diagnostics.steps;
+      if (!AddPoint(next, bound ? PointType::kEndPoint : PointType::kRegular, sigma_end)) {
+        Stop(ContinuationStatus::kObserverStopped, "the observer stopped the run", t0);
+        return;
+      }
+      if (bound) {
+        Stop(bound > 0 ? ContinuationStatus::kReachedPMax : ContinuationStatus::kReachedPMin,
+             bound > 0 ? "reached p_max" : "reached p_min", t0);
+        return;
+      }
+      if (next.u[eng_->nn()] > o_.period_max) {
+        res_->branch.points.back().type = PointType::kEndPoint;
+        Stop(ContinuationStatus::kDiverged, "period above period_max (homoclinic orbit?)", t0);
+        return;
+      }
+      if (next.newton_iterations < o_.target_iterations)
+        ds = std::min(o_.ds_max, ds * o_.step_grow);
+      else if (next.newton_iterations > o_.target_iterations)
+        ds = std::max(o_.ds_min, ds * o_.step_shrink);
+      cur = next;
+      if (o_.adapt_every > 0 && ++since_adapt >= o_.adapt_every) {
+        since_adapt = 0;
+        Adapt(&cur);
+      }
+    }
+  }
+
+
+ private:
+  void Stop(ContinuationStatus st, const std::string& msg,
+            std::chrono::steady_clock::time_point t0) {
+    res_->status = st;
+    res_->message = msg;
+    auto& pts = res_->branch.points;
+    if (!pts.empty() && pts.back().type == PointType::kEndPoint) {
+      OrbitSpecialPoint sp;
+      sp.type = PointType::kEndPoint;
+      sp.test_name = "end_point";
+      sp.point = pts.back();
+      sp.index = static_cast<int>(pts.size()) - 1;
+      sp.param_lo = sp.param_hi = sp.point.param;
+      sp.s_lo = sp.s_hi = sp.point.s;
+      sp.n_unstable_before = sp.n_unstable_after = sp.point.n_unstable;
+      res_->branch.special_points.push_back(sp);
+    }
+    res_->diagnostics.wall_time +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+
+  void Adapt(State* cur) {
+    const PeriodicOrbit o = eng_->sys().Unpack(cur->u, eng_->params());
+    const PeriodicOrbit t = eng_->sys().Unpack(cur->t, eng_->params());
+    const PeriodicOrbit a = AdaptMesh(o);
+    // Tangent profile on the new mesh by the same interpolation.
+    PeriodicOrbit ta = a;
+    for (int k = 0; k < a.num_nodes(); ++k) ta.profile.col(k) = t.Evaluate(a.NodeTime(k));
+    eng_->Rebuild(a.mesh, a.ncol);
+    State base;
+    base.u = eng_->sys().Pack(a);
+    base.t = eng_->sys().Pack(ta);
+    base.t[base.t.size() - 2] = cur->t[cur->t.size() - 2];
+    base.t[base.t.size() - 1] = cur->t[cur->t.size() - 1];
+    base.t /= std::sqrt(eng_->Inner(base.t, base.t));
+    State corrected;
+    std::string why;
+    if (eng_->Step(base, 0.0, &corrected, false, &why)) {
+      corrected.newton_iterations = cur->newton_iterations;
+      *cur = corrected;
+      ++res_->diagnostics.mesh_adaptations;
+    } else {
+      // Keep the old mesh.
+      eng_->Rebuild(o.mesh, o.ncol);
+    }
+  }
+
+  void Events(const State& a, const State& b, double sigma_b) {
+    struct Found {
+      double sigma;
+      OrbitSpecialPoint sp;
+    };
+    std::vector<Found> found;
+    for (const TestSpec& ts : tests_) {
+      const double ga = ts.value(a), gb = ts.value(b);
+      if (!(ga * gb < 0.0)) continue;
+      State at;
+      double sg = sigma_b, lo = 0, hi = sigma_b;
+      int its = 0;
+      std::string msg;
+      const bool conv = Locate(a, sigma_b, ga, gb, ts.value, &at, &sg, &lo, &hi, &its, &msg);
+      if (its == 0 || at.u.size() == 0) continue;
+      if (ts.type == PointType::kNeimarkSacker &&
+          !NsPairIsComplex(at.floquet.multipliers, at.floquet.trivial_index))
+        continue;  // neutral saddle of the Poincare map
+      OrbitSpecialPoint sp;
+      sp.type = ts.type;
+      sp.test_name = ts.name;
+      sp.status = conv ? SpecialPointStatus::kConverged : SpecialPointStatus::kGuess;
+      sp.point = eng_->MakePoint(at, true);
+      sp.point.type = ts.type;
+      sp.point.step = step_ + 1;
+      sp.point.s = s_ + sg;
+      sp.point.ds = sg;
+      sp.tangent = at.t;
+      const double pa = eng_->Param(a), pb = eng_->Param(b);
+      const double plo = pa + (pb - pa) * (lo / sigma_b), phi = pa + (pb - pa) * (hi / sigma_b);
+      sp.param_lo = std::min(plo, phi);
+      sp.param_hi = std::max(plo, phi);
+      sp.s_lo = s_ + lo;
+      sp.s_hi = s_ + hi;
+      sp.test_value = ts.value(at);
+      sp.n_unstable_before = a.floquet.n_unstable;
+      sp.n_unstable_after = b.floquet.n_unstable;
+      sp.delta_unstable = sp.n_unstable_after - sp.n_unstable_before;
+      sp.location_iterations = its;
+      sp.message = msg;
+      if (ts.expected_delta > 0 && std::abs(sp.delta_unstable) != ts.expected_delta) {
+        std::ostringstream m;
+        if (!sp.message.empty()) m << sp.message << "; ";
+        m << "n_unstable changes by " << sp.delta_unstable << " (expected +-" << ts.expected_delta
+          << ")";
+        sp.message = m.str();
+      }
+      found.push_back({sg, std::move(sp)});
+    }
+    std::sort(found.begin(), found.end(),
+              [](const Found& x, const Found& y) { return x.sigma < y.sigma; });
+    for (Found& f : found) {
+      res_->branch.points.push_back(f.sp.point);
+      f.sp.index = static_cast<int>(res_->branch.points.size()) - 1;
+      res_->branch.special_points.push_back(std::move(f.sp));
+    }
+  }
+
+  Engine* eng_;
+  PeriodicOptions o_;
+  OrbitObserver obs_;
+  PeriodicResult* res_;
+  std::vector<TestSpec> tests_;
+  int step_ = 0;
+  double s_ = 0.0;
+};
+
+void InitBranch(const VectorField& vf, int pidx, PeriodicResult* r) {
+  r->branch.param_index = pidx;
+  r->branch.state_names = vf.states();
+  r->branch.param_names = vf.params();
+  r->branch.switching_names = vf.switching_names();
+}
+
+// Runs from a "virtual" point (u0, t0) that need not be a solution (a Hopf
+// point, a PD point of the doubled orbit): the first step has length |ds|.
+PeriodicResult RunFromSeed(const VectorField& vf, const PeriodicOrbit& seed,
+                           const MatrixXd& direction, int pidx, const PeriodicOptions& o,
+                           const OrbitObserver& obs) {
+  PeriodicResult r;
+  InitBranch(vf, pidx, &r);
+  const auto t0 = std::chrono::steady_clock::now();
+  Engine eng(vf, seed.params, pidx, seed.mesh, seed.ncol, o, &r.diagnostics);
+  State a;
+  a.u = eng.sys().Pack(seed);
+  a.t = VectorXd::Zero(a.u.size());
+  a.t.head(eng.nn()) = Eigen::Map<const VectorXd>(direction.data(), eng.nn());
+  a.t /= std::sqrt(eng.Inner(a.t, a.t));
+  State first;
+  std::string why;
+  double ds = std::abs(o.ds);
+  bool ok = false;
+  while (ds >= o.ds_min) {
+    if (eng.Step(a, ds, &first, false, &why)) {
+      ok = true;
+      break;
+    }
+    ++r.diagnostics.corrector_failures;
+    ds *= 0.5;
+  }
+  r.diagnostics.wall_time +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!ok) {
+    r.status = ContinuationStatus::kStartFailed;
+    r.message = "no orbit found along the start direction: " + why;
+    return r;
+  }
+  Runner run(vf, &eng, o, obs, &r);
+  run.Run(first, ds);
+  return r;
+}
+
+}  // namespace
+
+bool PeriodicOptions::IsValid(std::string* error) const {
+  const auto fail = [&](const char* what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (ntst < 1) return fail("ntst must be >= 1");
+  if (ncol < 1 || ncol > 7) return fail("ncol must lie in [1, 7]");
+  if (!(std::isfinite(ds_min) && ds_min > 0.0)) return fail("ds_min must be finite and > 0");
+  if (!(std::isfinite(ds_max) && ds_max >= ds_min)) return fail("ds_max must be finite and >= ds_min");
+  if (!(std::abs(ds) >= ds_min && std::abs(ds) <= ds_max)) return fail("|ds| must lie in [ds_min, ds_max]");
+  if (std::isnan(p_min) || std::isnan(p_max) || !(p_min < p_max)) return fail("p_min must be < p_max");
+  if (max_steps < 0) return fail("max_steps must be >= 0");
+  if (!(period_max > 0.0)) return fail("period_max must be > 0");
+  if (!(period_weight >= 0.0 && std::isfinite(period_weight))) return fail("period_weight must be >= 0");
+  if (!(param_weight >= 0.0 && std::isfinite(param_weight))) return fail("param_weight must be >= 0");
+  if (max_newton_iterations < 1) return fail("max_newton_iterations must be >= 1");
+  if (!(newton_tol > 0.0)) return fail("newton_tol must be > 0");
+  if (!(residual_tol > 0.0)) return fail("residual_tol must be > 0");
+  if (target_iterations < 1) return fail("target_iterations must be >= 1");
+  if (!(step_grow >= 1.0)) return fail("step_grow must be >= 1");
+  if (!(step_shrink > 0.0 && step_shrink <= 1.0)) return fail("step_shrink must lie in (0, 1]");
+  if (!(max_angle > 0.0)) return fail("max_angle must be > 0");
+  if (!(tol_stability >= 0.0)) return fail("tol_stability must be >= 0");
+  if (!(location_tol > 0.0)) return fail("location_tol must be > 0");
+  if (max_location_steps < 1) return fail("max_location_steps must be >= 1");
+  if (adapt_every < 0) return fail("adapt_every must be >= 0");
+  return true;
+}
+
+FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability) {
+  FloquetResult r;
+  r.ok = multipliers.allFinite();
+  std::vector<Complex> mu(multipliers.data(), multipliers.data() + multipliers.size());
+  std::stable_sort(mu.begin(), mu.end(),
+                   [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+  r.multipliers = Eigen::Map<const VectorXcd>(mu.data(), static_cast<int>(mu.size()));
+  double best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < static_cast<int>(mu.size()); ++i) {
+    const double d = std::abs(mu[i] - 1.0);
+    if (d < best) best = d, r.trivial_index = i;
+  }
+  r.trivial_distance = mu.empty() ? 0.0 : best;
+  for (int i = 0; i < static_cast<int>(mu.size()); ++i)
+    if (i != r.trivial_index && std::abs(mu[i]) > 1.0 + tol_stability) ++r.n_unstable;
+  return r;
+}
+
+FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
+                                 int param_index, double tol_stability) {
+  try {
+    orbit.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    Invalid(std::string("orbit.") + e.what());
+  }
+  if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
+  CollocationSystem sys(vf, param_index, orbit.mesh, orbit.ncol);
+  const VectorXd u = sys.Pack(orbit);
+  FloquetResult r;
+  if (sys.Linearize(u, orbit.params) != EvalStatus::kOk) {
+    r.message = "the vector field is undefined on the orbit";
+    return r;
+  }
+  MatrixXd border = MatrixXd::Zero(2, sys.size());
+  VectorXd prow;
+  sys.IntegralRow(u.head(sys.size() - 2), true, &prow);
+  border.row(0).head(sys.size() - 2) = prow.transpose();
+  border(1, sys.size() - 1) = 1.0;
+  VectorXd du;
+  if (!sys.Solve(border, Eigen::Vector2d::Zero(), true, &du)) {
+    r.message = "singular collocation system";
+    return r;
+  }
+  r = ClassifyMultipliers(sys.Multipliers(), tol_stability);
+  r.monodromy = sys.Monodromy();
+  r.message = r.ok ? "ok" : "non-finite multipliers";
+  return r;
+}
+
+MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
+                              const CvodeOptions& cvode) {
+  if (!(tol > 0.0)) Invalid("tol must be > 0");
+  MonodromyCheck c;
+  c.collocation = FloquetMultipliers(vf, orbit, 0);
+  const int n = vf.dim();
+  const double period = orbit.period;
+  const VectorXd params = orbit.params;
+  OdeProblem prob;
+  prob.rhs = [&vf, n, period, params](double, const VectorXd& y, VectorXd* dy) {
+    VectorXd f(n);
+    MatrixXd jx(n, n);
+    const VectorXd x = y.head(n);
+    if (vf.Jacobian(x, params, &f, &jx, nullptr) != EvalStatus::kOk) return EvalStatus::kUndefined;
+    dy->head(n) = period * f;
+    const Eigen::Map<const MatrixXd> phi(y.data() + n, n, n);
+    Eigen::Map<MatrixXd>(dy->data() + n, n, n) = period * jx * phi;
+    return EvalStatus::kOk;
+  };
+  VectorXd y0(n + n * n);
+  y0.head(n) = orbit.profile.col(0);
+  Eigen::Map<MatrixXd>(y0.data() + n, n, n).setIdentity();
+  const CvodeResult cr = IntegrateOde(prob, 0.0, y0, 1.0, {}, cvode);
+  if (!cr.ok()) {
+    c.message = "CVODE failed: " + cr.message;
+    return c;
+  }
+  c.closure = (cr.x.head(n) - orbit.profile.col(0)).lpNorm<Eigen::Infinity>();
+  const MatrixXd m = Eigen::Map<const MatrixXd>(cr.x.data() + n, n, n);
+  Eigen::EigenSolver<MatrixXd> es(m, false);
+  c.integration = ClassifyMultipliers(es.eigenvalues(), 1e-6);
+  c.integration.monodromy = m;
+  c.integration.ok = es.info() == Eigen::Success;
+  if (!c.collocation.ok || !c.integration.ok) {
+    c.message = "multipliers not available: " + c.collocation.message;
+    return c;
+  }
+  c.matrix_difference = (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
+                        std::max(1.0, m.cwiseAbs().maxCoeff());
+  std::vector<bool> used(n, false);
+  double worst = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const Complex a = c.collocation.multipliers[i];
+    int bj = -1;
+    double bd = std::numeric_limits<double>::infinity();
+    for (int j = 0; j < n; ++j)
+      if (!used[j] && std::abs(a - c.integration.multipliers[j]) < bd)
+        bd = std::abs(a - c.integration.multipliers[j]), bj = j;
+    used[bj] = true;
+    worst = std::max(worst, bd / std::max(1.0, std::abs(a)));
+  }
+  c.multiplier_difference = worst;
+  c.agree = c.matrix_difference <= tol && c.multiplier_difference <= tol;
+  std::ostringstream msg;
+  msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
+      << ", multiplier difference " << c.multiplier_difference << " (tol " << tol
+      << "), CVODE closure " << c.closure;
+  c.message = msg.str();
+  return c;
+}
+
+PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, int ncol) {
+  if (hopf.status != HopfStatus::kConverged || !(hopf.omega > 0.0) ||
+      hopf.eigenvector.size() != hopf.x.size())
+    Invalid("hopf must be a converged HopfResult with omega > 0 and its eigenvector");
+  if (!std::isfinite(amplitude)) Invalid("amplitude must be finite");
+  if (ntst < 1) Invalid("ntst must be >= 1");
+  if (ncol < 1 || ncol > 7) Invalid("ncol must lie in [1, 7]");
+  PeriodicOrbit o;
+  o.mesh = UniformMesh(ntst);
+  o.ncol = ncol;
+  o.period = 2.0 * std::numbers::pi / hopf.omega;
+  o.params = hopf.params;
+  o.profile.resize(hopf.x.size(), ntst * ncol + 1);
+  for (int k = 0; k < o.profile.cols(); ++k) {
+    const double th = 2.0 * std::numbers::pi * o.NodeTime(k);
+    o.profile.col(k) = hopf.x + amplitude * (hopf.eigenvector.real() * std::cos(th) -
+                                             hopf.eigenvector.imag() * std::sin(th));
+  }
+  return o;
+}
+
+PeriodicResult ContinueOrbitsFromHopf(const VectorField& vf, const HopfResult& hopf,
+                                      const PeriodicOptions& options,
+                                      const OrbitObserver& observer) {
+  ValidateOptions(options);
+  const int pidx = ResolveParam(vf, options);
+  if (hopf.x.size() != vf.dim() || hopf.params.size() != vf.num_params())
+    Invalid("hopf: sizes do not match the vector field");
+  const PeriodicOrbit seed = OrbitFromHopf(hopf, 0.0, options.ntst, options.ncol);
+  const PeriodicOrbit dir = OrbitFromHopf(hopf, 1.0, options.ntst, options.ncol);
+  MatrixXd direction = dir.profile - seed.profile;
+  return RunFromSeed(vf, seed, direction, pidx, options, observer);
+}
+
+PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit& start,
+                                      const PeriodicOptions& options,
+                                      const OrbitObserver& observer) {
+  ValidateOptions(options);
+  const int pidx = ResolveParam(vf, options);
+  try {
+    start.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    Invalid(std::string("start.") + e.what());
+  }
+  const double p0 = start.params[pidx];
+  if (p0 < options.p_min || p0 > options.p_max) Invalid("start: parameter outside [p_min, p_max]");
+  PeriodicResult r;
+  InitBranch(vf, pidx, &r);
+  const auto t0 = std::chrono::steady_clock::now();
+  Engine eng(vf, start.params, pidx, start.mesh, start.ncol, options, &r.diagnostics);
+  State s;
+  std::string why;
+  if (!eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why)) {
+    r.status = ContinuationStatus::kStartFailed;
+    r.message = "start orbit did not converge: " + why;
+    return r;
+  }
+  r.diagnostics.wall_time +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  Runner run(vf, &eng, options, observer, &r);
+  run.Run(s, options.ds);
+  return r;
+}
+
+PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialPoint& pd,
+                                      const PeriodicOptions& options,
+                                      const OrbitObserver& observer) {
+  ValidateOptions(options);
+  const int pidx = ResolveParam(vf, options);
+  if (pd.type != PointType::kPeriodDoubling) Invalid("pd must be a period-doubling point");
+  const PeriodicOrbit& o = pd.point.orbit;
+  try {
+    o.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    Invalid(std::string("pd.point.orbit.") + e.what());
+  }
+  const int n = vf.dim();
+  // Floquet eigenfunction of -1: null vector of A* + mu B* at mu = -1.
+  CollocationSystem sys(vf, pidx, o.mesh, o.ncol);
+  const VectorXd u = sys.Pack(o);
+  PeriodicResult fail;
+  InitBranch(vf, pidx, &fail);
+  fail.status = ContinuationStatus::kBranchSwitchFailed;
+  if (sys.Linearize(u, o.params) != EvalStatus::kOk) {
+    fail.message = "the vector field is undefined on the PD orbit";
+    return fail;
+  }
+  MatrixXd border = MatrixXd::Zero(2, sys.size());
+  VectorXd prow;
+  sys.IntegralRow(u.head(sys.size() - 2), true, &prow);
+  border.row(0).head(sys.size() - 2) = prow.transpose();
+  border(1, sys.size() - 1) = 1.0;
+  VectorXd du;
+  if (!sys.Solve(border, Eigen::Vector2d::Zero(), true, &du)) {
+    fail.message = "singular collocation system at the PD orbit";
+    return fail;
+  }
+  const MatrixXd mono = sys.Monodromy();
+  Eigen::JacobiSVD<MatrixXd> svd(mono + MatrixXd::Identity(n, n), Eigen::ComputeFullV);
+  const VectorXd v0 = svd.matrixV().col(n - 1);
+  const MatrixXd phi = sys.EigenFunction(v0, -1.0);
+  // The doubled orbit on 2 ntst intervals.
+  const int nt = o.ntst(), m = o.ncol, nodes = o.num_nodes();
+  PeriodicOrbit d;
+  d.ncol = m;
+  d.period = 2.0 * o.period;
+  d.params = o.params;
+  d.mesh.resize(2 * nt + 1);
+  d.mesh.head(nt + 1) = 0.5 * o.mesh;
+  d.mesh.tail(nt) = 0.5 + 0.5 * o.mesh.tail(nt).array();
+  d.mesh[2 * nt] = 1.0;
+  d.profile.resize(n, 2 * nt * m + 1);
+  d.profile.leftCols(nodes) = o.profile;
+  d.profile.rightCols(nodes - 1) = o.profile.rightCols(nodes - 1);
+  MatrixXd dir(n, 2 * nt * m + 1);
+  dir.leftCols(nodes) = phi;
+  dir.rightCols(nodes - 1) = -phi.rightCols(nodes - 1);
+  PeriodicResult r = RunFromSeed(vf, d, dir, pidx, options, observer);
+  if (r.status == ContinuationStatus::kStartFailed) r.status = ContinuationStatus::kBranchSwitchFailed;
+  return r;
+}
+
+PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst) {
+  const int nt = orbit.ntst(), m = orbit.ncol, n = static_cast<int>(orbit.profile.rows());
+  if (ntst == 0) ntst = nt;
+  if (ntst < 1) Invalid("ntst must be >= 1");
+  if (orbit.profile.cols() != nt * m + 1) Invalid("orbit.profile does not match the mesh");
+  // ncol-th derivative on every interval: m-th forward difference over (h/m)^m.
+  std::vector<double> binom(m + 1, 1.0);
+  for (int i = 1; i <= m; ++i) binom[i] = binom[i - 1] * (m - i + 1) / i;
+  MatrixXd dm(n, nt);
+  for (int j = 0; j < nt; ++j) {
+    const double h = orbit.mesh[j + 1] - orbit.mesh[j];
+    VectorXd diff = VectorXd::Zero(n);
+    for (int i = 0; i <= m; ++i)
+      diff += (((m - i) % 2) ? -1.0 : 1.0) * binom[i] * orbit.profile.col(j * m + i);
+    dm.col(j) = diff / std::pow(h / m, m);
+  }
+  // (ncol+1)-th derivative by differences of neighbouring intervals (cyclic),
+  // monitor |u^(m+1)|^(1/(m+1)) per interval (AUTO's ADAPT/EQDF).
+  VectorXd rho(nt);
+  for (int j = 0; j < nt; ++j) {
+    const int jp = (j + 1) % nt, jm = (j - 1 + nt) % nt;
+    const double hj = orbit.mesh[j + 1] - orbit.mesh[j];
+    const double hp = orbit.mesh[jp + 1] - orbit.mesh[jp], hm = orbit.mesh[jm + 1] - orbit.mesh[jm];
+    const double d = ((dm.col(jp) - dm.col(j)).norm() / (0.5 * (hp + hj)) +
+                      (dm.col(j) - dm.col(jm)).norm() / (0.5 * (hm + hj))) /
+                     2.0;
+    rho[j] = std::pow(d, 1.0 / (m + 1));
+  }
+  // A floor keeps every interval from collapsing where u is nearly polynomial.
+  const double mean_rho = rho.mean();
+  rho = rho.array().max(0.05 * mean_rho + 1e-300);
+  VectorXd cum(nt + 1);
+  cum[0] = 0.0;
+  for (int j = 0; j < nt; ++j) cum[j + 1] = cum[j] + rho[j] * (orbit.mesh[j + 1] - orbit.mesh[j]);
+  PeriodicOrbit a;
+  a.ncol = m;
+  a.period = orbit.period;
+  a.params = orbit.params;
+  a.mesh.resize(ntst + 1);
+  a.mesh[0] = 0.0;
+  a.mesh[ntst] = 1.0;
+  int j = 0;
+  for (int k = 1; k < ntst; ++k) {
+    const double target = cum[nt] * k / ntst;
+    while (j < nt - 1 && cum[j + 1] < target) ++j;
+    a.mesh[k] = orbit.mesh[j] + (target - cum[j]) / rho[j];
+  }
+  a.profile.resize(n, ntst * m + 1);
+  for (int k = 0; k < a.profile.cols(); ++k) a.profile.col(k) = orbit.Evaluate(a.NodeTime(k));
+  a.profile.col(a.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
+  return a;
+}
+
+}  // namespace vbif

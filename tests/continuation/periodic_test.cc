@@ -1,0 +1,563 @@
+// Periodic orbits by collocation, Floquet multipliers and their test
+// functions, on problems with exact or independently computed answers.
+//
+// Reference values:
+//  - Planar normal form x' = mu x - w y + (a x - c y) r^2, y' = w x + mu y +
+//    (c x + a y) r^2 (polar: r' = mu r + a r^3, theta' = w + c r^2), a < 0:
+//    the orbit is the circle r^2 = -mu/a with T = 2 pi / (w - c mu / a);
+//    its multipliers are 1 and exp(T d/dr(mu r + a r^3)) = exp(-2 mu T), and
+//    tr J = 2 mu + 4 a r^2 = -2 mu on it (Liouville: the product of the
+//    multipliers is exp(int_0^T tr J dt) = exp(-2 mu T)).
+//  - Quintic normal form r' = r (mu + r^2 - r^4): orbits at mu = r^4 - r^2,
+//    a fold of cycles at r^2 = 1/2, mu = -1/4.
+//  - Two uncoupled oscillators (r1' = r1 (mu - r1^2), r2' = r2 (mu - 0.1 - r2^2)
+//    with frequencies 1 and sqrt 2): the orbit r1^2 = mu, r2 = 0 has the pair
+//    exp((mu - 0.1 +- i sqrt 2) T): a Neimark-Sacker point at mu = 0.1.
+//  - Lorenz (sigma = 10, b = 8/3): subcritical Hopf at r = 470/19 with
+//    omega^2 = 1760/19 (see hopf_test.cc), so the orbits born there are
+//    unstable and start with T = 2 pi / omega.
+//  - Rossler x' = -y - z, y' = x + a y, z' = b + z (x - c), a = b = 0.2: the
+//    first period doubling of the period-1 orbit near c = 2.83 (the value
+//    quoted for this cascade, e.g. in the numerical studies of the Rossler
+//    cascade c = 2.83, 3.84, 4.14, ...); checked independently here by CVODE
+//    variational integration at the located orbit (a multiplier at -1).
+#include "vbif/continuation/periodic.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <complex>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "vbif/core/cvode.h"
+#include "vbif/core/model.h"
+#include "vbif/core/vector_field.h"
+
+namespace vbif {
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+constexpr double kPi = std::numbers::pi;
+
+// Planar normal form with a switching function h = x - 0.5.
+struct HopfNormalForm {
+  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 1;
+  double w = 1.3, a = -1.0, c = 0.5;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {{"x_minus_half", "1", ""}}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    const T r2 = x[0] * x[0] + x[1] * x[1];
+    (*dx)[0] = p[0] * x[0] - w * x[1] + (a * x[0] - c * x[1]) * r2;
+    (*dx)[1] = w * x[0] + p[0] * x[1] + (c * x[0] + a * x[1]) * r2;
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 2>& x, const Vec<T, 1>&, Vec<T, 1>* h) const {
+    (*h)[0] = x[0] - 0.5;
+  }
+};
+
+// r' = r (mu + r^2 - r^4), theta' = 1 + 0.2 r^2.
+struct QuinticNormalForm {
+  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    const T r2 = x[0] * x[0] + x[1] * x[1];
+    const T g = p[0] + r2 - r2 * r2, om = 1.0 + 0.2 * r2;
+    (*dx)[0] = g * x[0] - om * x[1];
+    (*dx)[1] = om * x[0] + g * x[1];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 2>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
+};
+
+// Two uncoupled oscillators; the second one's growth rate is mu - 0.1.
+struct TwoOscillators {
+  static constexpr int kDim = 4, kNumParams = 1, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const {
+    return {{"x1", "1", ""}, {"y1", "1", ""}, {"x2", "1", ""}, {"y2", "1", ""}};
+  }
+  std::vector<VariableInfo> Params() const { return {{"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 4>& x, const Vec<T, 1>& p, Vec<T, 4>* dx) const {
+    const T r1 = x[0] * x[0] + x[1] * x[1], r2 = x[2] * x[2] + x[3] * x[3];
+    const double w2 = std::numbers::sqrt2;
+    (*dx)[0] = (p[0] - r1) * x[0] - x[1];
+    (*dx)[1] = x[0] + (p[0] - r1) * x[1];
+    (*dx)[2] = (p[0] - 0.1 - r2) * x[2] - w2 * x[3];
+    (*dx)[3] = w2 * x[2] + (p[0] - 0.1 - r2) * x[3];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 4>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
+};
+
+struct Lorenz {
+  static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
+  std::vector<VariableInfo> Params() const {
+    return {{"sigma", "1", ""}, {"r", "1", ""}, {"b", "1", ""}};
+  }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
+    (*dx)[0] = p[0] * (x[1] - x[0]);
+    (*dx)[1] = x[0] * (p[1] - x[2]) - x[1];
+    (*dx)[2] = x[0] * x[1] - p[2] * x[2];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
+};
+
+struct Rossler {
+  static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"a", "1", ""}, {"b", "1", ""}, {"c", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
+    (*dx)[0] = -x[1] - x[2];
+    (*dx)[1] = x[0] + p[0] * x[1];
+    (*dx)[2] = p[1] + x[2] * (x[0] - p[2]);
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
+};
+
+// The stable orbit of a field at params by simulation: settle over t_settle,
+// period between two upward crossings of x_0 = 0, nodes sampled by CVODE.
+PeriodicOrbit SimulatedOrbit(const VectorField& vf, const VectorXd& params, const VectorXd& x0,
+                             double t_settle, int ntst, int ncol) {
+  OdeProblem prob;
+  prob.rhs = [&vf, params](double, const VectorXd& x, VectorXd* dx) { return vf.F(x, params, dx); };
+  const CvodeResult settle = IntegrateOde(prob, 0.0, x0, t_settle);
+  EXPECT_TRUE(settle.ok()) << settle.message;
+  prob.num_roots = 1;
+  prob.roots = [](double, const VectorXd& x, VectorXd* g) { (*g)[0] = x[0]; };
+  CvodeOptions co;
+  co.rtol = 1e-12;
+  co.atol = 1e-12;
+  co.stop_at_root = false;
+  const CvodeResult cross = IntegrateOde(prob, 0.0, settle.x, 40.0, {}, co);
+  std::vector<OdeRootEvent> up;
+  for (const auto& e : cross.roots)
+    if (e.direction > 0) up.push_back(e);
+  PeriodicOrbit o;
+  if (up.size() < 2) {
+    ADD_FAILURE() << "no two upward crossings";
+    return o;
+  }
+  o.mesh = UniformMesh(ntst);
+  o.ncol = ncol;
+  o.period = up[1].t - up[0].t;
+  o.params = params;
+  const int nodes = ntst * ncol + 1;
+  std::vector<double> times;
+  for (int k = 0; k < nodes; ++k) times.push_back(up[0].t + o.period * o.NodeTime(k));
+  prob.num_roots = 0;
+  co.stop_at_root = true;
+  const CvodeResult r = IntegrateOde(prob, up[0].t, up[0].x, up[0].t + o.period, times, co);
+  EXPECT_TRUE(r.ok()) << r.message;
+  o.profile.resize(vf.dim(), nodes);
+  for (int k = 0; k < nodes; ++k) o.profile.col(k) = r.outputs[k];
+  return o;
+}
+
+// int_0^T tr J_x(u(t)) dt by the collocation quadrature (Gauss points).
+double TraceIntegral(const VectorField& vf, const PeriodicOrbit& o) {
+  const CollocationBasis b = CollocationBasis::Make(o.ncol);
+  double s = 0.0;
+  VectorXd f;
+  MatrixXd jx;
+  for (int j = 0; j < o.ntst(); ++j) {
+    const double h = o.mesh[j + 1] - o.mesh[j];
+    for (int k = 0; k < o.ncol; ++k) {
+      const VectorXd x = o.Evaluate(o.mesh[j] + h * b.points[k]);
+      vf.Jacobian(x, o.params, &f, &jx);
+      s += h * b.weights[k] * jx.trace();
+    }
+  }
+  return o.period * s;
+}
+
+const OrbitSpecialPoint* FindSpecial(const PeriodicResult& r, PointType type) {
+  for (const auto& sp : r.branch.special_points)
+    if (sp.type == type) return &sp;
+  return nullptr;
+}
+
+TEST(CollocationBasis, GaussLegendreAndLagrangeIdentities) {
+  for (int m = 1; m <= 7; ++m) {
+    const CollocationBasis b = CollocationBasis::Make(m);
+    // Gauss-Legendre with m points integrates z^k exactly for k <= 2m - 1.
+    for (int k = 0; k <= 2 * m - 1; ++k) {
+      double q = 0.0;
+      for (int i = 0; i < m; ++i) q += b.weights[i] * std::pow(b.points[i], k);
+      EXPECT_NEAR(q, 1.0 / (k + 1), 1e-14) << "m = " << m << ", k = " << k;
+    }
+    // Partition of unity and its derivative.
+    for (int i = 0; i < m; ++i) {
+      EXPECT_NEAR(b.l.row(i).sum(), 1.0, 1e-13);
+      EXPECT_NEAR(b.d.row(i).sum(), 0.0, 1e-11);
+    }
+  }
+  EXPECT_THROW(CollocationBasis::Make(0), std::invalid_argument);
+  EXPECT_THROW(CollocationBasis::Make(8), std::invalid_argument);
+}
+
+TEST(PeriodicOrbits, HopfNormalFormPeriodAmplitudeAndMultipliers) {
+  const HopfNormalForm nf;
+  const VectorField vf = MakeVectorField(nf);
+  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ntst = 40;
+  o.ds = 0.01;
+  o.ds_max = 0.05;
+  o.p_max = 0.2;
+  o.detect_nonsmooth = false;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  ASSERT_GE(r.branch.points.size(), 5u);
+  EXPECT_NEAR(r.branch.points.back().param, 0.2, 1e-12);
+  for (const OrbitPoint& p : r.branch.points) {
+    const double mu = p.param, t_exact = 2.0 * kPi / (nf.w - nf.c * mu / nf.a);
+    // The exact orbit is a circle: the degree-4 interpolant of sin and cos on
+    // ntst = 40 intervals has error ~ (2 pi h)^5 / 5! / 16 ~ 1e-7 between
+    // nodes, but the collocation solution at the nodes is superconvergent
+    // (O(h^{2 ncol}) at mesh points, O(h^{ncol+2}) at interior nodes; here
+    // ~1e-11 or below), so 1e-8 is a strict check of the discretisation.
+    EXPECT_NEAR(p.period, t_exact, 1e-8 * t_exact) << "mu = " << mu;
+    double worst = 0.0;
+    for (int k = 0; k < p.orbit.num_nodes(); ++k)
+      worst = std::max(worst, std::abs(p.orbit.profile.col(k).norm() - std::sqrt(-mu / nf.a)));
+    EXPECT_LT(worst, 1e-8) << "mu = " << mu;
+    EXPECT_NEAR(p.amplitude, std::sqrt(-mu / nf.a), 1e-8);
+    // Floquet: trivial multiplier (the discrete monodromy's is exact to the
+    // mesh-point superconvergence, ~1e-14 here).
+    EXPECT_LT(p.trivial_distance, 1e-10);
+    ASSERT_EQ(p.multipliers.size(), 2);
+    const int other = std::abs(p.multipliers[0] - 1.0) < std::abs(p.multipliers[1] - 1.0) ? 1 : 0;
+    EXPECT_NEAR(p.multipliers[other].real(), std::exp(-2.0 * mu * p.period), 1e-9);
+    EXPECT_NEAR(p.multipliers[other].imag(), 0.0, 1e-12);
+    EXPECT_EQ(p.n_unstable, 0);
+    // Liouville: prod mu_i = exp(int tr J dt) on the computed orbit (both
+    // sides carry the same O(h^8) quadrature/collocation error).
+    const double prod = (p.multipliers[0] * p.multipliers[1]).real();
+    EXPECT_NEAR(prod, std::exp(TraceIntegral(vf, p.orbit)), 1e-9);
+  }
+  // The start: T = 2 pi / omega at the Hopf point, amplitude ~ ds.
+  EXPECT_NEAR(r.branch.points.front().period, 2.0 * kPi / nf.w, 1e-3);
+}
+
+TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
+  // max_tau x = r = sqrt(mu) reaches the surface x = 0.5 at mu = 0.25.
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged);
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ntst = 40;
+  o.ds = 0.02;
+  o.ds_max = 0.1;
+  o.p_max = 0.4;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const OrbitSpecialPoint* g = FindSpecial(r, PointType::kNonsmooth);
+  ASSERT_NE(g, nullptr);
+  EXPECT_EQ(g->test_name, "graze_max:x_minus_half");
+  EXPECT_EQ(g->status, SpecialPointStatus::kConverged);
+  // The extremum is refined by a parabola through the extremal node and its
+  // neighbours (node spacing 1/160 of the period); the location then finds
+  // the zero of the refined maximum to 1e-10 in arclength. Measured error
+  // ~2e-14; the parabola's own error near a maximum of r cos(2 pi tau) is
+  // at most ~(2 pi / 160)^4 r / 24 ~ 5e-8 in x, i.e. 2 r dx ~ 5e-8 in mu.
+  EXPECT_NEAR(g->point.param, 0.25, 1e-7);
+  // Continuation goes on through it to p_max.
+  EXPECT_NEAR(r.branch.points.back().param, 0.4, 1e-12);
+}
+
+TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  // Start on the stable outer orbit at mu = 0 (r^2 = 1), continue down in mu.
+  PeriodicOrbit start;
+  start.mesh = UniformMesh(40);
+  start.ncol = 4;
+  start.params = VectorXd::Constant(1, 0.0);
+  start.period = 2.0 * kPi / 1.2;
+  start.profile.resize(2, 161);
+  for (int k = 0; k < 161; ++k) {
+    const double th = 2.0 * kPi * start.NodeTime(k);
+    start.profile.col(k) << std::cos(th), std::sin(th);
+  }
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ds = -0.02;
+  o.ds_max = 0.05;
+  o.p_min = -1.0;
+  o.p_max = 0.1;
+  o.max_steps = 60;
+  // Stop on the inner branch before it reaches the (subcritical) Hopf point
+  // at mu = 0, where the amplitude vanishes.
+  const PeriodicResult r =
+      ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
+  EXPECT_EQ(r.status, ContinuationStatus::kObserverStopped) << r.message;
+  const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
+  ASSERT_NE(lpc, nullptr) << r.message;
+  EXPECT_EQ(lpc->status, SpecialPointStatus::kConverged);
+  // Exact: mu = -1/4, r^2 = 1/2, T = 2 pi / 1.1. The location stops on the
+  // arclength bracket (1e-10); the fold is quadratic in s, so mu is exact
+  // to ~1e-12 plus the collocation error (~1e-12 at ntst = 40).
+  EXPECT_NEAR(lpc->point.param, -0.25, 1e-9);
+  EXPECT_NEAR(lpc->point.period, 2.0 * kPi / 1.1, 1e-8);
+  EXPECT_NEAR(lpc->point.amplitude, std::sqrt(0.5), 1e-6);
+  // Stable outer orbit -> unstable inner orbit: one multiplier crosses +1.
+  EXPECT_EQ(lpc->n_unstable_before, 0);
+  EXPECT_EQ(lpc->n_unstable_after, 1);
+  // After the fold mu increases again (the inner, unstable orbit), with the
+  // multiplier exp(2 r^2 (1 - 2 r^2) T) > 1.
+  const OrbitPoint& last = r.branch.points.back();
+  EXPECT_GT(last.param, -0.25);
+  const double r2 = last.amplitude * last.amplitude;
+  double largest = 0.0;
+  for (const auto& m : last.multipliers) largest = std::max(largest, std::abs(m));
+  EXPECT_NEAR(largest, std::exp(2.0 * r2 * (1.0 - 2.0 * r2) * last.period), 1e-8);
+  EXPECT_EQ(r.branch.points.back().n_unstable, 1);
+}
+
+TEST(PeriodicOrbits, NeimarkSackerOfTwoOscillators) {
+  const VectorField vf = MakeVectorField(TwoOscillators{});
+  PeriodicOrbit start;
+  start.mesh = UniformMesh(40);
+  start.ncol = 4;
+  start.params = VectorXd::Constant(1, 0.04);
+  start.period = 2.0 * kPi;
+  start.profile = MatrixXd::Zero(4, 161);
+  for (int k = 0; k < 161; ++k) {
+    const double th = 2.0 * kPi * start.NodeTime(k);
+    start.profile(0, k) = 0.2 * std::cos(th);
+    start.profile(1, k) = 0.2 * std::sin(th);
+  }
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ds = 0.01;
+  o.ds_max = 0.05;
+  o.p_max = 0.2;
+  const PeriodicResult r = ContinuePeriodicOrbits(vf, start, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const OrbitSpecialPoint* ns = FindSpecial(r, PointType::kNeimarkSacker);
+  ASSERT_NE(ns, nullptr);
+  EXPECT_EQ(ns->status, SpecialPointStatus::kConverged);
+  // Exact NS value 0.1; the multipliers exp((mu - 0.1) T) e^{+-i sqrt2 T} are
+  // computed to ~1e-12, the pair-product test is linear in mu there.
+  EXPECT_NEAR(ns->point.param, 0.1, 1e-9);
+  EXPECT_EQ(ns->n_unstable_before, 0);
+  EXPECT_EQ(ns->n_unstable_after, 2);
+  // The critical pair is on the unit circle with angle sqrt(2) T mod 2 pi.
+  int on_circle = 0;
+  for (const auto& m : ns->point.multipliers)
+    if (std::abs(std::abs(m) - 1.0) < 1e-8 && std::abs(m.imag()) > 0.1) ++on_circle;
+  EXPECT_EQ(on_circle, 2);
+  EXPECT_EQ(FindSpecial(r, PointType::kPeriodDoubling), nullptr);
+  EXPECT_EQ(FindSpecial(r, PointType::kFoldOfCycles), nullptr);
+}
+
+TEST(PeriodicOrbits, LorenzOrbitsFromTheSubcriticalHopfPoint) {
+  const double sigma = 10.0, b = 8.0 / 3.0, r0 = 23.0;
+  const VectorField vf = MakeVectorField(Lorenz{});
+  const double s0 = std::sqrt(b * (r0 - 1.0));
+  VectorXd x0(3), p0(3);
+  x0 << s0, s0, r0 - 1.0;
+  p0 << sigma, r0, b;
+  const HopfResult h = LocateHopf(vf, x0, p0, 1);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  const double w_h = std::sqrt(1760.0 / 19.0);
+  const PeriodicOrbit seed = OrbitFromHopf(h, 0.0, 50);
+  EXPECT_NEAR(seed.period, 2.0 * kPi / w_h, 1e-10);
+  PeriodicOptions o;
+  o.param_index = 1;
+  o.ntst = 50;
+  o.ds = 0.05;
+  o.ds_max = 0.5;
+  o.max_steps = 8;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kMaxSteps) << r.message;
+  ASSERT_EQ(r.diagnostics.steps, 8);
+  // The first orbit (amplitude ~ ds) has T = 2 pi / omega + O(amplitude^2).
+  EXPECT_NEAR(r.branch.points.front().period, 2.0 * kPi / w_h, 1e-3);
+  for (const OrbitPoint& p : r.branch.points) {
+    // Subcritical: the orbits exist for r < r_H and are unstable.
+    EXPECT_LT(p.param, 470.0 / 19.0);
+    EXPECT_EQ(p.n_unstable, 1);
+    EXPECT_LT(p.trivial_distance, 1e-9);
+  }
+  // Floquet from the collocation system against CVODE variational
+  // integration (rtol 1e-11): both are accurate to ~1e-10 here.
+  const MonodromyCheck c = CheckMonodromy(vf, r.branch.points.back().orbit, 1e-6);
+  EXPECT_TRUE(c.agree) << c.message;
+  EXPECT_LT(c.matrix_difference, 1e-6);
+  EXPECT_LT(c.multiplier_difference, 1e-6);
+  EXPECT_LT(c.closure, 1e-6);
+}
+
+class RosslerTest : public ::testing::Test {
+ protected:
+  static PeriodicResult Run(int ntst, double ds_max, double ds, double max_angle = 0.3) {
+    const VectorField vf = MakeVectorField(Rossler{});
+    VectorXd p(3);
+    p << 0.2, 0.2, 2.5;
+    const PeriodicOrbit start = SimulatedOrbit(vf, p, Eigen::Vector3d(0.0, -4.0, 0.0), 300.0, ntst, 4);
+    PeriodicOptions o;
+    o.param_index = 2;
+    o.ds = ds;
+    o.ds_max = ds_max;
+    o.max_angle = max_angle;
+    o.p_max = 3.0;
+    return ContinuePeriodicOrbits(vf, start, o);
+  }
+};
+
+TEST_F(RosslerTest, FirstPeriodDoublingLocatedAndVerifiedByCvode) {
+  const PeriodicResult r = Run(50, 0.2, 0.01);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const OrbitSpecialPoint* pd = FindSpecial(r, PointType::kPeriodDoubling);
+  ASSERT_NE(pd, nullptr);
+  EXPECT_EQ(pd->status, SpecialPointStatus::kConverged);
+  // Published value ~2.83 (to the two decimals quoted).
+  EXPECT_NEAR(pd->point.param, 2.83, 0.005);
+  EXPECT_EQ(pd->n_unstable_before, 0);
+  EXPECT_EQ(pd->n_unstable_after, 1);
+  // Independent check: CVODE's monodromy at the located orbit has a
+  // multiplier at -1 (its error ~1e-10 at rtol 1e-11).
+  const VectorField vf = MakeVectorField(Rossler{});
+  const MonodromyCheck c = CheckMonodromy(vf, pd->point.orbit, 1e-6);
+  EXPECT_TRUE(c.agree) << c.message;
+  double nearest = 1e9;
+  for (const auto& m : c.integration.multipliers) nearest = std::min(nearest, std::abs(m + 1.0));
+  EXPECT_LT(nearest, 1e-6);
+}
+
+TEST_F(RosslerTest, PeriodDoublingIndependentOfStepAndMesh) {
+  const PeriodicResult a = Run(50, 0.2, 0.01);
+  // ds_max 10x larger and a first step that jumps far past -1.
+  const PeriodicResult b = Run(50, 2.0, 1.0, 1.0);
+  const PeriodicResult c = Run(100, 0.2, 0.01);
+  const OrbitSpecialPoint* pa = FindSpecial(a, PointType::kPeriodDoubling);
+  const OrbitSpecialPoint* pb = FindSpecial(b, PointType::kPeriodDoubling);
+  const OrbitSpecialPoint* pc = FindSpecial(c, PointType::kPeriodDoubling);
+  ASSERT_TRUE(pa && pb && pc);
+  // The multiplier jumped well past -1 within the bracketing step of b.
+  const OrbitPoint& after = b.branch.points[pb->index + 1];
+  double most_negative = 0.0;
+  for (const auto& m : after.multipliers) most_negative = std::min(most_negative, m.real());
+  EXPECT_LT(most_negative, -1.1);
+  // Same point to the location tolerance (the test function is smooth and
+  // crosses zero linearly: 1e-10 in arclength ~ 1e-10 in c).
+  EXPECT_NEAR(pb->point.param, pa->point.param, 1e-8);
+  // Mesh independence: O(h^8) mesh-point superconvergence of the periodic
+  // solution and its monodromy; 50 -> 100 intervals changes c by < 1e-6 relative.
+  EXPECT_LT(std::abs(pc->point.param - pa->point.param), 1e-6 * pa->point.param);
+}
+
+TEST_F(RosslerTest, BranchSwitchingAtPeriodDoubling) {
+  const PeriodicResult r = Run(50, 0.2, 0.01);
+  const OrbitSpecialPoint* pd = FindSpecial(r, PointType::kPeriodDoubling);
+  ASSERT_NE(pd, nullptr);
+  const VectorField vf = MakeVectorField(Rossler{});
+  PeriodicOptions o;
+  o.param_index = 2;
+  o.ds = 0.05;
+  o.ds_max = 0.2;
+  o.p_max = 3.2;
+  o.p_min = 2.0;
+  const PeriodicResult d = SwitchAtPeriodDoubling(vf, *pd, o);
+  ASSERT_EQ(d.status, ContinuationStatus::kReachedPMax) << d.message;
+  const OrbitPoint& first = d.branch.points.front();
+  // Period about twice the PD orbit's (the new branch starts at the PD point).
+  EXPECT_NEAR(first.period, 2.0 * pd->point.period, 0.05 * pd->point.period);
+  // Supercritical PD: the doubled orbits exist for c > c_PD and are stable.
+  const OrbitPoint& last = d.branch.points.back();
+  EXPECT_NEAR(last.param, 3.2, 1e-12);
+  EXPECT_EQ(last.n_unstable, 0);
+  // A genuine period-2 orbit: u(tau) and u(tau + 1/2) differ.
+  const PeriodicOrbit& o2 = last.orbit;
+  double diff = 0.0;
+  for (int k = 0; k < 20; ++k)
+    diff = std::max(diff, (o2.Evaluate(k / 40.0) - o2.Evaluate(k / 40.0 + 0.5)).norm());
+  EXPECT_GT(diff, 0.1);
+  // Independent check: CVODE over one period 2T from u(0) returns to u(0).
+  const MonodromyCheck c = CheckMonodromy(vf, o2, 1e-6);
+  EXPECT_LT(c.closure, 1e-6) << c.message;
+  EXPECT_TRUE(c.agree) << c.message;
+}
+
+TEST_F(RosslerTest, MeshAdaptationKeepsTheSolution) {
+  const PeriodicResult a = Run(50, 0.2, 0.01);
+  const VectorField vf = MakeVectorField(Rossler{});
+  VectorXd p(3);
+  p << 0.2, 0.2, 2.5;
+  const PeriodicOrbit start = SimulatedOrbit(vf, p, Eigen::Vector3d(0.0, -4.0, 0.0), 300.0, 50, 4);
+  const PeriodicOrbit adapted = AdaptMesh(start);
+  // The Rossler orbit has a fast spike in z: the adapted mesh is non-uniform.
+  double hmin = 1.0, hmax = 0.0;
+  for (int j = 0; j < adapted.ntst(); ++j) {
+    hmin = std::min(hmin, adapted.mesh[j + 1] - adapted.mesh[j]);
+    hmax = std::max(hmax, adapted.mesh[j + 1] - adapted.mesh[j]);
+  }
+  EXPECT_GT(hmax / hmin, 2.0);
+  PeriodicOptions o;
+  o.param_index = 2;
+  o.ds = 0.01;
+  o.ds_max = 0.2;
+  o.p_max = 3.0;
+  o.adapt_every = 2;
+  const PeriodicResult b = ContinuePeriodicOrbits(vf, adapted, o);
+  ASSERT_EQ(b.status, ContinuationStatus::kReachedPMax) << b.message;
+  EXPECT_GT(b.diagnostics.mesh_adaptations, 0);
+  const OrbitSpecialPoint* pa = FindSpecial(a, PointType::kPeriodDoubling);
+  const OrbitSpecialPoint* pb = FindSpecial(b, PointType::kPeriodDoubling);
+  ASSERT_TRUE(pa && pb);
+  EXPECT_LT(std::abs(pb->point.param - pa->point.param), 1e-6 * pa->point.param);
+}
+
+TEST(PeriodicOptions, InvalidInputThrowsNamingTheField) {
+  PeriodicOptions o;
+  std::string err;
+  EXPECT_TRUE(o.IsValid(&err));
+  o.ds_min = 0.0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("ds_min"), std::string::npos);
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  PeriodicOrbit bad;
+  bad.mesh = UniformMesh(4);
+  bad.profile = MatrixXd::Zero(2, 10);  // should be 17 columns
+  bad.period = 1.0;
+  bad.params = VectorXd::Zero(1);
+  PeriodicOptions ok;
+  ok.param_index = 0;
+  try {
+    ContinuePeriodicOrbits(vf, bad, ok);
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("profile"), std::string::npos) << e.what();
+  }
+  HopfResult not_converged;
+  EXPECT_THROW(ContinueOrbitsFromHopf(vf, not_converged, ok), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace vbif
