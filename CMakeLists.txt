@@ -33,6 +33,7 @@ find_package(nlohmann_json 3 REQUIRED)
 # few serial libraries vbif uses are located directly (cmake/VbifSundials.cmake).
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(VbifSundials)
+include(VbifMpi)
 include(VbifLibrary)
 
 set(VBIF_WARNINGS -Wall -Wextra -Wpedantic)
@@ -51,6 +52,7 @@ endif()
 if(VBIF_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+  vbif_mpi_tests(vbif_apps_tests)
 endif()
 
 include(VbifInstall)

@@ -3,3 +3,4 @@ add_executable(vbif ${VBIF_APP_SOURCES})
 target_link_libraries(vbif PRIVATE vbif::vehicle Boost::program_options
   nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
 target_compile_options(vbif PRIVATE ${VBIF_WARNINGS})
+vbif_link_mpi(vbif)

@@ -517,11 +517,11 @@ def fig3_legend_handles():
     ]
 
 
-def fig3(in_dir, out_dir):
+def fig3(in_dir, out_dir, steady_path=None):
     run = read_run(in_dir, FIG3_GAMMA, param="v")
     if run["model"] != "2.5dof":
         raise InputError(f"{in_dir}/run.json: model is {run['model']!r}, expected '2.5dof'")
-    steady_path = os.path.join(in_dir, "steady_v6.3.json")
+    steady_path = steady_path or os.path.join(in_dir, "steady_v6.3.json")
     steady = read_steady(steady_path, run["gamma"])
     v0 = steady["v"]
     if not math.isclose(v0, 6.3, abs_tol=1e-9):
@@ -767,6 +767,8 @@ def main(argv):
     f3.add_argument("--in", dest="in_dir", required=True,
                     help="run folder of vbif continue --vary v, with steady_v6.3.json")
     f3.add_argument("--out", dest="out_dir", required=True, help="folder for fig3_traditional.png")
+    f3.add_argument("--steady", dest="steady", default=None,
+                    help="the vbif steady --json output at v = 6.3 m/s (default: IN/steady_v6.3.json)")
     f9 = sub.add_parser("fig9a", help="Figure 9(a): the Hopf curve of the cornering/donut "
                         "steady state in the (Md, gamma) plane")
     f9.add_argument("--in", dest="in_dir", required=True,
@@ -774,7 +776,8 @@ def main(argv):
     f9.add_argument("--out", dest="out_dir", required=True, help="folder for fig9a_hopf_curve.png")
     a = p.parse_args(argv)
     try:
-        out = {"fig8": fig8, "fig3": fig3, "fig9a": fig9a}[a.figure](a.in_dir, a.out_dir)
+        extra = {"steady_path": a.steady} if a.figure == "fig3" else {}
+        out = {"fig8": fig8, "fig3": fig3, "fig9a": fig9a}[a.figure](a.in_dir, a.out_dir, **extra)
     except InputError as e:
         print(f"plot_branches.py: {e}", file=sys.stderr)
         return 1

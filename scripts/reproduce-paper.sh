@@ -67,30 +67,41 @@ step_tableB1() {
   "$PY" scripts/compare_paper.py tableB1 --dir "$OUT"
 }
 
-# Fig 3: the traditional 2.5-DoF model at gamma = 10 deg: branches of steady
-# states in v (one fresh run folder, renamed into place), the five steady states
-# at v = 6.3 m/s saved beside them, then the plot from these files.
+# run_study FIG TMP: runs the study examples/studies/FIG.toml into the fresh
+# folder TMP (made by the caller with mktemp -d, renamed into place by
+# replace_dir once everything in it is there: no stale task folders from an
+# older study).
+run_study() {
+  local fig=$1 tmp=$2
+  printf '[paper]   vbif run examples/studies/%s.toml -> %s\n' "$fig" "$OUT/$fig"
+  if ! "$VBIF" run "examples/studies/$fig.toml" --out "$tmp" >"$tmp.log"; then
+    cat "$tmp.log" >&2
+    rm -rf "$tmp" "$tmp.log"
+    printf '[paper] command failed: vbif run examples/studies/%s.toml\n' "$fig" >&2
+    return 1
+  fi
+  rm -f "$tmp.log"
+}
+
+# replace_dir TMP DIR: TMP becomes DIR.
+replace_dir() {
+  rm -rf "$2"
+  mv "$1" "$2"
+}
+
+# Fig 3: the traditional 2.5-DoF model at gamma = 10 deg (examples/studies/fig3.toml):
+# branches of steady states in v (task folder branches/) and the five steady states
+# at v = 6.3 m/s (task steady_v6.3, saved as steady_v6.3.json beside them), then the
+# plot from these files.
 step_fig3() {
   local dir="$OUT/fig3" tmp
   tmp=$(mktemp -d "$dir.tmp.XXXXXX")
   chmod 755 "$tmp"
-  printf '[paper]   vbif continue --model 2.5dof --gamma-deg 10 --vary v -> %s\n' "$dir"
-  if ! "$VBIF" continue --model 2.5dof --gamma-deg 10 --vary v --from 0.5 --to 30 \
-      --out "$tmp" >"$tmp.log"; then
-    cat "$tmp.log" >&2
-    rm -rf "$tmp" "$tmp.log"
-    printf '[paper] command failed: vbif continue --model 2.5dof --gamma-deg 10\n' >&2
-    return 1
-  fi
-  rm -f "$tmp.log"
-  if ! capture "$tmp/steady_v6.3.json" \
-      "$VBIF" steady --model 2.5dof --gamma-deg 10 --v 6.3 --json; then
-    rm -rf "$tmp"
-    return 1
-  fi
-  rm -rf "$dir"
-  mv "$tmp" "$dir"
-  "$PY" scripts/plot_branches.py fig3 --in "$dir" --out "$OUT"
+  run_study fig3 "$tmp" || return 1
+  cp "$tmp/steady_v6.3/log.txt" "$tmp/steady_v6.3.json"
+  replace_dir "$tmp" "$dir"
+  "$PY" scripts/plot_branches.py fig3 --in "$dir/branches" --steady "$dir/steady_v6.3.json" \
+    --out "$OUT"
 }
 
 # Fig 6: the adhesion ellipse (18) at Fz = 5000 N.
@@ -112,50 +123,29 @@ step_fig7() {
   "$PY" scripts/plot_tire.py --in "$OUT/tire" --out "$OUT"
 }
 
-# Fig 8: branches of steady states in Md at gamma = +-5, +-10, +-15 deg (one run
-# folder each; the negative steering gives the light-red drifting branches), then
-# the 3x3 bifurcation diagram from the run folders.
+# Fig 8: branches of steady states in Md at gamma = +-5, +-10, +-15 deg
+# (examples/studies/fig8.toml: one task folder gamma_<G> each; the negative
+# steering gives the light-red drifting branches), then the 3x3 bifurcation
+# diagram from the task folders.
 step_fig8() {
-  local g dir tmp
-  mkdir -p "$OUT/fig8"
-  for g in 5 10 15 -5 -10 -15; do
-    dir="$OUT/fig8/gamma_$g"
-    # A fresh folder, renamed into place: no stale branch files from an older run.
-    tmp=$(mktemp -d "$dir.tmp.XXXXXX")
-    chmod 755 "$tmp"
-    printf '[paper]   vbif continue --gamma-deg %s -> %s\n' "$g" "$dir"
-    if ! "$VBIF" continue --model 5dof --gamma-deg "$g" --vary Md --from 1 --to 900 \
-        --out "$tmp" >"$tmp.log"; then
-      cat "$tmp.log" >&2
-      rm -rf "$tmp" "$tmp.log"
-      printf '[paper] command failed: vbif continue --gamma-deg %s\n' "$g" >&2
-      return 1
-    fi
-    rm -f "$tmp.log"
-    rm -rf "$dir"
-    mv "$tmp" "$dir"
-  done
-  "$PY" scripts/plot_branches.py fig8 --in "$OUT/fig8" --out "$OUT"
+  local dir="$OUT/fig8" tmp
+  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+  chmod 755 "$tmp"
+  run_study fig8 "$tmp" || return 1
+  replace_dir "$tmp" "$dir"
+  "$PY" scripts/plot_branches.py fig8 --in "$dir" --out "$OUT"
 }
 
 # Fig 9(a): the Hopf curve of the cornering/donut steady state in the (Md, gamma)
-# plane for gamma = 3..20 deg (one fresh run folder, renamed into place), then the
-# stability diagram from it.
+# plane for gamma = 3..20 deg and the fold curves (examples/studies/fig9a.toml:
+# task folders hopf/ and fold/), then the stability diagram from the Hopf curve.
 step_fig9a() {
   local dir="$OUT/fig9a" tmp
   tmp=$(mktemp -d "$dir.tmp.XXXXXX")
   chmod 755 "$tmp"
-  printf '[paper]   vbif hopf-curve --model 5dof --gamma-deg-range 3:20 -> %s\n' "$dir"
-  if ! "$VBIF" hopf-curve --model 5dof --gamma-deg-range 3:20 --out "$tmp" >"$tmp.log"; then
-    cat "$tmp.log" >&2
-    rm -rf "$tmp" "$tmp.log"
-    printf '[paper] command failed: vbif hopf-curve --model 5dof --gamma-deg-range 3:20\n' >&2
-    return 1
-  fi
-  rm -f "$tmp.log"
-  rm -rf "$dir"
-  mv "$tmp" "$dir"
-  "$PY" scripts/plot_branches.py fig9a --in "$dir" --out "$OUT"
+  run_study fig9a "$tmp" || return 1
+  replace_dir "$tmp" "$dir"
+  "$PY" scripts/plot_branches.py fig9a --in "$dir/hopf" --out "$OUT"
 }
 
 # The comparison table: computed against published values (stdout).

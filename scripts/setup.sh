@@ -22,6 +22,8 @@ packages=(
   libgtest-dev
   libtomlplusplus-dev
   nlohmann-json3-dev
+  openmpi-bin
+  libopenmpi-dev
   python3
   python3-numpy
   python3-matplotlib

@@ -1,6 +1,7 @@
 // vbif hopf-curve: the Hopf curve of the 5-DoF car in the (Md, gamma) plane
 // (Fig 9(a)), started from the Hopf point of an Md-study, with its
 // generalized Hopf (GH) points, exported to a run folder.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -26,8 +27,9 @@ const char* kUsage =
     "in (Md, gamma) by pseudo-arclength on the standard Hopf system in both\n"
     "directions up to the ends of the range, with the first Lyapunov coefficient\n"
     "l1 at every point; a sign change of l1 is a generalized Hopf (GH) point,\n"
-    "located. Writes DIR/hopf_curve.csv (one row per point, ordered by gamma),\n"
-    "DIR/special_points.json (GH and EP points) and DIR/run.json.";
+    "located. Writes DIR/hopf_curve.csv (one row per point, ordered along the curve),\n"
+    "DIR/special_points.json (GH, BT and EP points) and DIR/run.json. A curve that\n"
+    "reaches a Bogdanov-Takens point (omega -> 0) ends there.";
 
 nlohmann::json Point(const HopfCurvePoint& p, const std::vector<VariableInfo>& states) {
   nlohmann::json state = nlohmann::json::object();
@@ -122,7 +124,7 @@ int RunHopfCurve(const std::vector<std::string>& args, std::ostream& os) {
   for (const auto& sp : specials) {
     nlohmann::json j;
     j["branch"] = 1;
-    j["type"] = sp.type == HopfCurveSpecialType::kGeneralizedHopf ? "GH" : "EP";
+    j["type"] = ToString(sp.type);  // GH, BT or EP
     j["params"] = {{"gamma", sp.point.params[0]}, {"Md", sp.point.params[1]}};
     j["state"] = Point(sp.point, states);
     j["eigenvalues"] = nlohmann::json::array();
@@ -150,14 +152,19 @@ int RunHopfCurve(const std::vector<std::string>& args, std::ostream& os) {
   run["wall_time_s"] = seconds;
   WriteFileAtomic(out + "/run.json", run.dump(2) + "\n");
 
+  double g_lo = 0.0, g_hi = 0.0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    g_lo = i ? std::min(g_lo, pts[i].params[0]) : pts[i].params[0];
+    g_hi = i ? std::max(g_hi, pts[i].params[0]) : pts[i].params[0];
+  }
   Print(os, "Hopf curve: %zu points, gamma %.3f..%.3f deg, %.1f ms -> %s/\n", pts.size(),
-              pts.empty() ? 0.0 : pts.front().params[0] / deg,
-              pts.empty() ? 0.0 : pts.back().params[0] / deg, 1e3 * seconds, out.c_str());
-  for (const auto& sp : specials)
-    if (sp.type == HopfCurveSpecialType::kGeneralizedHopf)
-      Print(os, "  GH   gamma = %.6f deg, Md = %.6f N m, omega = %.6f rad/s%s\n",
-                  sp.point.params[0] / deg, sp.point.params[1], sp.point.omega,
-                  sp.converged ? "" : "  [not converged]");
+        g_lo / deg, g_hi / deg, 1e3 * seconds, out.c_str());
+  for (const auto& sp : specials) {
+    if (sp.type == HopfCurveSpecialType::kEndPoint) continue;
+    Print(os, "  %-4s gamma = %.6f deg, Md = %.6f N m, omega = %.6f rad/s%s\n", ToString(sp.type),
+          sp.point.params[0] / deg, sp.point.params[1], sp.point.omega,
+          sp.converged ? "" : "  [not converged]");
+  }
   return 0;
 }
 

@@ -1,6 +1,7 @@
 #include "vbif/continuation/hopf_curve.h"
 
 #include "hopf_internal.h"
+#include "vbif/continuation/fold_curve.h"
 
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -217,6 +218,10 @@ bool HopfCurveOptions::IsValid(std::string* error) const {
   if (!(gh_bracket_tol > 0.0) || !std::isfinite(gh_bracket_tol))
     return fail("gh_bracket_tol must be > 0");
   if (gh_max_iterations < 1) return fail("gh_max_iterations must be >= 1");
+  if (!(bt_lookahead > 0.0) || !std::isfinite(bt_lookahead))
+    return fail("bt_lookahead must be finite and > 0");
+  if (!(bt_reach_factor > 0.0) || !std::isfinite(bt_reach_factor))
+    return fail("bt_reach_factor must be finite and > 0");
   std::string sub;
   if (!newton.IsValid(&sub)) {
     if (error) *error = "newton." + sub;
@@ -239,6 +244,7 @@ const char* ToString(HopfCurveStatus status) {
     case HopfCurveStatus::kMaxSteps: return "max_steps";
     case HopfCurveStatus::kStepTooSmall: return "step_too_small";
     case HopfCurveStatus::kStartFailed: return "start_failed";
+    case HopfCurveStatus::kBogdanovTakens: return "bogdanov_takens";
   }
   return "unknown";
 }
@@ -246,6 +252,7 @@ const char* ToString(HopfCurveStatus status) {
 const char* ToString(HopfCurveSpecialType type) {
   switch (type) {
     case HopfCurveSpecialType::kGeneralizedHopf: return "GH";
+    case HopfCurveSpecialType::kBogdanovTakens: return "BT";
     case HopfCurveSpecialType::kEndPoint: return "EP";
   }
   return "unknown";
@@ -315,6 +322,67 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
     return true;
   };
 
+  // Bogdanov-Takens detection (header comment).
+  double last_chord = 0.0;  // |u_k - u_{k-1}| of the last accepted step
+  int bt_tried = -1;        // the accepted point a BT location started from
+  // Arclength to omega = 0 by linear extrapolation of omega^2 over the last
+  // step; infinity if omega did not decrease.
+  const auto remaining_to_bt = [&]() {
+    const size_t k = res.points.size();
+    if (k < 2) return std::numeric_limits<double>::infinity();
+    const double w1 = res.points[k - 1].omega, w0 = res.points[k - 2].omega;
+    const double drop = w0 * w0 - w1 * w1;
+    if (!(drop > 0.0) || !(last_chord > 0.0)) return std::numeric_limits<double>::infinity();
+    return w1 * w1 * last_chord / drop;
+  };
+  // Locates BT from the last accepted point; true (and the run stops) if it
+  // converged within `reach` of it in (x, p_a, p_b).
+  const auto try_bt = [&](double reach, const char* why) {
+    if (!options.detect_bogdanov_takens || !std::isfinite(reach)) return false;
+    const int k = static_cast<int>(res.points.size()) - 1;
+    if (bt_tried == k) return false;
+    bt_tried = k;
+    const HopfCurvePoint& last = res.points.back();
+    BogdanovTakensOptions bo;
+    bo.newton = options.newton;
+    bo.newton.max_iterations = std::max(bo.newton.max_iterations, 30);
+    bo.differences = options.differences;
+    const BogdanovTakensResult bt =
+        LocateBogdanovTakens(vf, last.x, last.params, param_a, param_b, bo);
+    if (bt.status != BogdanovTakensStatus::kConverged) return false;
+    const double dist = std::sqrt((bt.x - last.x).squaredNorm() + std::pow(bt.pa - last.pa, 2) +
+                                  std::pow(bt.pb - last.pb, 2));
+    if (!(dist <= reach)) return false;
+    HopfCurveSpecialPoint sp;
+    sp.type = HopfCurveSpecialType::kBogdanovTakens;
+    sp.point.x = bt.x;
+    sp.point.params = bt.params;
+    sp.point.pa = bt.pa;
+    sp.point.pb = bt.pb;
+    sp.point.omega = 0.0;
+    sp.point.l1_ok = false;
+    sp.point.q = bt.q0.size() == n ? VectorXcd(bt.q0.cast<Complex>()) : VectorXcd();
+    sp.point.arclength = last.arclength + dist;
+    sp.index = k;
+    sp.converged = true;
+    sp.eigenvalues = bt.eigenvalues;
+    sp.bt_a = bt.a;
+    sp.bt_b = bt.b;
+    sp.normal_form_ok = bt.normal_form_ok;
+    std::ostringstream os;
+    os << "Bogdanov-Takens point at p_a = " << bt.pa << ", p_b = " << bt.pb << " (" << why
+       << "; last Hopf point omega = " << last.omega << " at distance " << dist << ")";
+    if (bt.normal_form_ok) os << ", normal form a = " << bt.a << ", b = " << bt.b;
+    sp.message = os.str();
+    res.special_points.push_back(sp);
+    res.status = HopfCurveStatus::kBogdanovTakens;
+    std::ostringstream ms;
+    ms << "the Hopf curve ends at a Bogdanov-Takens point (omega -> 0) at p_a = " << bt.pa
+       << ", p_b = " << bt.pb;
+    res.message = ms.str();
+    return true;
+  };
+
   double ds = options.ds;
   bool done = false;
   res.status = HopfCurveStatus::kMaxSteps;
@@ -322,6 +390,10 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
     const VectorXd pred = u + ds * t;
     NewtonResult nr = SolveBorderedNewton(residual, pred, t, pred, newton);
     bool ok = nr.converged() && nr.x[3 * n] > 0.0;
+    if (nr.converged() && !(nr.x[3 * n] > 0.0) &&
+        try_bt(options.bt_reach_factor * ds,
+               "the corrector crossed omega = 0"))
+      break;
     VectorXd u1 = nr.x;
     bool final_point = false;
     if (ok) {
@@ -361,6 +433,9 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
     if (!ok) {
       ds *= 0.5;
       if (ds < options.ds_min) {
+        if (try_bt(options.bt_reach_factor * std::max(remaining_to_bt(), 2.0 * options.ds_min),
+                   "the step fell below ds_min while omega decreased"))
+          break;
         res.status = HopfCurveStatus::kStepTooSmall;
         std::ostringstream os;
         os << "corrector failed with ds < ds_min at p_a = " << u[ia] << ", p_b = " << u[ib];
@@ -372,7 +447,8 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
 
     // Accept u1.
     const double s1 = t.dot(u1 - u);
-    arclength += (u1 - u).norm();
+    last_chord = (u1 - u).norm();
+    arclength += last_chord;
     HopfCurvePoint pt = MakePoint(vf, sys, u1, param_a, param_b, arclength, options.lyapunov,
                                   options.richardson_l1);
     const HopfCurvePoint& prev = res.points.back();
@@ -453,6 +529,9 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
     u = u1;
     Renormalise(&sys, &u);
     if (!Tangent(sys, u, &t)) {
+      if (try_bt(options.bt_reach_factor * std::max(remaining_to_bt(), last_chord),
+                 "the Hopf system became singular while omega decreased"))
+        break;
       res.status = HopfCurveStatus::kStepTooSmall;
       res.message = "the Hopf system became singular (no unique tangent)";
       break;
@@ -461,6 +540,14 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
     if (dot == 0.0) dot = t.dot(t_old);
     if (dot < 0.0) t = -t;
     if (nr.iterations <= 3) ds = std::min(1.5 * ds, options.ds_max);
+    // omega^2 extrapolated to 0 within bt_lookahead steps of the last length.
+    {
+      const double rem = remaining_to_bt();
+      if (rem <= options.bt_lookahead * last_chord &&
+          try_bt(options.bt_reach_factor * std::max(rem, last_chord),
+                 "omega^2 extrapolates to 0 within the next steps"))
+        break;
+    }
   }
   if (res.status == HopfCurveStatus::kMaxSteps) res.message = "max_steps reached";
 

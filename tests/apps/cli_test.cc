@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -212,6 +213,31 @@ TEST(Cli, ParameterFileAndOverrideAreApplied) {
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.err.find(":2:"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("mass"), std::string::npos) << r.err;
+}
+
+TEST(Cli, LqrJsonSchemaAndErrors) {
+  const RunResult r = Vbif("lqr --gamma-deg 10 --Md 696.7 --state drifting --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  for (const char* key : {"state", "inputs", "A", "B", "K", "closed_loop_eigenvalues"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_EQ(j["A"].size(), 5u);
+  EXPECT_EQ(j["B"].size(), 5u);
+  EXPECT_EQ(j["B"][0].size(), 2u);  // columns gamma, Md
+  EXPECT_EQ(j["K"].size(), 2u);     // rows gamma, Md
+  EXPECT_EQ(j["K"][0].size(), 5u);
+  EXPECT_NEAR(j["inputs"]["gamma"].get<double>(), 10.0 * M_PI / 180.0, 1e-15);
+  EXPECT_LT(j["state"]["omega"].get<double>(), 0.0);  // drifting: against the steering
+  for (const auto& z : j["closed_loop_eigenvalues"]) EXPECT_LT(z[0].get<double>(), 0.0);
+  // No cornering state there: a numerical failure with a reason, exit 1.
+  const RunResult none = Vbif("lqr --gamma-deg 10 --Md 696.7 --state cornering");
+  EXPECT_EQ(none.code, 1);
+  EXPECT_NE(none.err.find("no cornering steady state"), std::string::npos) << none.err;
+  EXPECT_TRUE(none.out.empty());
+  ExpectBadInput("lqr --gamma-deg 10 --Md 696.7 --state spin", "--state");
+  ExpectBadInput("lqr --gamma-deg 10 --Md 696.7 --state donut --q 1,1", "--q");
+  ExpectBadInput("lqr --gamma-deg 10 --Md 696.7 --state donut --r 1,-1", "--r");
+  ExpectBadInput("lqr --gamma-deg 10 --state donut", "Md");
 }
 
 }  // namespace

@@ -10,6 +10,13 @@
 //  - Brusselator x' = a - (b + 1) x + x^2 y, y' = b x - x^2 y: Hopf at
 //    b = 1 + a^2 with omega = a and l1 = -(a^2 + 2) / (2 a (1 + 2 a^2))
 //    (derived in hopf_test.cc), a curve on which the Hopf value moves.
+//  - Bogdanov-Takens normal form x1' = x2, x2' = b1 + b2 x1 + x1^2 + s x1 x2
+//    (s = -1, +1). Equilibria x2 = 0, x1^2 + b2 x1 + b1 = 0 with J = [[0, 1],
+//    [b2 + 2 x1, s x1]]: Hopf where trace s x1 = 0 (so b1 = 0) and
+//    det = -b2 > 0, i.e. the curve b1 = 0, b2 < 0 with omega^2 = -b2, ending
+//    at the BT point (0, 0); for b2 > 0 the same x1 = 0 is a neutral saddle
+//    (eigenvalues +-sqrt(b2)). BT normal-form coefficients (fold_curve.h's
+//    normalisation, derived in fold_curve_test.cc): a = 1, b = s.
 #include "vbif/continuation/hopf_curve.h"
 
 #include <gtest/gtest.h>
@@ -48,6 +55,22 @@ struct Bautin {
 };
 
 
+struct BogdanovTakensNormalForm {
+  static constexpr int kDim = 2, kNumParams = 2, kNumSwitching = 0;
+  double s = -1.0;
+  std::vector<VariableInfo> States() const { return {{"x1", "1", ""}, {"x2", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"b1", "1", ""}, {"b2", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 2>& p, Vec<T, 2>* dx) const {
+    (*dx)[0] = x[1];
+    (*dx)[1] = p[0] + p[1] * x[0] + x[0] * x[0] + s * x[0] * x[1];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 2>&, const Vec<T, 2>&, Vec<T, 0>*) const {}
+};
+
 TEST(HopfCurve, OptionsValidation) {
   HopfCurveOptions o;
   std::string err;
@@ -61,6 +84,14 @@ TEST(HopfCurve, OptionsValidation) {
   o = HopfCurveOptions{};
   o.direction = 0;
   EXPECT_FALSE(o.IsValid(&err));
+  o = HopfCurveOptions{};
+  o.bt_lookahead = 0.0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("bt_lookahead"), std::string::npos) << err;
+  o = HopfCurveOptions{};
+  o.bt_reach_factor = -1.0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("bt_reach_factor"), std::string::npos) << err;
 
   const VectorField vf = MakeVectorField(Bautin{});
   const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.1, -0.5), 0);
@@ -146,6 +177,70 @@ TEST(HopfCurve, BrusselatorHopfCurveBEqualsOnePlusASquared) {
   std::printf("[ brusselator ] %zu points, max |b - 1 - a^2| = %.1e, max |omega - a| = %.1e\n",
               r.points.size(), worst_b, worst_w);
 }
+
+// The Hopf curve b1 = 0, b2 < 0 ends at the BT point (0, 0). With
+// bt_lookahead tiny the omega^2 extrapolation never triggers, and the BT
+// point is found when the corrector crosses omega = 0 or the step collapses.
+void CheckBtNormalFormHopfCurve(double lookahead) {
+  for (double s : {-1.0, 1.0}) {
+    BogdanovTakensNormalForm m;
+    m.s = s;
+    const VectorField vf = MakeVectorField(m);
+    const HopfResult h =
+        LocateHopf(vf, Eigen::Vector2d(0.01, 0.0), Eigen::Vector2d(0.0, -0.5), /*b1*/ 0);
+    ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+    EXPECT_NEAR(h.omega, std::sqrt(0.5), 1e-10);
+    HopfCurveOptions o;
+    o.pb_min = -1.0;
+    o.pb_max = 1.0;  // beyond BT: must not be reached (neutral saddles)
+    o.direction = 1;  // b2 increasing towards 0
+    o.ds = 0.05;
+    o.bt_lookahead = lookahead;
+    const HopfCurveResult r = ContinueHopfCurve(vf, h, /*param_a=*/0, /*param_b=*/1, o);
+    ASSERT_EQ(r.status, HopfCurveStatus::kBogdanovTakens) << r.message;
+    ASSERT_GE(r.points.size(), 3u);
+    for (const HopfCurvePoint& p : r.points) {
+      // Every reported point is a true Hopf point: b1 = 0, omega^2 = -b2 > 0
+      // (the exact condition trace = 0, det = -b2 > 0), to the corrector's
+      // residual (1e-12) times O(1) conditioning, which degrades as omega -> 0
+      // (the system is singular at BT): 1e-9.
+      EXPECT_LT(p.pb, 0.0) << "a point on the neutral-saddle side, b2 = " << p.pb;
+      EXPECT_GT(p.omega, 0.0);
+      EXPECT_NEAR(p.pa, 0.0, 1e-9) << "b2 = " << p.pb;
+      EXPECT_NEAR(p.omega * p.omega, -p.pb, 1e-9) << "b2 = " << p.pb;
+    }
+    int bts = 0;
+    for (const HopfCurveSpecialPoint& sp : r.special_points) {
+      if (sp.type != HopfCurveSpecialType::kBogdanovTakens) continue;
+      ++bts;
+      EXPECT_TRUE(sp.converged);
+      // Newton on the regular square BT system (residual 1e-12): the BT point
+      // is exact to ~1e-12, not limited by the last Hopf point's distance
+      // O(omega^2); 1e-8 (better than the ~1e-6 asked).
+      EXPECT_NEAR(sp.point.pa, 0.0, 1e-8) << sp.message;
+      EXPECT_NEAR(sp.point.pb, 0.0, 1e-8) << sp.message;
+      EXPECT_LT(sp.point.x.norm(), 1e-8);
+      EXPECT_EQ(sp.point.omega, 0.0);
+      ASSERT_EQ(sp.eigenvalues.size(), 2);
+      EXPECT_LT(std::abs(sp.eigenvalues[0]), 1e-6);
+      EXPECT_LT(std::abs(sp.eigenvalues[1]), 1e-6);
+      ASSERT_TRUE(sp.normal_form_ok);
+      EXPECT_NEAR(sp.bt_a, 1.0, 1e-8);
+      EXPECT_NEAR(sp.bt_b, s, 1e-8);
+      std::printf("[ bt s=%+g lookahead %g ] Hopf curve: %zu points, last omega = %.3e; BT at b1 = %.2e, "
+                  "b2 = %.2e (%s)\n",
+                  s, lookahead, r.points.size(), r.points.back().omega, sp.point.pa, sp.point.pb,
+                  sp.message.c_str());
+    }
+    EXPECT_EQ(bts, 1);
+    EXPECT_EQ(r.special_points.back().type, HopfCurveSpecialType::kEndPoint);
+  }
+}
+
+TEST(HopfCurve, BogdanovTakensNormalFormCurveEndsAtBt) { CheckBtNormalFormHopfCurve(2.0); }
+
+TEST(HopfCurve, BogdanovTakensFoundWithoutExtrapolation) { CheckBtNormalFormHopfCurve(1e-9); }
+
 
 }  // namespace
 }  // namespace vbif

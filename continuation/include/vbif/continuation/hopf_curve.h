@@ -27,9 +27,33 @@
 // step, re-correcting the curve at every trial point, until |l1| <= gh_l1_tol
 // or the bracket is below gh_bracket_tol.
 //
+// Bogdanov-Takens (BT) points. As the curve approaches a BT point omega -> 0
+// (omega^2 is linear in the arclength there, e.g. omega^2 = -beta2 for the BT
+// normal form), and at omega = 0 the standard system above is singular: its
+// solutions with omega = 0, q_i = 0 are the fold curve, which the Hopf curve
+// meets there (a branch point of the system), and past it only the mirror
+// image omega < 0 of the same curve exists. So BT is detected, not crossed:
+// when at an accepted point omega decreased and the linear extrapolation of
+// omega^2 reaches 0 within bt_lookahead steps of the last length, when the
+// corrector converged to omega <= 0 (the step crossed the BT point), or when
+// the run is about to stop (step too small, singular system) with omega
+// decreasing, the BT point is located by Newton on the minimally augmented BT
+// system (LocateBogdanovTakens, fold_curve.h) from the last Hopf point. It is
+// accepted if it converged with a verified double zero eigenvalue and lies
+// within bt_reach_factor times the predicted remaining arclength (or the
+// step) of that point; the run then stops with status kBogdanovTakens and a
+// BT special point (normal-form coefficients a, b). A failed or distant
+// location is ignored and the run goes on. Re-formulating with kappa =
+// omega^2 (MatCont) would carry the curve through BT onto the neutral-saddle
+// branch (real pair +-sqrt(-kappa)), which is not a Hopf curve; stopping at BT
+// guarantees that neutral saddles are never reported as Hopf points (every
+// point has omega > 0, J q = i omega q), and the BT point itself is located
+// on a regular square system, to the Newton tolerance (not to the O(omega^2)
+// distance of the last Hopf point).
+//
 // A run ends at a bound on p_a or p_b (the last point is re-solved exactly on
-// the bound), after max_steps, or when the step falls below ds_min.
-// Invalid input throws std::invalid_argument naming the field.
+// the bound), after max_steps, when the step falls below ds_min, or at a BT
+// point. Invalid input throws std::invalid_argument naming the field.
 #pragma once
 
 #include <Eigen/Core>
@@ -83,6 +107,13 @@ struct HopfCurveOptions {
   double gh_l1_tol = 1e-12;
   double gh_bracket_tol = 1e-10;
   int gh_max_iterations = 60;
+  // BT detection (header comment): lookahead in steps for the omega^2
+  // extrapolation, and the acceptance radius of the located BT point in
+  // (x, p_a, p_b) as a multiple of the predicted remaining arclength (or of
+  // the step, whichever is larger).
+  bool detect_bogdanov_takens = true;
+  double bt_lookahead = 2.0;
+  double bt_reach_factor = 4.0;
 
   bool IsValid(std::string* error) const;
 };
@@ -92,6 +123,7 @@ enum class HopfCurveStatus {
   kMaxSteps,       // max_steps accepted points
   kStepTooSmall,   // the corrector failed with ds < ds_min
   kStartFailed,    // the start is not a converged Hopf point or is singular
+  kBogdanovTakens, // stopped at a Bogdanov-Takens point (omega -> 0), located
 };
 
 const char* ToString(HopfCurveStatus status);
@@ -108,19 +140,26 @@ struct HopfCurvePoint {
   double arclength = 0.0;   // accumulated from the start
 };
 
-enum class HopfCurveSpecialType { kGeneralizedHopf, kEndPoint };
+enum class HopfCurveSpecialType { kGeneralizedHopf, kBogdanovTakens, kEndPoint };
 
 const char* ToString(HopfCurveSpecialType type);
 
 struct HopfCurveSpecialPoint {
   HopfCurveSpecialType type = HopfCurveSpecialType::kEndPoint;
   HopfCurvePoint point;
-  // Index of the accepted point before it (GH) or of the point itself (EP).
+  // Index of the accepted point before it (GH, BT) or of the point itself (EP).
+  // A BT point has omega = 0, q = q0 (real: J q0 = 0), l1_ok = false.
   int index = 0;
   // GH: the final bracket width on the arclength, and whether |l1| <= gh_l1_tol
   // or the bracket criterion was met.
   double bracket = 0.0;
   bool converged = false;
+  // BT only: eigenvalues of J_x at the point and the normal-form
+  // coefficients a, b of LocateBogdanovTakens (normal_form_ok false if not
+  // computed).
+  Eigen::VectorXcd eigenvalues;
+  double bt_a = 0.0, bt_b = 0.0;
+  bool normal_form_ok = false;
   std::string message;
 };
 
