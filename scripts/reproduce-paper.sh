@@ -148,12 +148,63 @@ step_fig9a() {
   "$PY" scripts/plot_branches.py fig9a --in "$dir/hopf" --out "$OUT"
 }
 
+# Figs 10-13 (gamma = 10 deg): vbif phase-portrait at the paper's four torques
+# into $OUT/sim/md<M>/ (trajectories from a 6 x 6 grid in (arctan(sigma/v),
+# omega), the steady states, and the periodic attractor of a long simulation,
+# its period detected on a Poincare section: at 487.7 and 541.5 N m these are
+# the stable orbits G and H). The attractor runs are long at 487.7 N m, where
+# the orbit G is weakly attracting (Re lambda = 0.002 1/s at E).
+sim_portraits() {
+  local spec md t_orbit dir tmp
+  mkdir -p "$OUT/sim"
+  for spec in 54.1:0 487.7:6000 541.5:400 696.7:200; do
+    md=${spec%%:*}
+    t_orbit=${spec#*:}
+    dir="$OUT/sim/md$md"
+    tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+    chmod 755 "$tmp"
+    printf '[paper]   vbif phase-portrait --Md %s -> %s\n' "$md" "$dir"
+    if ! "$VBIF" phase-portrait --model 5dof --gamma-deg 10 --Md "$md" --grid 6 --t-end 30 \
+        --orbit-t-end "$t_orbit" --orbit-periods 3 --out "$tmp" >"$tmp.log"; then
+      cat "$tmp.log" >&2
+      rm -rf "$tmp" "$tmp.log"
+      return 1
+    fi
+    rm -f "$tmp.log"
+    replace_dir "$tmp" "$dir"
+  done
+}
+
+sim_dirs() { printf '%s ' "$OUT/sim/md54.1" "$OUT/sim/md487.7" "$OUT/sim/md541.5" "$OUT/sim/md696.7"; }
+
+# Fig 10: the phase portraits (simulated attractors drawn as the orbits).
+step_fig10() {
+  sim_portraits
+  # shellcheck disable=SC2046
+  "$PY" scripts/plot_simulation.py fig10 --in $(sim_dirs) --out "$OUT"
+}
+
+# Fig 11: traces of the centre of gravity (steady-state circles, attractors).
+step_fig11() {
+  [[ -f "$OUT/sim/md696.7/run.json" ]] || sim_portraits
+  # shellcheck disable=SC2046
+  "$PY" scripts/plot_simulation.py fig11 --in $(sim_dirs) --out "$OUT"
+}
+
+# Figs 12 and 13: time profiles and slips of the orbits G (487.7 N m) and H
+# (541.5 N m), the slips against each tire's adhesion ellipse.
+step_fig12_13() {
+  [[ -f "$OUT/sim/md541.5/orbit.csv" ]] || sim_portraits
+  "$PY" scripts/plot_simulation.py fig12 --in "$OUT/sim/md487.7" --out "$OUT"
+  "$PY" scripts/plot_simulation.py fig13 --in "$OUT/sim/md541.5" --out "$OUT"
+}
+
 # The comparison table: computed against published values (stdout).
 step_compare() {
   "$PY" scripts/compare_paper.py compare --dir "$OUT"
 }
 
-all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a compare)
+all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a fig10 fig11 fig12_13 compare)
 
 # --- main --------------------------------------------------------------------
 steps=("$@")

@@ -15,6 +15,8 @@ int RunContinue(const std::vector<std::string>& args, std::ostream& os);
 int RunHopfCurve(const std::vector<std::string>& args, std::ostream& os);
 int RunFoldCurve(const std::vector<std::string>& args, std::ostream& os);
 int RunRun(const std::vector<std::string>& args, std::ostream& os);
+int RunSimulate(const std::vector<std::string>& args, std::ostream& os);
+int RunPhasePortrait(const std::vector<std::string>& args, std::ostream& os);
 int RunLqr(const std::vector<std::string>& args, std::ostream& os);
 
 const std::vector<Command>& Commands() {
@@ -30,6 +32,10 @@ const std::vector<Command>& Commands() {
        RunFoldCurve},
       {"lqr", "the LQR gain at a steady state (eqs 36-41), with A, B and closed-loop eigenvalues",
        RunLqr},
+      {"simulate", "a trajectory with the latent x-y trace (CVODE), events, Poincare period",
+       RunSimulate},
+      {"phase-portrait", "trajectories from a grid in (arctan(sigma/v), omega), Fig 10",
+       RunPhasePortrait},
       {"run", "a batch study: the tasks of a TOML file on threads (and MPI ranks)", RunRun},
   };
   return kCommands;
