@@ -16,45 +16,15 @@
 #include <sstream>
 #include <string>
 
+#include "vbif_process.h"
+
 namespace {
+
+using namespace vbif::testing_cli;
 
 namespace fs = std::filesystem;
 
-struct RunResult {
-  int code = -1;
-  std::string out, err;
-};
-
-// Runs `command` in a shell, capturing stdout, stderr and the exit code.
-RunResult Shell(const std::string& command) {
-  static int calls = 0;
-  const std::string err_file = testing::TempDir() + "vbif_run_stderr_" +
-                               std::to_string(::getpid()) + "_" + std::to_string(++calls) + ".txt";
-  RunResult r;
-  FILE* p = popen((command + " 2>" + err_file).c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream e(err_file);
-  std::stringstream ss;
-  ss << e.rdbuf();
-  r.err = ss.str();
-  std::remove(err_file.c_str());
-  return r;
-}
-
 const std::string kVbif = std::string(VBIF_BIN_DIR) + "/vbif";
-
-RunResult Vbif(const std::string& args) { return Shell(kVbif + " " + args); }
-
-int Lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
 
 // A fresh folder for one test (ctest runs tests in parallel processes).
 std::string Fresh(const std::string& name) {

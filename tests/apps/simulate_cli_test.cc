@@ -12,40 +12,11 @@
 #include <sstream>
 #include <string>
 
+#include "vbif_process.h"
+
 namespace {
 
-struct RunResult {
-  int code = -1;
-  std::string out, err;
-};
-
-// Runs build/bin/vbif with `args` (as tests/apps/cli_test.cc).
-RunResult Vbif(const std::string& args) {
-  static int calls = 0;
-  const std::string err_file = testing::TempDir() + "vbif_sim_cli_stderr_" +
-                               std::to_string(::getpid()) + "_" + std::to_string(++calls) + ".txt";
-  const std::string cmd = std::string(VBIF_BIN_DIR) + "/vbif " + args + " 2>" + err_file;
-  RunResult r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream e(err_file);
-  std::stringstream ss;
-  ss << e.rdbuf();
-  r.err = ss.str();
-  std::remove(err_file.c_str());
-  return r;
-}
-
-int Lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
+using namespace vbif::testing_cli;
 
 std::string TempFolder(const std::string& name) {
   const std::string dir = testing::TempDir() + "vbif_sim_cli_" + std::to_string(::getpid()) + "_" + name;
