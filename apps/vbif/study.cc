@@ -18,8 +18,10 @@ namespace {
 namespace fs = std::filesystem;
 
 // The subcommands a task may run: each writes a run folder (--out) or, for
-// steady, prints its result (the task's log.txt).
-const char* const kKinds[] = {"continue", "hopf-curve", "fold-curve", "steady"};
+// steady and lqr, prints its result (the task's log.txt). Kinds whose command
+// is not registered in this build are left out (StudyKinds).
+const char* const kKinds[] = {"continue", "hopf-curve", "fold-curve", "orbits", "phase-portrait",
+                              "steady",   "lqr"};
 
 // The --out of a dry run: no folder can be created under a character device,
 // so a subcommand stops with its "--out: cannot create folder" error, which
