@@ -148,6 +148,20 @@ step_fig9a() {
   "$PY" scripts/plot_branches.py fig9a --in "$dir/hopf" --out "$OUT"
 }
 
+# Fig 9(b-g): the periodic orbits from the Hopf point at gamma = 5, 10, 15 deg
+# along the paper's segments (examples/studies/fig9bg.toml: Md in [460, 530],
+# [480, 550], [500, 550] N m; at 10 deg with the labelled orbits G = 487.7 and
+# H = 541.5 N m; task folders gamma_<G>), then the amplitude of v against Md
+# with zooms near the Hopf point.
+step_fig9bg() {
+  local dir="$OUT/fig9bg" tmp
+  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+  chmod 755 "$tmp"
+  run_study fig9bg "$tmp" || return 1
+  replace_dir "$tmp" "$dir"
+  "$PY" scripts/plot_orbits.py fig9bg --in "$dir" --out "$OUT"
+}
+
 # Figs 10-13 (gamma = 10 deg): vbif phase-portrait at the paper's four torques
 # into $OUT/sim/md<M>/ (trajectories from a 6 x 6 grid in (arctan(sigma/v),
 # omega), the steady states, and the periodic attractor of a long simulation,
@@ -204,7 +218,7 @@ step_compare() {
   "$PY" scripts/compare_paper.py compare --dir "$OUT"
 }
 
-all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a fig10 fig11 fig12_13 compare)
+all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a fig9bg fig10 fig11 fig12_13 compare)
 
 # --- main --------------------------------------------------------------------
 steps=("$@")

@@ -15,6 +15,7 @@ int RunContinue(const std::vector<std::string>& args, std::ostream& os);
 int RunHopfCurve(const std::vector<std::string>& args, std::ostream& os);
 int RunFoldCurve(const std::vector<std::string>& args, std::ostream& os);
 int RunRun(const std::vector<std::string>& args, std::ostream& os);
+int RunOrbits(const std::vector<std::string>& args, std::ostream& os);
 int RunSimulate(const std::vector<std::string>& args, std::ostream& os);
 int RunPhasePortrait(const std::vector<std::string>& args, std::ostream& os);
 int RunLqr(const std::vector<std::string>& args, std::ostream& os);
@@ -36,6 +37,8 @@ const std::vector<Command>& Commands() {
        RunSimulate},
       {"phase-portrait", "trajectories from a grid in (arctan(sigma/v), omega), Fig 10",
        RunPhasePortrait},
+      {"orbits", "periodic orbits from the Hopf points while Md varies, with PD, LPC, NS, NSM (Fig 9b-g)",
+       RunOrbits},
       {"run", "a batch study: the tasks of a TOML file on threads (and MPI ranks)", RunRun},
   };
   return kCommands;

@@ -331,6 +331,16 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
     frhs.segment(n, n) = -per_res_;
   fin.block(2 * n, 0, 2, 2 * n + 2) = carry_border_.leftCols(2 * n + 2);
   frhs.tail(2) = carry_border_.col(2 * n + 2);
+  // Row equilibration: the carried rows of a strongly unstable orbit scale
+  // like |mu_max| (A* = -B* M), the periodicity rows like 1, so that
+  // FullPivLU's relative pivot threshold would call a well-posed system
+  // singular at |mu| ~ 1e10. Scaling rows changes no solution.
+  for (int i = 0; i < fs; ++i) {
+    const double s = fin.row(i).cwiseAbs().maxCoeff();
+    if (!(s > 0.0) || !std::isfinite(s)) return false;
+    fin.row(i) /= s;
+    frhs[i] /= s;
+  }
   Eigen::FullPivLU<MatrixXd> lu(fin);
   if (!lu.isInvertible()) return false;
   const VectorXd z = lu.solve(frhs);
@@ -380,6 +390,16 @@ void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::V
 
 Eigen::MatrixXd CollocationSystem::Monodromy() const {
   return -b_star_.partialPivLu().solve(a_star_);
+}
+
+std::vector<Eigen::MatrixXd> CollocationSystem::TransferMatrices() const {
+  const int n = n_, npiv = n * (ncol_ - 1), cl = npiv, cr = npiv + n;
+  std::vector<MatrixXd> t(ntst_);
+  for (int j = 0; j < ntst_; ++j) {
+    const MatrixXd a = work_[j].block(npiv, cl, n, n), b = work_[j].block(npiv, cr, n, n);
+    t[j] = -b.partialPivLu().solve(a);
+  }
+  return t;
 }
 
 Eigen::VectorXcd CollocationSystem::Multipliers() const {

@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
@@ -85,6 +86,14 @@ double RefinedExtremum(const std::vector<double>& y, bool minimum) {
     if (std::abs(shift) <= 1.0) v = y0 - 0.125 * (yp - ym) * (yp - ym) / curv;
   }
   return minimum ? std::min(v, y0) : std::max(v, y0);
+}
+
+// The single pencil (A*, -B*) is accurate while the multipliers' moduli stay
+// within a few decades of 1; beyond, or when it has lost the trivial
+// multiplier, the product eigensolver takes over.
+bool NeedsProduct(const FloquetResult& f, double above) {
+  if (f.multipliers.size() == 0) return false;
+  return !f.ok || std::abs(f.multipliers[0]) > above || f.trivial_distance > 1e-3;
 }
 
 // One point of the continuation: packed unknowns, unit tangent and data.
@@ -194,6 +203,19 @@ class Engine {
     s->u = u;
     s->t = t / nt;
     s->floquet = ClassifyMultipliers(sys_->Multipliers(), o_.tol_stability);
+    if (NeedsProduct(s->floquet, o_.product_floquet_above)) {
+      // A singular interval block gives non-finite factors, which the
+      // product eigensolver rejects (invalid_argument): keep the pencil's
+      // multipliers then (their trivial distance flags them).
+      const std::vector<MatrixXd> factors = sys_->TransferMatrices();
+      bool finite = !factors.empty();
+      for (const MatrixXd& f : factors) finite = finite && f.allFinite();
+      if (finite) {
+        const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
+        s->floquet = ClassifyMultipliers(pe.values, o_.tol_stability);
+        ++diag_->product_floquet;
+      }
+    }
     s->pd = PdTest(s->floquet.multipliers);
     s->ns = NsTest(s->floquet.multipliers, s->floquet.trivial_index);
     s->lpc = s->t[nn() + 1];
@@ -252,7 +274,10 @@ class Engine {
     return true;
   }
 
-  double Param(const State& s) const { return s.u[s.u.size() - 1]; }
+  double Param(const State& s) const {
+    if (s.u.size() == 0) throw std::logic_error("periodic: parameter of an empty State");
+    return s.u[s.u.size() - 1];
+  }
 
   OrbitPoint MakePoint(const State& s, bool keep_profile) {
     OrbitPoint p;
@@ -279,6 +304,7 @@ class Engine {
     p.trivial_distance = s.floquet.trivial_distance;
     p.n_unstable = s.floquet.n_unstable;
     p.stable = p.n_unstable == 0;
+    p.multipliers_reliable = s.floquet.trivial_distance <= o_.trivial_tol;
     p.switching_min = s.hmin;
     p.switching_max = s.hmax;
     p.test_pd = s.pd;
@@ -347,7 +373,9 @@ class Runner {
     return true;
   }
 
-  // Illinois on sigma in (0, hi) for fn(State from a) = 0.
+  // Illinois on sigma in (0, hi) for fn(State from a) = 0. *out is the last
+  // corrected trial; it is left untouched (empty for a fresh State) and false
+  // is returned when no trial corrected.
   bool Locate(const State& a, double hi, double ga, double gb,
               const std::function<double(const State&)>& fn, State* out, double* sig,
               double* lo_out, double* hi_out, int* its, std::string* msg) {
@@ -400,7 +428,7 @@ class Runner {
       Stop(ContinuationStatus::kObserverStopped, "the observer stopped the run", t0);
       return;
     }
-    int since_adapt = 0;
+    int since_adapt = 0, retries = 0;
     while (true) {
       if (step_ >= o_.max_steps) {
         res_->branch.points.back().type = PointType::kEndPoint;
@@ -431,8 +459,11 @@ class Runner {
         int its;
         std::string msg;
         const auto fn = [this, pb](const State& s) { return eng_->Param(s) - pb; };
-        if (Locate(cur, ds, pc - pb, pn - pb, fn, &at, &sg, &lo, &hi, &its, &msg) ||
-            std::abs(eng_->Param(at) - pb) <= 1e-9 * std::max(1.0, std::abs(pb))) {
+        // Locate leaves `at` empty when no trial corrected (e.g. its first
+        // trial lands where the vector field is undefined): never read it then.
+        const bool located = Locate(cur, ds, pc - pb, pn - pb, fn, &at, &sg, &lo, &hi, &its, &msg);
+        if (at.u.size() > 0 &&
+            (located || std::abs(eng_->Param(at) - pb) <= 1e-9 * std::max(1.0, std::abs(pb)))) {
           next = at;
           sigma_end = sg;
           next.u[next.u.size() - 1] = pb;  // exact bound (within the location tolerance)
@@ -446,7 +477,19 @@ class Runner {
           continue;
         }
       }
-      Events(cur, next, sigma_end);
+      std::vector<Found> found;
+      const bool unexplained = Events(cur, next, sigma_end, &found);
+      if (unexplained && retries < o_.max_unexplained_retries && 0.5 * ds >= o_.ds_min) {
+        // A PD/LPC/NS whose stability change does not fit (or between
+        // orbits with unreliable multipliers): retry the step smaller, as for
+        // equilibria; a genuine point is then bracketed more tightly.
+        ++retries;
+        ++res_->diagnostics.unexplained_retries;
+        ds *= 0.5;
+        continue;
+      }
+      retries = 0;
+      Commit(&found);
       s_ += sigma_end;
       ++step_;
       ++res_->diagnostics.steps;
@@ -469,6 +512,10 @@ class Runner {
       else if (next.newton_iterations > o_.target_iterations)
         ds = std::max(o_.ds_min, ds * o_.step_shrink);
       cur = next;
+      // Lost trivial multiplier: adapt the mesh at once (the usual cause is
+      // an under-resolved fast segment of the orbit).
+      if (o_.adapt_every > 0 && cur.floquet.trivial_distance > o_.trivial_tol)
+        since_adapt = o_.adapt_every;
       if (o_.adapt_every > 0 && ++since_adapt >= o_.adapt_every) {
         since_adapt = 0;
         Adapt(&cur);
@@ -524,12 +571,21 @@ class Runner {
     }
   }
 
-  void Events(const State& a, const State& b, double sigma_b) {
-    struct Found {
-      double sigma;
-      OrbitSpecialPoint sp;
-    };
-    std::vector<Found> found;
+  struct Found {
+    double sigma;
+    OrbitSpecialPoint sp;
+    bool unexplained = false;
+  };
+
+  // Special points between a and b (sorted by arclength) into *found;
+  // true if one of them is unexplained while a and b have reliable
+  // multipliers (see Run: the step is then retried smaller).
+  bool Events(const State& a, const State& b, double sigma_b, std::vector<Found>* out) {
+    std::vector<Found>& found = *out;
+    found.clear();
+    bool any_unexplained = false;
+    const bool reliable = a.floquet.trivial_distance <= o_.trivial_tol &&
+                          b.floquet.trivial_distance <= o_.trivial_tol;
     for (const TestSpec& ts : tests_) {
       const double ga = ts.value(a), gb = ts.value(b);
       if (!(ga * gb < 0.0)) continue;
@@ -564,18 +620,46 @@ class Runner {
       sp.delta_unstable = sp.n_unstable_after - sp.n_unstable_before;
       sp.location_iterations = its;
       sp.message = msg;
-      if (ts.expected_delta > 0 && std::abs(sp.delta_unstable) != ts.expected_delta) {
+      bool unexplained = false;
+      if (ts.expected_delta > 0 &&
+          (std::abs(sp.delta_unstable) != ts.expected_delta || !reliable ||
+           at.floquet.trivial_distance > o_.trivial_tol)) {
         std::ostringstream m;
         if (!sp.message.empty()) m << sp.message << "; ";
         m << "n_unstable changes by " << sp.delta_unstable << " (expected +-" << ts.expected_delta
           << ")";
+        if (!reliable || at.floquet.trivial_distance > o_.trivial_tol)
+          m << ", trivial multiplier off by up to "
+            << std::max({a.floquet.trivial_distance, b.floquet.trivial_distance,
+                         at.floquet.trivial_distance})
+            << " (above trivial_tol)";
         sp.message = m.str();
+        unexplained = true;
+        // Only a mismatch between reliable orbits is worth a smaller step:
+        // next to an unreliable orbit the test functions change sign at
+        // random, and halving the step for each such change collapses the
+        // step (gamma = 5 deg: ds ~ 1e-7 for thousands of steps); the mesh
+        // adaptation, not the step, restores the multipliers.
+        if (reliable) any_unexplained = true;
       }
-      found.push_back({sg, std::move(sp)});
+      found.push_back({sg, std::move(sp), unexplained});
     }
     std::sort(found.begin(), found.end(),
               [](const Found& x, const Found& y) { return x.sigma < y.sigma; });
-    for (Found& f : found) {
+    return any_unexplained;
+  }
+
+  // Records the found points; unexplained ones (after the retries) are not
+  // special points: they go to the diagnostics with their reason.
+  void Commit(std::vector<Found>* found_list) {
+    for (Found& f : *found_list) {
+      if (f.unexplained) {
+        std::ostringstream m;
+        m << ToString(f.sp.type) << " candidate at " << f.sp.point.param << " (period "
+          << f.sp.point.period << ") not reported: " << f.sp.message;
+        res_->diagnostics.unexplained.push_back(m.str());
+        continue;
+      }
       res_->branch.points.push_back(f.sp.point);
       f.sp.index = static_cast<int>(res_->branch.points.size()) - 1;
       res_->branch.special_points.push_back(std::move(f.sp));
@@ -661,10 +745,101 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   if (!(step_shrink > 0.0 && step_shrink <= 1.0)) return fail("step_shrink must lie in (0, 1]");
   if (!(max_angle > 0.0)) return fail("max_angle must be > 0");
   if (!(tol_stability >= 0.0)) return fail("tol_stability must be >= 0");
+  if (!(product_floquet_above > 1.0)) return fail("product_floquet_above must be > 1");
+  if (!(trivial_tol > 0.0)) return fail("trivial_tol must be > 0");
+  if (max_unexplained_retries < 0) return fail("max_unexplained_retries must be >= 0");
   if (!(location_tol > 0.0)) return fail("location_tol must be > 0");
   if (max_location_steps < 1) return fail("max_location_steps must be >= 1");
   if (adapt_every < 0) return fail("adapt_every must be >= 0");
   return true;
+}
+
+ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>& factors,
+                                              int max_cycles, double tol) {
+  if (factors.empty()) Invalid("factors must not be empty");
+  const int n = static_cast<int>(factors[0].rows());
+  for (const MatrixXd& f : factors)
+    if (f.rows() != n || f.cols() != n || !f.allFinite())
+      Invalid("factors must be finite n x n matrices of one size");
+  const int k_count = static_cast<int>(factors.size());
+  ProductEigenvalues out;
+  MatrixXd q0 = MatrixXd::Identity(n, n), q(n, n), z(n, n);
+  std::vector<MatrixXd> r(k_count, MatrixXd::Zero(n, n));
+  MatrixXd w(n, n);
+  // Block structure of W: start[i] = true where a block starts.
+  std::vector<int> bsize(n, 1);
+  const auto structure = [&](double thr, bool* ok) {
+    *ok = true;
+    for (int j = 0; j < n; ++j)
+      for (int i = j + 2; i < n; ++i)
+        if (std::abs(w(i, j)) > thr) *ok = false;
+    std::fill(bsize.begin(), bsize.end(), 0);
+    for (int i = 0; i < n;) {
+      if (i + 1 < n && std::abs(w(i + 1, i)) > thr) {
+        if (i + 2 < n && std::abs(w(i + 2, i + 1)) > thr) *ok = false;
+        bsize[i] = 2;
+        i += 2;
+      } else {
+        bsize[i] = 1;
+        i += 1;
+      }
+    }
+  };
+  for (int cycle = 1; cycle <= max_cycles; ++cycle) {
+    q = q0;
+    for (int k = 0; k < k_count; ++k) {
+      z.noalias() = factors[k] * q;
+      Eigen::HouseholderQR<MatrixXd> qr(z);
+      q = qr.householderQ() * MatrixXd::Identity(n, n);
+      r[k] = qr.matrixQR().triangularView<Eigen::Upper>();
+      for (int i = 0; i < n; ++i)
+        if (r[k](i, i) < 0.0) r[k].row(i) *= -1.0, q.col(i) *= -1.0;
+    }
+    w.noalias() = q0.transpose() * q;
+    bool ok = false;
+    structure(tol, &ok);
+    out.cycles = cycle;
+    if (ok) {
+      out.converged = true;
+      break;
+    }
+    if (cycle < max_cycles) q0 = q;
+  }
+  if (!out.converged) {
+    bool ok = false;
+    structure(std::sqrt(tol), &ok);
+  }
+  out.values.resize(n);
+  for (int i = 0; i < n;) {
+    if (bsize[i] == 1) {
+      double lg = 0.0;
+      bool zero = false;
+      for (int k = 0; k < k_count; ++k) {
+        if (!(r[k](i, i) > 0.0)) zero = true;
+        else lg += std::log(r[k](i, i));
+      }
+      const double mag = zero ? 0.0 : std::exp(std::min(lg, 690.0));
+      out.values[i] = Complex((w(i, i) < 0.0 ? -1.0 : 1.0) * mag, 0.0);
+      i += 1;
+    } else {
+      Eigen::Matrix2d b = Eigen::Matrix2d::Identity();
+      double lg = 0.0;
+      for (int k = 0; k < k_count; ++k) {
+        b = r[k].block<2, 2>(i, i) * b;
+        const double sc = b.cwiseAbs().maxCoeff();
+        if (!(sc > 0.0)) break;
+        b /= sc;
+        lg += std::log(sc);
+      }
+      const Eigen::Matrix2d wb = w.block<2, 2>(i, i) * b;
+      Eigen::EigenSolver<Eigen::Matrix2d> es(wb, false);
+      const double scale = std::exp(std::min(lg, 690.0));
+      out.values[i] = es.eigenvalues()[0] * scale;
+      out.values[i + 1] = es.eigenvalues()[1] * scale;
+      i += 2;
+    }
+  }
+  return out;
 }
 
 FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability) {
@@ -706,11 +881,25 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
   border.row(0).head(sys.size() - 2) = prow.transpose();
   border(1, sys.size() - 1) = 1.0;
   VectorXd du;
-  if (!sys.Solve(border, Eigen::Vector2d::Zero(), true, &du)) {
+  // The multipliers do not depend on the border; fixing p is singular at a
+  // fold of cycles, fixing T where the period is extremal: try both.
+  bool solved = sys.Solve(border, Eigen::Vector2d::Zero(), true, &du);
+  if (!solved) {
+    border(1, sys.size() - 1) = 0.0;
+    border(1, sys.size() - 2) = 1.0;
+    solved = sys.Solve(border, Eigen::Vector2d::Zero(), true, &du);
+  }
+  if (!solved) {
     r.message = "singular collocation system";
     return r;
   }
   r = ClassifyMultipliers(sys.Multipliers(), tol_stability);
+  if (NeedsProduct(r, 1e3)) {
+    const std::vector<MatrixXd> factors = sys.TransferMatrices();
+    bool finite = !factors.empty();
+    for (const MatrixXd& f : factors) finite = finite && f.allFinite();
+    if (finite) r = ClassifyMultipliers(PeriodicProductEigenvalues(factors).values, tol_stability);
+  }
   r.monodromy = sys.Monodromy();
   r.message = r.ok ? "ok" : "non-finite multipliers";
   return r;
@@ -764,6 +953,10 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     for (int j = 0; j < n; ++j)
       if (!used[j] && std::abs(a - c.integration.multipliers[j]) < bd)
         bd = std::abs(a - c.integration.multipliers[j]), bj = j;
+    if (bj < 0) {  // a non-finite multiplier: no match
+      worst = std::numeric_limits<double>::infinity();
+      continue;
+    }
     used[bj] = true;
     worst = std::max(worst, bd / std::max(1.0, std::abs(a)));
   }

@@ -25,6 +25,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
+
 #include <cmath>
 #include <complex>
 #include <numbers>
@@ -557,6 +559,104 @@ TEST(PeriodicOptions, InvalidInputThrowsNamingTheField) {
   }
   HopfResult not_converged;
   EXPECT_THROW(ContinueOrbitsFromHopf(vf, not_converged, ok), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace vbif
+
+namespace vbif {
+namespace {
+
+// The product eigensolver against a closed form: K factors exp(h A) of one
+// matrix A = S diag-block(lambda) S^-1 (real eigenvalues 0.3, 0, -0.2 and the
+// pair -0.5 +- 1.3 i), so that the product exp(K h A) has the eigenvalues
+// exp(K h lambda): with K h = 100 they span e^30 ~ 1e13 down to e^-50 ~ 2e-22.
+// Forming the product loses everything below eps e^30 ~ 2e-3 (shown); the
+// product solver keeps each to the factors' rounding, ~1e-12 relative after
+// K = 200 factors.
+TEST(PeriodicProductEigenvalues, SpreadMultipliersOfAMatrixExponential) {
+  const int n = 5, kf = 200;
+  const double h = 100.0 / kf;
+  // exp(h B) of the block-diagonal B in closed form.
+  Eigen::MatrixXd e = Eigen::MatrixXd::Zero(n, n);
+  const double lam[3] = {0.3, 0.0, -0.2};
+  for (int i = 0; i < 3; ++i) e(i, i) = std::exp(h * lam[i]);
+  const double a = -0.5, w = 1.3;
+  e(3, 3) = e(4, 4) = std::exp(h * a) * std::cos(h * w);
+  e(3, 4) = -std::exp(h * a) * std::sin(h * w);
+  e(4, 3) = -e(3, 4);
+  Eigen::MatrixXd s(n, n);
+  s << 1.0, 0.2, -0.3, 0.1, 0.0, 0.1, 1.0, 0.2, 0.0, -0.2, 0.0, 0.3, 1.0, 0.1, 0.1, 0.2, 0.0, 0.1,
+      1.0, 0.3, -0.1, 0.1, 0.0, 0.2, 1.0;
+  const Eigen::MatrixXd m = s * e * s.inverse();
+  const std::vector<Eigen::MatrixXd> factors(kf, m);
+  const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
+  ASSERT_TRUE(pe.converged);
+  std::vector<std::complex<double>> exact = {
+      std::exp(100.0 * 0.3), 1.0, std::exp(100.0 * -0.2),
+      std::exp(std::complex<double>(100.0 * a, 100.0 * w)),
+      std::exp(std::complex<double>(100.0 * a, -100.0 * w))};
+  for (const auto& ex : exact) {
+    double best = 1e300;
+    for (Eigen::Index i = 0; i < pe.values.size(); ++i)
+      best = std::min(best, std::abs(pe.values[i] - ex) / std::abs(ex));
+    EXPECT_LT(best, 1e-10) << ex;
+  }
+  // The plain product loses the small ones.
+  Eigen::MatrixXd p = Eigen::MatrixXd::Identity(n, n);
+  for (const auto& f : factors) p = f * p;
+  Eigen::EigenSolver<Eigen::MatrixXd> es(p, false);
+  double worst = 0.0;
+  const std::complex<double> small = exact[2];
+  double best = 1e300;
+  for (Eigen::Index i = 0; i < n; ++i) best = std::min(best, std::abs(es.eigenvalues()[i] - small) / std::abs(small));
+  worst = best;
+  EXPECT_GT(worst, 1e-3);
+  EXPECT_THROW(PeriodicProductEigenvalues({}), std::invalid_argument);
+}
+
+
+// The planar normal form, undefined (EvalStatus::kUndefined) for mu in
+// [0.22, 0.31): a step from below the gap that succeeds lands beyond
+// p_max = 0.3, and the location of the bound then starts with a corrector
+// trial inside the gap, which fails.
+struct GappedNormalForm : HopfNormalForm {
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    if (p[0] >= 0.22 && p[0] < 0.31) return EvalStatus::kUndefined;
+    return HopfNormalForm::Rhs(x, p, dx);
+  }
+};
+
+TEST(PeriodicOrbits, FailedFirstTrialLocatingTheParameterBoundIsNotACrash) {
+  // Regression: the bound location's first trial failing left its State
+  // empty, and Runner::Run read its parameter (u[size - 1] of an empty
+  // vector: a segfault in the 5-DoF car's run at gamma = 10 deg). Now the
+  // step is halved, as for any failed location.
+  const VectorField vf = MakeVectorField(GappedNormalForm{});
+  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ntst = 20;
+  o.ds = 0.02;
+  o.ds_max = 0.5;
+  o.ds_min = 1e-4;
+  o.step_grow = 3.0;
+  o.target_iterations = 10;
+  o.max_newton_iterations = 20;
+  o.max_angle = 3.0;
+  o.p_max = 0.3;
+  o.detect_nonsmooth = false;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  EXPECT_TRUE(r.status == ContinuationStatus::kStepTooSmall ||
+              r.status == ContinuationStatus::kReachedPMax)
+      << r.message;
+  ASSERT_FALSE(r.branch.points.empty());
+  for (const OrbitPoint& p : r.branch.points) {
+    EXPECT_TRUE(p.param < 0.22 || std::abs(p.param - 0.3) < 1e-9) << p.param;
+    EXPECT_LE(p.param, 0.3 + 1e-12);
+  }
 }
 
 }  // namespace

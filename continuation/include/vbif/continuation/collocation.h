@@ -127,6 +127,13 @@ class CollocationSystem {
 
   // The monodromy matrix M = -B*^{-1} A* of the last solve.
   Eigen::MatrixXd Monodromy() const;
+  // The discrete transfer matrices of the last solve's intervals: v_{j+1} =
+  // T_j v_j (T_j = -B_j^{-1} A_j of the condensed homogeneous equations), whose
+  // product T_{ntst-1} ... T_0 is the monodromy matrix. Each factor is near
+  // I + h_j T J and well conditioned, so that a product eigensolver
+  // (PeriodicProductEigenvalues of periodic.h) resolves multipliers spread over
+  // many orders of magnitude, which the single pencil (A*, -B*) cannot.
+  std::vector<Eigen::MatrixXd> TransferMatrices() const;
   // The Floquet multipliers: generalised eigenvalues of (A*, -B*). A
   // multiplier with beta ~ 0 is returned as a large finite number (1e300).
   Eigen::VectorXcd Multipliers() const;

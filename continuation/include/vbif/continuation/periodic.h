@@ -78,6 +78,27 @@ struct FloquetResult {
 FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
                                  int param_index = 0, double tol_stability = 1e-6);
 
+// Eigenvalues of a product P = M_{K-1} ... M_0 of n x n factors without
+// forming P (which loses every eigenvalue below eps |mu_max| once the moduli
+// spread over many decades: Lust, IJBC 11 (2001) 2389). Periodic QR
+// (treppen) iteration: Q_{k+1} R_k = M_k Q_k, k = 0..K-1, repeated from
+// Q_0 <- Q_K until W = Q_0^T Q_K is block diagonal (1 x 1 and 2 x 2 blocks:
+// the nested invariant subspaces of P, ordered by modulus, have converged).
+// Then P Q_0 = Q_K R with R = R_{K-1} ... R_0 upper triangular, so that the
+// eigenvalues are those of the blocks W_bb R_bb, each R_bb a product of the
+// factors' diagonal blocks (accumulated with rescaling): every multiplier
+// keeps the relative accuracy of the factors. A pair of nearly equal moduli
+// (a complex pair, or two close real ones) stays a 2 x 2 block.
+struct ProductEigenvalues {
+  bool converged = false;
+  int cycles = 0;
+  Eigen::VectorXcd values;
+};
+// Throws std::invalid_argument ("factors") on an empty list or a non-square
+// or inconsistent factor.
+ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>& factors,
+                                              int max_cycles = 300, double tol = 1e-13);
+
 // Classifies multipliers (sorting, trivial one, n_unstable) into a result.
 FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability);
 
@@ -150,6 +171,22 @@ struct PeriodicOptions {
   double max_angle = 0.3;
   // |mu| > 1 + tol_stability counts as unstable.
   double tol_stability = 1e-6;
+  // The multipliers come from the product eigensolver
+  // (PeriodicProductEigenvalues over the intervals' transfer matrices) when the
+  // pencil's largest modulus exceeds this or it lost the trivial multiplier
+  // (|mu_trivial - 1| > 1e-3).
+  double product_floquet_above = 1e3;
+  // An orbit whose trivial multiplier is farther than this from 1 has
+  // unreliable multipliers (the stiff or fast segments of the orbit are
+  // under-resolved, or the product is too ill-conditioned): its stability is
+  // reported but flagged, it triggers a mesh adaptation (if adapt_every > 0),
+  // and no PD/LPC/NS is reported next to it.
+  double trivial_tol = 1e-2;
+  // A PD, LPC or NS whose n_unstable change does not fit (1, 1, 2) between
+  // orbits with reliable multipliers is retried with halved steps this many
+  // times, then dropped; one next to an unreliable orbit is dropped at once
+  // (PeriodicDiagnostics::unexplained says where and why in both cases).
+  int max_unexplained_retries = 3;
   // Detection of special points.
   bool detect_pd = true;
   bool detect_lpc = true;
@@ -188,6 +225,8 @@ struct OrbitPoint {
   double trivial_distance = 0.0;
   int n_unstable = 0;
   bool stable = true;
+  // trivial_distance <= trivial_tol (see PeriodicOptions).
+  bool multipliers_reliable = true;
   // Per switching function: min and max over the orbit.
   Eigen::VectorXd switching_min, switching_max;
   // Test functions at the point.
@@ -230,6 +269,11 @@ struct PeriodicDiagnostics {
   int newton_iterations = 0;
   int corrector_solves = 0;
   int mesh_adaptations = 0;
+  // Points whose multipliers came from the product eigensolver.
+  int product_floquet = 0;
+  int unexplained_retries = 0;
+  // PD/LPC/NS candidates not reported, with the reason.
+  std::vector<std::string> unexplained;
   double wall_time = 0.0;  // [s]
 };
 

@@ -1,0 +1,242 @@
+// vbif orbits: the periodic orbits born at the Hopf points of the 5-DoF car's
+// steady-state branches within a range of Md, continued in Md with their
+// Floquet multipliers and special points; exported to a run folder.
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "cli.h"
+#include "model_options.h"
+#include "vbif/continuation/periodic_export.h"
+#include "vbif/vehicle/orbits.h"
+
+namespace po = boost::program_options;
+
+namespace vbif::cli {
+namespace {
+
+const char* kUsage =
+    "usage: vbif orbits --model 5dof --gamma-deg G --vary Md --from A --to B --out DIR\n"
+    "\n"
+    "Finds the Hopf points of the steady-state branches with Md in [A, B] (MDBM\n"
+    "seeds and continuation, as vbif continue), and continues the periodic orbits\n"
+    "born at each in Md within [A, --continue-to] (default B) by orthogonal\n"
+    "collocation (--ntst intervals, --ncol points, mesh adapted every\n"
+    "--adapt-every steps), with Floquet multipliers, period doubling (PD), folds of\n"
+    "cycles (LPC), Neimark-Sacker (NS) and nonsmooth grazing events (NSM: the max or\n"
+    "min over the orbit of a tire's adhesion function or of a wheel speed crossing\n"
+    "zero). Labelled orbits (every special point, and the orbits at the --label\n"
+    "values) are re-solved on a finer mesh and checked against CVODE's monodromy.\n"
+    "Writes DIR/orbits-<k>.csv (k = 1, 2, ...: one per Hopf point),\n"
+    "DIR/special_points.json, DIR/profile-<k>-<label>.csv (t, states, switching\n"
+    "functions, slips of each labelled orbit) and DIR/run.json (README: output\n"
+    "schema). Units: Md in N m, t in s.";
+
+std::string Slug(const std::string& s) {
+  std::string o;
+  for (char c : s) o += (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-') ? c : '_';
+  return o;
+}
+
+nlohmann::json Jnum(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
+
+nlohmann::json Mults(const Eigen::VectorXcd& mu) {
+  nlohmann::json a = nlohmann::json::array();
+  for (Eigen::Index i = 0; i < mu.size(); ++i) a.push_back({Jnum(mu[i].real()), Jnum(mu[i].imag())});
+  return a;
+}
+
+}  // namespace
+
+int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
+  po::options_description opts("options");
+  std::string model, gamma_deg, vary, from, to, out, continue_to, labels, ds, ds_max;
+  int ntst = 80, ncol = 4, max_steps = 3000, adapt_every = 3, seeds = 5, refine = 3;
+  bool no_check = false;
+  opts.add_options()
+      ("model", po::value(&model)->default_value("5dof"), "5dof (the orbits need the 5-DoF model)")
+      ("gamma-deg", po::value(&gamma_deg)->required(), "steering angle gamma [deg]")
+      ("vary", po::value(&vary)->required(), "the varied input: Md")
+      ("from", po::value(&from)->required(), "start of the range [N m]")
+      ("to", po::value(&to)->required(), "end of the Hopf search range [N m]")
+      ("continue-to", po::value(&continue_to), "continue the orbits up to this Md (>= --to; default --to)")
+      ("out", po::value(&out)->required(), "run folder (created if missing)")
+      ("ntst", po::value(&ntst)->default_value(80), "collocation intervals (>= 10)")
+      ("ncol", po::value(&ncol)->default_value(4), "collocation points per interval (1..7)")
+      ("adapt-every", po::value(&adapt_every)->default_value(3), "mesh adaptation every so many steps (0: never)")
+      ("ds", po::value(&ds), "initial step (default 0.05)")
+      ("ds-max", po::value(&ds_max), "largest step (default 1)")
+      ("max-steps", po::value(&max_steps)->default_value(3000), "steps per orbit branch")
+      ("seeds", po::value(&seeds)->default_value(5), "MDBM seed values for the steady states (>= 2)")
+      ("label", po::value(&labels), "comma-separated Md values whose orbits are labelled (e.g. 487.7,541.5)")
+      ("refine", po::value(&refine)->default_value(3), "labelled orbits on refine x ntst intervals (1..20)")
+      ("no-check", po::bool_switch(&no_check), "skip the CVODE monodromy check of the labelled orbits");
+  AddModelOptions(&opts);
+  po::variables_map vm;
+  if (!ParseOptions(args, opts, kUsage, &vm)) return 0;
+  // Every input is validated before the run folder is created (vbif run
+  // dry-runs each task with an impossible --out).
+  const vehicle::VehicleParams vp = ModelParamsFromOptions(vm);
+  if (model != "5dof") throw UsageError("--model: orbits need the 5dof model (got '" + model + "')");
+  if (vary != "Md") throw UsageError("--vary: the 5dof model varies Md (got '" + vary + "')");
+  const double gamma = ParseFinite(gamma_deg, "--gamma-deg") * M_PI / 180.0;
+  vehicle::OrbitStudyOptions so;
+  so.from = ParseFinite(from, "--from");
+  so.to = ParseFinite(to, "--to");
+  if (!(so.from < so.to)) throw UsageError("--from " + from + " must be below --to " + to);
+  if (vm.count("continue-to")) {
+    so.continue_to = ParseFinite(continue_to, "--continue-to");
+    if (!(so.continue_to >= so.to)) throw UsageError("--continue-to: must be >= --to, got " + continue_to);
+  }
+  if (ntst < 10 || ntst > 2000) throw UsageError("--ntst: must be in 10..2000");
+  if (ncol < 1 || ncol > 7) throw UsageError("--ncol: must be in 1..7");
+  if (adapt_every < 0) throw UsageError("--adapt-every: must be >= 0");
+  if (max_steps < 1) throw UsageError("--max-steps: must be positive");
+  if (seeds < 2 || seeds > 1000) throw UsageError("--seeds: must be in 2..1000");
+  if (refine < 1 || refine > 20) throw UsageError("--refine: must be in 1..20");
+  so.steady.seeds = seeds;
+  so.periodic.ntst = ntst;
+  so.periodic.ncol = ncol;
+  so.periodic.adapt_every = adapt_every;
+  so.periodic.max_steps = max_steps;
+  if (vm.count("ds")) so.periodic.ds = ParseFinite(ds, "--ds");
+  if (vm.count("ds-max")) so.periodic.ds_max = ParseFinite(ds_max, "--ds-max");
+  so.refine_factor = refine;
+  so.check_monodromy = !no_check;
+  if (vm.count("label")) {
+    std::stringstream ss(labels);
+    std::string item;
+    while (std::getline(ss, item, ','))
+      if (!item.empty()) so.labels.push_back(ParseFinite(item, "--label"));
+  }
+  std::string why;
+  if (!so.IsValid(&why)) throw UsageError(why);
+
+  std::error_code ec;
+  std::filesystem::create_directories(out, ec);
+  if (!std::filesystem::is_directory(out)) throw UsageError("--out: cannot create folder '" + out + "'");
+
+  const auto t0 = std::chrono::steady_clock::now();
+  const vehicle::SingleTrack5 car(vp);
+  const vehicle::OrbitStudyResult res = vehicle::ContinueOrbits5(car, gamma, so);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const VectorField vf = MakeVectorField(car);
+  const ProfileColumns columns = vehicle::OrbitProfileColumns5(car);
+
+  std::vector<const PeriodicBranch*> branches;
+  nlohmann::json runs = nlohmann::json::array();
+  for (size_t k = 0; k < res.branches.size(); ++k) {
+    const vehicle::OrbitBranchRun& b = res.branches[k];
+    branches.push_back(&b.result.branch);
+    WriteFileAtomic(out + "/orbits-" + std::to_string(k + 1) + ".csv", PeriodicBranchCsv(b.result.branch));
+    const PeriodicDiagnostics& d = b.result.diagnostics;
+    runs.push_back({{"branch", k + 1},
+                    {"hopf", {{"Md", Jnum(b.hopf.param_value)}, {"omega", Jnum(b.hopf.omega)},
+                              {"period", Jnum(2 * M_PI / b.hopf.omega)}, {"l1", Jnum(b.l1)}}},
+                    {"status", ToString(b.result.status)},
+                    {"message", b.result.message},
+                    {"points", b.result.branch.points.size()},
+                    {"special_points", b.result.branch.special_points.size()},
+                    {"steps", d.steps},
+                    {"corrector_failures", d.corrector_failures},
+                    {"mesh_adaptations", d.mesh_adaptations},
+                    {"product_floquet", d.product_floquet},
+                    {"unexplained_retries", d.unexplained_retries},
+                    {"unexplained", d.unexplained},
+                    {"wall_time_s", d.wall_time}});
+  }
+  WriteFileAtomic(out + "/special_points.json", OrbitSpecialPointsJson(branches, 1));
+  nlohmann::json labelled = nlohmann::json::array();
+  std::map<std::string, int> used;
+  for (const vehicle::LabelledOrbit& lo : res.labelled) {
+    std::ostringstream nm;
+    nm << "profile-" << lo.branch + 1 << '-' << Slug(lo.label);
+    std::string name = nm.str();
+    const int count = ++used[name];
+    if (count > 1) name = nm.str() + '-' + std::to_string(count);
+    nlohmann::json j = {{"label", lo.label},
+                        {"branch", lo.branch + 1},
+                        {"Md", Jnum(lo.point.param)},
+                        {"period", Jnum(lo.point.period)},
+                        {"amplitude", Jnum(lo.point.amplitude)},
+                        {"n_unstable", lo.point.n_unstable},
+                        {"multipliers", Mults(lo.point.multipliers)},
+                        {"trivial_distance", Jnum(lo.point.trivial_distance)},
+                        {"ntst", lo.point.orbit.ntst()},
+                        {"refined", lo.refined},
+                        {"rear_saturates", lo.rear_saturates},
+                        {"front_saturates", lo.front_saturates}};
+    if (lo.special_point >= 0) j["special_point"] = lo.special_point;
+    if (!lo.message.empty()) j["message"] = lo.message;
+    if (lo.checked)
+      j["monodromy_check"] = {{"agree", lo.check.agree},
+                              {"matrix_difference", Jnum(lo.check.matrix_difference)},
+                              {"multiplier_difference", Jnum(lo.check.multiplier_difference)},
+                              {"closure", Jnum(lo.check.closure)},
+                              {"message", lo.check.message}};
+    if (lo.point.orbit.profile.cols() > 0) {
+      WriteFileAtomic(out + "/" + name + ".csv", OrbitProfileCsv(vf, lo.point.orbit, columns));
+      j["profile"] = name + ".csv";
+    }
+    labelled.push_back(j);
+  }
+  nlohmann::json run;
+  run["vbif_version"] = "0.1.0";
+  run["command"] = "orbits";
+  run["model"] = model;
+  run["inputs"] = {{"gamma_rad", gamma}, {"vary", vary}, {"from", so.from}, {"to", so.to},
+                   {"continue_to", std::isnan(so.continue_to) ? so.to : so.continue_to},
+                   {"labels", so.labels}};
+  const PeriodicOptions& p = so.periodic;
+  run["options"] = {{"ntst", p.ntst}, {"ncol", p.ncol}, {"ds", p.ds}, {"ds_min", p.ds_min},
+                    {"ds_max", p.ds_max}, {"max_steps", p.max_steps}, {"adapt_every", p.adapt_every},
+                    {"tol_stability", p.tol_stability}, {"trivial_tol", p.trivial_tol},
+                    {"product_floquet_above", p.product_floquet_above}, {"refine", refine},
+                    {"seeds", seeds}, {"monodromy_tol", so.monodromy_tol}};
+  nlohmann::json params = nlohmann::json::object();
+  for (const auto& [name, value] : vehicle::ListParams(vp)) params[name] = value;
+  run["parameters"] = params;
+  run["branches"] = runs;
+  run["labelled"] = labelled;
+  run["messages"] = res.messages;
+  run["wall_time_s"] = seconds;
+  run["phases"] = {{"steady_states", {{"wall_time_s", res.steady_seconds}}},
+                   {"orbits", {{"wall_time_s", res.orbit_seconds}}},
+                   {"labelled_orbits", {{"wall_time_s", res.check_seconds}}}};
+  WriteFileAtomic(out + "/run.json", run.dump(2) + "\n");
+
+  Print(os, "%zu orbit branch(es) from the Hopf points in [%g, %g], %.1f s -> %s/\n",
+        res.branches.size(), so.from, so.to, seconds, out.c_str());
+  for (const std::string& m : res.messages) Print(os, "  note: %s\n", m.c_str());
+  for (size_t k = 0; k < res.branches.size(); ++k) {
+    const vehicle::OrbitBranchRun& b = res.branches[k];
+    const auto& pts = b.result.branch.points;
+    Print(os, "branch %zu: HB Md = %.6f (omega %.6f, T %.4f s), onset %s; %zu points, %s\n", k + 1,
+          b.hopf.param_value, b.hopf.omega, 2 * M_PI / b.hopf.omega,
+          pts.size() > 1 ? (pts[1].stable ? "stable (supercritical)" : "unstable (subcritical)") : "?",
+          pts.size(), ToString(b.result.status));
+    for (const OrbitSpecialPoint& sp : b.result.branch.special_points) {
+      Print(os, "  %-4s Md = %.8f  T = %.5f  amplitude %.4f  n_unstable %d -> %d", ToString(sp.type),
+            sp.point.param, sp.point.period, sp.point.amplitude, sp.n_unstable_before, sp.n_unstable_after);
+      if (sp.type == PointType::kNonsmooth) Print(os, "  (%s)", sp.test_name.c_str());
+      if (sp.status == SpecialPointStatus::kGuess) Print(os, "  [guess: %s]", sp.message.c_str());
+      Print(os, "\n");
+    }
+    if (!b.result.diagnostics.unexplained.empty())
+      Print(os, "  %zu PD/LPC/NS candidate(s) not reported (run.json: unexplained)\n",
+            b.result.diagnostics.unexplained.size());
+  }
+  for (const vehicle::LabelledOrbit& lo : res.labelled) {
+    Print(os, "orbit %s (branch %d): Md = %.6f  T = %.5f  %s  tires: rear %s, front %s", lo.label.c_str(),
+          lo.branch + 1, lo.point.param, lo.point.period, lo.point.stable ? "stable" : "unstable",
+          lo.rear_saturates ? "saturates" : "inside", lo.front_saturates ? "saturates" : "inside");
+    if (lo.checked) Print(os, "  CVODE: %s", lo.check.message.c_str());
+    Print(os, "\n");
+  }
+  return 0;
+}
+
+}  // namespace vbif::cli

@@ -1,0 +1,79 @@
+// Benchmark of the car's periodic orbits (Fig 9(d-e)): the orbits born at the
+// Hopf point of the 5-DoF car at gamma = 10 deg continued in Md over
+// [480, 550] N m with DefaultOrbitOptions5 (ntst 80, ncol 4, mesh adapted
+// every 3 steps), as vbif orbits does. Reports the accepted steps, the total
+// wall time of the continuation, ms per step (corrector, tangent, Floquet
+// multipliers, event location and mesh adaptation included), and the cost of
+// the Floquet multipliers alone (FloquetMultipliers re-run on every stored
+// orbit: one linearisation and condensation plus the eigenvalue solve).
+//
+//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000]
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <numbers>
+
+#include "vbif/continuation/hopf.h"
+#include "vbif/continuation/periodic.h"
+#include "vbif/vehicle/branches.h"
+#include "vbif/vehicle/orbits.h"
+#include "vbif/vehicle/single_track.h"
+
+int main(int argc, char** argv) {
+  using namespace vbif;
+  using Clock = std::chrono::steady_clock;
+  const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
+  const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
+  const double gamma = gamma_deg * std::numbers::pi / 180.0;
+  const vehicle::SingleTrack5 car;
+  const VectorField vf = MakeVectorField(car);
+  vehicle::BranchStudyOptions st = vehicle::DefaultStudy5();
+  st.from = 480.0;
+  st.to = 550.0;
+  auto t0 = Clock::now();
+  const vehicle::BranchStudyResult study = vehicle::ContinueSteadyStates5(car, gamma, st);
+  const double steady_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  const SpecialPoint* hb = nullptr;
+  for (const auto& run : study.seeded.runs)
+    for (const auto& sp : run.result.branch.special_points)
+      if (sp.type == PointType::kHopf && !hb) hb = &sp;
+  if (!hb) {
+    std::printf("no Hopf point in [%g, %g]\n", st.from, st.to);
+    return 1;
+  }
+  const HopfResult h = LocateHopf(vf, hb->point.x, hb->point.params, vehicle::SingleTrack5::kMd);
+  if (h.status != HopfStatus::kConverged) {
+    std::printf("Hopf point not located: %s\n", h.message.c_str());
+    return 1;
+  }
+  PeriodicOptions o = vehicle::DefaultOrbitOptions5();
+  o.p_min = st.from;
+  o.p_max = st.to;
+  o.max_steps = max_steps;
+  t0 = Clock::now();
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  const double total = std::chrono::duration<double>(Clock::now() - t0).count();
+  const PeriodicDiagnostics& d = r.diagnostics;
+  // Floquet multipliers alone, on every stored orbit of the branch.
+  int n_floquet = 0;
+  t0 = Clock::now();
+  for (const OrbitPoint& p : r.branch.points) {
+    if (p.orbit.profile.cols() == 0) continue;
+    const FloquetResult f = FloquetMultipliers(vf, p.orbit, vehicle::SingleTrack5::kMd);
+    n_floquet += f.ok ? 1 : 0;
+  }
+  const double floquet_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  std::printf("car orbits, gamma = %g deg: Hopf Md = %.6f, steady-state study %.2f s\n", gamma_deg,
+              h.param_value, steady_s);
+  std::printf("  status %s (%s), last Md = %.6f\n", ToString(r.status), r.message.c_str(),
+              r.branch.points.empty() ? NAN : r.branch.points.back().param);
+  std::printf("  steps %d, corrector failures %d, corrector solves %d, mesh adaptations %d, "
+              "product eigensolver %d, unexplained retries %d\n",
+              d.steps, d.corrector_failures, d.corrector_solves, d.mesh_adaptations,
+              d.product_floquet, d.unexplained_retries);
+  std::printf("  continuation %.3f s, %.2f ms/step\n", total, d.steps > 0 ? 1e3 * total / d.steps : NAN);
+  std::printf("  Floquet multipliers alone: %d orbits, %.3f s, %.2f ms/orbit\n", n_floquet, floquet_s,
+              n_floquet > 0 ? 1e3 * floquet_s / n_floquet : NAN);
+  return 0;
+}

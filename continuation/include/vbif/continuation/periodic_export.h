@@ -1,0 +1,60 @@
+// Export of periodic-orbit branches (periodic.h) in the triplet of export.h:
+// a branch table (CSV, one row per orbit, %.17g), the special points (JSON,
+// the schema of SpecialPointsJson with "multipliers" in place of
+// "eigenvalues") and, per labelled orbit, its full profile (CSV). The
+// functions return text; writing files is the caller's.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "vbif/continuation/branch.h"
+#include "vbif/continuation/periodic.h"
+#include "vbif/core/vector_field.h"
+
+namespace vbif {
+
+// The branch as CSV. Header: step, s, the parameters by name with units,
+// "period [s]" (T in the time unit of the field; "[s]" is the default unit),
+// amplitude (max_tau ||u - mean u||_2), for every state "<name>_min" and
+// "<name>_max" (with units), for every switching function "h_<h>_min" and
+// "h_<h>_max" (over the orbit; prefixed since a switching function may share
+// a state's name), the multipliers sorted by decreasing modulus
+// as "mu<k>_re", "mu<k>_im", "mu<k>_abs" (k = 1..n), trivial_distance
+// (|mu_trivial - 1|), multipliers_reliable (0/1), n_unstable, stable (0/1),
+// type (AUTO's short name: EP, RG, PD, LPC, NS, NSM), ds, newton_iterations.
+// Throws std::invalid_argument if a point's sizes do not match the names.
+std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& time_unit = "s");
+
+// The special points of several orbit branches as one JSON array of objects
+//   {"branch": k, "type": "PD", "params": {name: value},
+//    "state": {name: u(0)}, "multipliers": [[re, im], ...],
+//    "data": {"period": T, "amplitude": A, "trivial_distance": d,
+//             "<state>_min": ..., "<state>_max": ...},
+//    "bracket": [p_a, p_b], "status": "converged" | "guess",
+//    "delta_unstable": d, "n_unstable": n, "test": name, "message": text}
+// with k = first_index + the branch's index in `branches`. Non-finite
+// numbers become null.
+std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& branches,
+                                   int first_index = 0);
+
+// Extra per-node columns of a profile (e.g. tire slips), from a state and
+// the parameters.
+struct ProfileColumns {
+  std::vector<VariableInfo> names;
+  std::function<std::vector<double>(const Eigen::VectorXd& x, const Eigen::VectorXd& params)>
+      compute;
+};
+
+// The orbit's profile as CSV, one row per collocation node in time order
+// (the last row closes the orbit at t = T): "t [<time_unit>]", tau (t / T),
+// the states with units, the field's switching functions ("h_<name>"), the
+// extra columns.
+// Throws std::invalid_argument ("orbit.<field>") on an orbit inconsistent
+// with vf, or extra columns of the wrong count.
+std::string OrbitProfileCsv(const VectorField& vf, const PeriodicOrbit& orbit,
+                            const ProfileColumns& extra = {}, const std::string& time_unit = "s");
+
+}  // namespace vbif

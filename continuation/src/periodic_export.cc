@@ -1,0 +1,149 @@
+#include "vbif/continuation/periodic_export.h"
+
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+namespace vbif {
+namespace {
+
+std::string Num(double x) {
+  if (!std::isfinite(x)) return "nan";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.17g", x);
+  return buf;
+}
+
+std::string Header(const std::string& name, const std::string& unit) {
+  return unit.empty() || unit == "-" ? name : name + " [" + unit + "]";
+}
+
+std::string Field(const std::string& s) {
+  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
+nlohmann::json JsonNumber(double x) { return std::isfinite(x) ? nlohmann::json(x) : nullptr; }
+
+}  // namespace
+
+std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& time_unit) {
+  const size_t n = branch.state_names.size(), np = branch.param_names.size(),
+               ns = branch.switching_names.size();
+  std::ostringstream os;
+  os << "step,s";
+  for (const auto& p : branch.param_names) os << "," << Field(Header(p.name, p.unit));
+  os << "," << Field(Header("period", time_unit)) << ",amplitude";
+  for (const auto& v : branch.state_names)
+    os << "," << Field(Header(v.name + "_min", v.unit)) << "," << Field(Header(v.name + "_max", v.unit));
+  for (const auto& h : branch.switching_names)
+    os << "," << Field(Header("h_" + h.name + "_min", h.unit)) << ","
+       << Field(Header("h_" + h.name + "_max", h.unit));
+  for (size_t k = 1; k <= n; ++k) os << ",mu" << k << "_re,mu" << k << "_im,mu" << k << "_abs";
+  os << ",trivial_distance,multipliers_reliable,n_unstable,stable,type,ds,newton_iterations\n";
+  for (const OrbitPoint& pt : branch.points) {
+    if (pt.params.size() != Eigen::Index(np) || pt.x_min.size() != Eigen::Index(n) ||
+        pt.x_max.size() != Eigen::Index(n) || pt.multipliers.size() != Eigen::Index(n) ||
+        pt.switching_min.size() != Eigen::Index(ns) || pt.switching_max.size() != Eigen::Index(ns))
+      throw std::invalid_argument("PeriodicBranchCsv: a point's sizes do not match the branch's names");
+    os << pt.step << "," << Num(pt.s);
+    for (Eigen::Index i = 0; i < pt.params.size(); ++i) os << "," << Num(pt.params[i]);
+    os << "," << Num(pt.period) << "," << Num(pt.amplitude);
+    for (size_t i = 0; i < n; ++i) os << "," << Num(pt.x_min[i]) << "," << Num(pt.x_max[i]);
+    for (size_t i = 0; i < ns; ++i)
+      os << "," << Num(pt.switching_min[i]) << "," << Num(pt.switching_max[i]);
+    for (size_t i = 0; i < n; ++i)
+      os << "," << Num(pt.multipliers[i].real()) << "," << Num(pt.multipliers[i].imag()) << ","
+         << Num(std::abs(pt.multipliers[i]));
+    os << "," << Num(pt.trivial_distance) << "," << (pt.multipliers_reliable ? 1 : 0) << ","
+       << pt.n_unstable << "," << (pt.stable ? 1 : 0) << "," << ToString(pt.type) << ","
+       << Num(pt.ds) << "," << pt.newton_iterations << "\n";
+  }
+  return os.str();
+}
+
+std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& branches,
+                                   int first_index) {
+  nlohmann::json out = nlohmann::json::array();
+  for (size_t k = 0; k < branches.size(); ++k) {
+    const PeriodicBranch& b = *branches[k];
+    for (const OrbitSpecialPoint& sp : b.special_points) {
+      const OrbitPoint& pt = sp.point;
+      nlohmann::json j;
+      j["branch"] = first_index + static_cast<int>(k);
+      j["type"] = ToString(sp.type);
+      nlohmann::json params = nlohmann::json::object(), state = nlohmann::json::object(),
+                     data = nlohmann::json::object();
+      for (size_t i = 0; i < b.param_names.size() && i < size_t(pt.params.size()); ++i)
+        params[b.param_names[i].name] = JsonNumber(pt.params[Eigen::Index(i)]);
+      const bool has_profile = pt.orbit.profile.cols() > 0;
+      for (size_t i = 0; i < b.state_names.size(); ++i) {
+        const auto& nm = b.state_names[i].name;
+        if (has_profile && Eigen::Index(i) < pt.orbit.profile.rows())
+          state[nm] = JsonNumber(pt.orbit.profile(Eigen::Index(i), 0));
+        if (Eigen::Index(i) < pt.x_min.size()) data[nm + "_min"] = JsonNumber(pt.x_min[Eigen::Index(i)]);
+        if (Eigen::Index(i) < pt.x_max.size()) data[nm + "_max"] = JsonNumber(pt.x_max[Eigen::Index(i)]);
+      }
+      j["params"] = params;
+      j["state"] = state;
+      nlohmann::json mu = nlohmann::json::array();
+      for (Eigen::Index i = 0; i < pt.multipliers.size(); ++i)
+        mu.push_back({JsonNumber(pt.multipliers[i].real()), JsonNumber(pt.multipliers[i].imag())});
+      j["multipliers"] = mu;
+      data["period"] = JsonNumber(pt.period);
+      data["amplitude"] = JsonNumber(pt.amplitude);
+      data["trivial_distance"] = JsonNumber(pt.trivial_distance);
+      data["test_value"] = JsonNumber(sp.test_value);
+      j["data"] = data;
+      j["bracket"] = {JsonNumber(sp.param_lo), JsonNumber(sp.param_hi)};
+      j["status"] = ToString(sp.status);
+      j["delta_unstable"] = sp.delta_unstable;
+      j["n_unstable"] = pt.n_unstable;
+      j["test"] = sp.test_name;
+      if (!sp.message.empty()) j["message"] = sp.message;
+      out.push_back(j);
+    }
+  }
+  return out.dump(2) + "\n";
+}
+
+std::string OrbitProfileCsv(const VectorField& vf, const PeriodicOrbit& orbit,
+                            const ProfileColumns& extra, const std::string& time_unit) {
+  try {
+    orbit.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("orbit.") + e.what());
+  }
+  std::ostringstream os;
+  os << Field(Header("t", time_unit)) << ",tau";
+  for (const auto& v : vf.states()) os << "," << Field(Header(v.name, v.unit));
+  for (const auto& h : vf.switching_names()) os << "," << Field(Header("h_" + h.name, h.unit));
+  for (const auto& d : extra.names) os << "," << Field(Header(d.name, d.unit));
+  os << "\n";
+  Eigen::VectorXd h(vf.num_switching());
+  for (int k = 0; k < orbit.num_nodes(); ++k) {
+    const double tau = orbit.NodeTime(k);
+    const Eigen::VectorXd x = orbit.profile.col(k);
+    os << Num(tau * orbit.period) << "," << Num(tau);
+    for (Eigen::Index i = 0; i < x.size(); ++i) os << "," << Num(x[i]);
+    if (vf.num_switching() > 0) {
+      vf.Switching(x, orbit.params, &h);
+      for (Eigen::Index i = 0; i < h.size(); ++i) os << "," << Num(h[i]);
+    }
+    if (extra.compute) {
+      const std::vector<double> d = extra.compute(x, orbit.params);
+      if (d.size() != extra.names.size())
+        throw std::invalid_argument("extra: compute returned " + std::to_string(d.size()) +
+                                    " values for " + std::to_string(extra.names.size()) + " names");
+      for (double v : d) os << "," << Num(v);
+    }
+    os << "\n";
+  }
+  return os.str();
+}
+
+}  // namespace vbif

@@ -1,0 +1,120 @@
+// End-to-end tests of vbif orbits: exit codes, one-line errors, and the
+// orbit CSV, special_points.json, profile and run.json schemas on a short
+// range past the first period doubling at gamma = 10 deg
+// (tests/vehicle/orbits_test.cc checks the numbers in depth).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+namespace {
+
+struct RunResult {
+  int code = -1;
+  std::string out, err;
+};
+
+RunResult Vbif(const std::string& args) {
+  static int calls = 0;
+  const std::string err_file = testing::TempDir() + "vbif_orbits_cli_stderr_" +
+                               std::to_string(::getpid()) + "_" + std::to_string(++calls) + ".txt";
+  const std::string cmd = std::string(VBIF_BIN_DIR) + "/vbif " + args + " 2>" + err_file;
+  RunResult r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream e(err_file);
+  std::stringstream ss;
+  ss << e.rdbuf();
+  r.err = ss.str();
+  std::remove(err_file.c_str());
+  return r;
+}
+
+std::string Slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+void ExpectBadInput(const std::string& args, const std::string& named) {
+  const RunResult r = Vbif(args);
+  EXPECT_EQ(r.code, 2) << args << "\nstderr: " << r.err;
+  EXPECT_NE(r.err.find(named), std::string::npos) << args << "\nstderr: " << r.err;
+  EXPECT_TRUE(r.out.empty()) << args;
+}
+
+TEST(OrbitsCli, BadInputExitsTwoNamingTheFlagBeforeCreatingTheFolder) {
+  const std::string base = "orbits --gamma-deg 10 --vary Md --from 480 --to 550 ";
+  ExpectBadInput(base + "--out /dev/null/x --model 2.5dof", "--model");
+  ExpectBadInput(base + "--out /dev/null/x --vary v", "--vary");
+  ExpectBadInput(base + "--out /dev/null/x --ntst 5", "--ntst");
+  ExpectBadInput(base + "--out /dev/null/x --ncol 9", "--ncol");
+  ExpectBadInput(base + "--out /dev/null/x --continue-to 500", "--continue-to");
+  ExpectBadInput(base + "--out /dev/null/x --label 487.7,abc", "--label");
+  ExpectBadInput("orbits --gamma-deg 10 --vary Md --from 550 --to 480 --out /dev/null/x", "--from");
+  ExpectBadInput("orbits --gamma-deg nan --vary Md --from 480 --to 550 --out /dev/null/x",
+                 "--gamma-deg");
+  // All inputs valid: only then the impossible folder is an error.
+  ExpectBadInput(base + "--out /dev/null/x", "--out");
+  const RunResult h = Vbif("orbits --help");
+  EXPECT_EQ(h.code, 0);
+  EXPECT_NE(h.out.find("--ntst"), std::string::npos);
+}
+
+TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
+  const std::string dir = testing::TempDir() + "vbif_orbits_cli_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  const RunResult r = Vbif("orbits --model 5dof --gamma-deg 10 --vary Md --from 486 --to 488.3 "
+                           "--ntst 50 --seeds 2 --label 487.7 --refine 2 --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("supercritical"), std::string::npos) << r.out;
+  const std::string csv = Slurp(dir + "/orbits-1.csv");
+  EXPECT_EQ(csv.rfind("step,s,gamma [rad],Md [N m],period [s],amplitude,v_min [m/s]", 0), 0u)
+      << csv.substr(0, 200);
+  EXPECT_NE(csv.find("mu1_re"), std::string::npos);
+  EXPECT_NE(csv.find(",n_unstable,stable,type,"), std::string::npos);
+  const auto sp = nlohmann::json::parse(Slurp(dir + "/special_points.json"));
+  bool pd = false;
+  for (const auto& j : sp) {
+    EXPECT_EQ(j["branch"], 1);
+    EXPECT_TRUE(j.contains("multipliers"));
+    EXPECT_TRUE(j["data"].contains("period"));
+    EXPECT_TRUE(j.contains("bracket"));
+    if (j["type"] == "PD") {
+      pd = true;
+      EXPECT_NEAR(j["params"]["Md"].get<double>(), 488.089, 2e-3);
+      EXPECT_EQ(j["delta_unstable"], 1);
+    }
+  }
+  EXPECT_TRUE(pd);
+  const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
+  EXPECT_EQ(run["command"], "orbits");
+  ASSERT_EQ(run["branches"].size(), 1u);
+  EXPECT_NEAR(run["branches"][0]["hopf"]["Md"].get<double>(), 487.514, 2e-3);
+  bool g = false;
+  for (const auto& lo : run["labelled"]) {
+    if (lo["label"] != "Md=487.7") continue;
+    g = true;
+    EXPECT_TRUE(lo["monodromy_check"]["agree"].get<bool>());
+    const std::string prof = Slurp(dir + "/" + lo["profile"].get<std::string>());
+    EXPECT_EQ(prof.rfind("t [s],tau,v [m/s]", 0), 0u) << prof.substr(0, 200);
+    EXPECT_NE(prof.find("Sx_r"), std::string::npos);
+  }
+  EXPECT_TRUE(g);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace

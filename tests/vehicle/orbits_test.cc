@@ -1,0 +1,154 @@
+// Periodic orbits of the 5-DoF car at gamma = 10 deg (Section 4.3, Fig 9(d,e)):
+// the orbits born at the Hopf point of the cornering branch, against
+// independent checks.
+//
+// Independent references:
+//  - CVODE's variational monodromy (CheckMonodromy) at the labelled orbits:
+//    the collocation multipliers must agree to 1e-6 (the collocation error on
+//    the refined mesh is ~1e-9 there, CVODE runs at rtol 1e-11).
+//  - The paper: a supercritical Hopf point (a stable orbit at onset), the
+//    orbit G at Md = 487.7 N m stable with both tires inside their adhesion
+//    ellipses, then a period doubling, then the jump in amplitude through a
+//    nonsmooth (grazing) point after which the orbit is stable again.
+//  - Invariants: every reported PD / LPC / NS changes n_unstable by the
+//    expected count (1, 1, 2), and no PD / LPC / NS is reported on the steep
+//    segment after the grazing point (the Jacobian is exact on each side, so
+//    none may appear there).
+#include "vbif/vehicle/orbits.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+
+namespace vbif::vehicle {
+namespace {
+
+constexpr double kGamma10 = 10.0 * M_PI / 180.0;
+
+const OrbitStudyResult& Study10() {
+  static const OrbitStudyResult r = [] {
+    OrbitStudyOptions o;
+    o.from = 486.0;
+    o.to = 489.0;
+    o.labels = {487.7};
+    o.steady.seeds = 2;
+    o.periodic.max_steps = 400;
+    return ContinueOrbits5(SingleTrack5(), kGamma10, o);
+  }();
+  return r;
+}
+
+TEST(CarOrbits, SupercriticalHopfThenPeriodDoublingThenGrazingJump) {
+  const OrbitStudyResult& r = Study10();
+  ASSERT_EQ(r.branches.size(), 1u);
+  const OrbitBranchRun& b = r.branches[0];
+  // Hopf point of the cornering branch (the value of Fig 9(a) at 10 deg).
+  EXPECT_NEAR(b.hopf.param_value, 487.514, 2e-3);
+  const auto& pts = b.result.branch.points;
+  ASSERT_GT(pts.size(), 10u);
+  // Supercritical: the orbits near onset are stable.
+  for (int i = 1; i < 5; ++i) EXPECT_TRUE(pts[i].stable) << "point " << i;
+  const OrbitSpecialPoint* pd = nullptr;
+  const OrbitSpecialPoint* graze = nullptr;
+  for (const OrbitSpecialPoint& sp : b.result.branch.special_points) {
+    if (sp.type == PointType::kPeriodDoubling && !pd) pd = &sp;
+    if (sp.type == PointType::kNonsmooth && sp.test_name == "graze_max:adhesion_front") graze = &sp;
+    // Every reported PD / LPC / NS explains its stability change.
+    if (sp.type == PointType::kPeriodDoubling || sp.type == PointType::kFoldOfCycles) {
+      EXPECT_EQ(std::abs(sp.delta_unstable), 1) << ToString(sp.type) << " at " << sp.point.param;
+    }
+    if (sp.type == PointType::kNeimarkSacker) {
+      EXPECT_EQ(std::abs(sp.delta_unstable), 2);
+    }
+  }
+  ASSERT_NE(pd, nullptr);
+  EXPECT_EQ(pd->status, SpecialPointStatus::kConverged);
+  EXPECT_NEAR(pd->point.param, 488.089, 2e-3);
+  EXPECT_EQ(pd->n_unstable_before, 0);
+  EXPECT_EQ(pd->n_unstable_after, 1);
+  // A multiplier at -1 on the located orbit.
+  double dist = 1e9;
+  for (auto mu : pd->point.multipliers) dist = std::min(dist, std::abs(mu + 1.0));
+  EXPECT_LT(dist, 1e-6);
+  // The grazing of the front tire's ellipse lies inside the amplitude jump
+  // (the branch is nearly vertical there), the amplitude has grown several
+  // fold since the PD, and the orbits after it are stable.
+  ASSERT_NE(graze, nullptr);
+  EXPECT_GT(graze->point.amplitude, 5.0 * pd->point.amplitude);
+  bool after = false;
+  for (const OrbitPoint& p : pts) {
+    if (p.s > graze->point.s) after = true;
+    if (!after) continue;
+    // No fold, PD or NS on the steep segment after the grazing.
+    EXPECT_TRUE(p.type == PointType::kRegular || p.type == PointType::kEndPoint ||
+                p.type == PointType::kNonsmooth)
+        << ToString(p.type) << " at " << p.param;
+  }
+  EXPECT_TRUE(pts.back().stable);
+  EXPECT_GT(pts.back().amplitude, 25.0);
+}
+
+TEST(CarOrbits, LabelledOrbitsAgreeWithCvodeMonodromy) {
+  const OrbitStudyResult& r = Study10();
+  bool saw_g = false, saw_pd = false;
+  for (const LabelledOrbit& lo : r.labelled) {
+    if (lo.label == "Md=487.7") {
+      saw_g = true;
+      // Orbit G: stable, both tires inside their ellipses all along.
+      EXPECT_TRUE(lo.point.stable);
+      EXPECT_FALSE(lo.rear_saturates);
+      EXPECT_FALSE(lo.front_saturates);
+      ASSERT_TRUE(lo.checked);
+      EXPECT_TRUE(lo.check.agree) << lo.check.message;
+    }
+    if (lo.label == "PD" && !saw_pd) {
+      saw_pd = true;
+      ASSERT_TRUE(lo.checked);
+      EXPECT_TRUE(lo.check.agree) << lo.check.message;
+    }
+  }
+  EXPECT_TRUE(saw_g);
+  EXPECT_TRUE(saw_pd);
+}
+
+TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
+  const OrbitBranchRun& b = Study10().branches[0];
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  double pd[2] = {0.0, 0.0};
+  const int ntst[2] = {50, 100};
+  for (int k = 0; k < 2; ++k) {
+    PeriodicOptions o = DefaultOrbitOptions5();
+    o.ntst = ntst[k];
+    o.p_min = 486.0;
+    o.p_max = 488.2;
+    o.max_steps = 200;
+    const PeriodicResult r = ContinueOrbitsFromHopf(vf, b.hopf, o);
+    for (const OrbitSpecialPoint& sp : r.branch.special_points)
+      if (sp.type == PointType::kPeriodDoubling && pd[k] == 0.0) pd[k] = sp.point.param;
+  }
+  ASSERT_GT(pd[0], 0.0);
+  ASSERT_GT(pd[1], 0.0);
+  // Gauss collocation converges like h^(2 ncol) = h^8 at the mesh points: the
+  // PD value from 50 and 100 adapted intervals differs far below 1e-6.
+  EXPECT_LT(std::abs(pd[0] - pd[1]) / pd[1], 1e-6) << pd[0] << " vs " << pd[1];
+}
+
+TEST(CarOrbits, InvalidOptionsThrowNamingTheField) {
+  OrbitStudyOptions o;
+  o.from = 500.0;
+  o.to = 490.0;
+  EXPECT_THROW(ContinueOrbits5(SingleTrack5(), kGamma10, o), std::invalid_argument);
+  o = OrbitStudyOptions();
+  o.refine_factor = 0;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("refine_factor"), std::string::npos);
+  o = OrbitStudyOptions();
+  o.periodic.ntst = 0;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("ntst"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace vbif::vehicle

@@ -1,0 +1,96 @@
+// Periodic orbits of the 5-DoF car (Section 4.3, Fig 9(b-g)): the Hopf
+// points of the steady-state branches within a range of the driving torque
+// Md are located (LocateHopf), the orbits born at each are continued in Md
+// (ContinueOrbitsFromHopf: collocation, Floquet multipliers, PD / LPC / NS
+// and grazing (NSM) events), and the labelled orbits (every special point,
+// plus orbits at requested Md values such as G = 487.7 and H = 541.5 N m for
+// gamma = 10 deg) are re-solved on a finer adapted mesh and checked against
+// CVODE's variational monodromy.
+//
+// A wheel speed crossing zero along an orbit (a wheel locking and turning
+// back while the tire slides) is a grazing event of the Omega switching
+// functions (graze_min:Omega_r / Omega_f); the tire is evaluated from
+// velocities (SingleTrack5), so the branch continues through it.
+#pragma once
+
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "vbif/continuation/hopf.h"
+#include "vbif/continuation/periodic.h"
+#include "vbif/continuation/periodic_export.h"
+#include "vbif/vehicle/branches.h"
+#include "vbif/vehicle/single_track.h"
+
+namespace vbif::vehicle {
+
+// Orbit continuation options for the car: ntst 80, ncol 4, ds 0.05, ds_max 1
+// (in the arclength norm, dominated by the wheel speeds in rad/s), mesh
+// adaptation every 3 steps, 3000 steps, period_max 500 s.
+PeriodicOptions DefaultOrbitOptions5();
+
+struct OrbitStudyOptions {
+  // Range of Md [N m] where Hopf points are sought (steady-state branches by
+  // ContinueSteadyStates5 over it).
+  double from = 480.0, to = 550.0;
+  // The orbits are continued within [from, continue_to] (continue_to >= to;
+  // NaN: to), so a branch can be followed beyond the Hopf search range.
+  double continue_to = std::numeric_limits<double>::quiet_NaN();
+  // The steady-state study (from / to are set from the fields above).
+  BranchStudyOptions steady = DefaultStudy5();
+  // Orbit continuation (param_index, p_min, p_max are set from the study).
+  PeriodicOptions periodic = DefaultOrbitOptions5();
+  // Orbits at these Md values are extracted from each branch (every crossing
+  // of the value by the branch, corrected at fixed Md) as labelled orbits.
+  std::vector<double> labels;
+  // Labelled orbits are re-solved on an adapted mesh with refine_factor x the
+  // branch's intervals (1: as on the branch) before their multipliers are
+  // reported and checked against CVODE.
+  int refine_factor = 3;
+  // CVODE monodromy check of every labelled orbit (tolerance of agreement).
+  bool check_monodromy = true;
+  double monodromy_tol = 1e-6;
+
+  bool IsValid(std::string* error) const;
+};
+
+// One labelled orbit: a special point of a branch or a requested Md value.
+struct LabelledOrbit {
+  std::string label;   // "PD", "NSM", ..., or "Md=487.7"
+  int branch = 0;      // index into OrbitStudyResult::branches
+  int special_point = -1;  // index in the branch's special_points, -1 for a requested value
+  OrbitPoint point;    // the refined orbit with its multipliers
+  bool refined = false;
+  std::string message;
+  // Tires over the orbit: whether each exceeds its adhesion ellipse (enters
+  // total sliding) somewhere, and the largest switching values.
+  bool rear_saturates = false, front_saturates = false;
+  MonodromyCheck check;
+  bool checked = false;
+};
+
+struct OrbitBranchRun {
+  HopfResult hopf;
+  double l1 = std::numeric_limits<double>::quiet_NaN();  // of the HB point, if reported
+  int steady_branch = -1;   // index in steady.seeded.runs
+  PeriodicResult result;
+};
+
+struct OrbitStudyResult {
+  BranchStudyResult steady;
+  std::vector<OrbitBranchRun> branches;
+  std::vector<LabelledOrbit> labelled;
+  std::vector<std::string> messages;
+  double steady_seconds = 0.0, orbit_seconds = 0.0, check_seconds = 0.0;
+};
+
+// Throws std::invalid_argument naming the field on invalid options.
+OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
+                                 const OrbitStudyOptions& options);
+
+// The orbit-profile columns of the 5-DoF car: slips Sx_r, Sy_r, Sx_f, Sy_f
+// and the saturation flags of each tire (DescribeTires5).
+ProfileColumns OrbitProfileColumns5(const SingleTrack5& car);
+
+}  // namespace vbif::vehicle

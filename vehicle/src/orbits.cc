@@ -1,0 +1,198 @@
+#include "vbif/vehicle/orbits.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "vbif/vehicle/steady_state.h"
+
+namespace vbif::vehicle {
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Corrects `start` at its fixed parameter on an adapted mesh of `ntst`
+// intervals (ContinuePeriodicOrbits with max_steps = 0 returns the corrected
+// start with its multipliers).
+bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, const PeriodicOptions& po,
+            OrbitPoint* out, std::string* why) {
+  PeriodicOptions o = po;
+  o.max_steps = 0;
+  o.p_min = -std::numeric_limits<double>::infinity();
+  o.p_max = std::numeric_limits<double>::infinity();
+  o.ds = std::abs(o.ds);
+  const PeriodicOrbit a = AdaptMesh(AdaptMesh(start, ntst));
+  const PeriodicResult r = ContinuePeriodicOrbits(vf, a, o);
+  if (r.branch.points.empty()) {
+    *why = r.message;
+    return false;
+  }
+  *out = r.branch.points.front();
+  return true;
+}
+
+}  // namespace
+
+PeriodicOptions DefaultOrbitOptions5() {
+  PeriodicOptions o;
+  o.param_index = SingleTrack5::kMd;
+  o.ntst = 80;
+  o.ncol = 4;
+  o.ds = 0.05;
+  o.ds_min = 1e-8;
+  o.ds_max = 1.0;
+  o.adapt_every = 3;
+  o.max_steps = 3000;
+  o.period_max = 500.0;
+  return o;
+}
+
+bool OrbitStudyOptions::IsValid(std::string* error) const {
+  const auto fail = [&](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(std::isfinite(from) && std::isfinite(to) && from < to)) return fail("from must be < to (finite)");
+  if (!std::isnan(continue_to) && !(std::isfinite(continue_to) && continue_to >= to))
+    return fail("continue_to must be >= to (or NaN)");
+  for (double l : labels)
+    if (!std::isfinite(l)) return fail("labels must be finite");
+  if (refine_factor < 1 || refine_factor > 20) return fail("refine_factor must lie in [1, 20]");
+  if (!(monodromy_tol > 0.0)) return fail("monodromy_tol must be > 0");
+  std::string why;
+  PeriodicOptions p = periodic;
+  p.param_index = SingleTrack5::kMd;
+  p.p_min = from;
+  p.p_max = std::isnan(continue_to) ? to : continue_to;
+  if (!p.IsValid(&why)) return fail("periodic." + why);
+  return true;
+}
+
+ProfileColumns OrbitProfileColumns5(const SingleTrack5& car) {
+  ProfileColumns c;
+  c.names = {{"Sx_r", "-", ""}, {"Sy_r", "-", ""}, {"Sx_f", "-", ""}, {"Sy_f", "-", ""},
+             {"saturated_rear", "-", ""}, {"saturated_front", "-", ""}};
+  c.compute = [&car](const Eigen::VectorXd& x, const Eigen::VectorXd& p) {
+    const SteadyState s = DescribeTires5(car, x, p[SingleTrack5::kGamma], p[SingleTrack5::kMd]);
+    return std::vector<double>{s.Sx_r, s.Sy_r, s.Sx_f, s.Sy_f, double(s.saturated_rear),
+                               double(s.saturated_front)};
+  };
+  return c;
+}
+
+OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
+                                 const OrbitStudyOptions& options) {
+  std::string err;
+  if (!options.IsValid(&err)) throw std::invalid_argument(err);
+  if (!std::isfinite(gamma)) throw std::invalid_argument("gamma must be finite");
+  OrbitStudyResult res;
+  const VectorField vf = MakeVectorField(car);
+  auto t0 = std::chrono::steady_clock::now();
+  BranchStudyOptions so = options.steady;
+  so.from = options.from;
+  so.to = options.to;
+  res.steady = ContinueSteadyStates5(car, gamma, so);
+  res.steady_seconds = Seconds(t0);
+
+  PeriodicOptions po = options.periodic;
+  po.param_index = SingleTrack5::kMd;
+  po.p_min = options.from;
+  po.p_max = std::isnan(options.continue_to) ? options.to : options.continue_to;
+
+  t0 = std::chrono::steady_clock::now();
+  std::vector<double> hopf_values;
+  for (size_t b = 0; b < res.steady.seeded.runs.size(); ++b) {
+    for (const SpecialPoint& sp : res.steady.seeded.runs[b].result.branch.special_points) {
+      if (sp.type != PointType::kHopf) continue;
+      const double md = sp.point.params[SingleTrack5::kMd];
+      if (md < options.from || md > options.to) continue;
+      // The same Hopf point reached from two seeds: once.
+      bool seen = false;
+      for (double v : hopf_values) seen = seen || std::abs(v - md) <= 1e-6 * std::max(1.0, std::abs(md));
+      if (seen) continue;
+      OrbitBranchRun run;
+      run.steady_branch = static_cast<int>(b);
+      run.hopf = LocateHopf(vf, sp.point.x, sp.point.params, SingleTrack5::kMd);
+      auto l1 = sp.values.find("l1");
+      if (l1 != sp.values.end()) run.l1 = l1->second;
+      if (run.hopf.status != HopfStatus::kConverged) {
+        res.messages.push_back("Hopf point near Md = " + std::to_string(md) +
+                               " not located: " + run.hopf.message);
+        continue;
+      }
+      hopf_values.push_back(md);
+      run.result = ContinueOrbitsFromHopf(vf, run.hopf, po);
+      res.branches.push_back(std::move(run));
+    }
+  }
+  res.orbit_seconds = Seconds(t0);
+
+  // Labelled orbits: special points and requested values.
+  t0 = std::chrono::steady_clock::now();
+  const int fine = std::max(po.ntst, po.ntst * options.refine_factor);
+  for (size_t b = 0; b < res.branches.size(); ++b) {
+    const PeriodicBranch& br = res.branches[b].result.branch;
+    for (size_t k = 0; k < br.special_points.size(); ++k) {
+      const OrbitSpecialPoint& sp = br.special_points[k];
+      if (sp.type == PointType::kEndPoint && k + 1 != br.special_points.size()) continue;
+      LabelledOrbit lo;
+      lo.label = ToString(sp.type);
+      lo.branch = static_cast<int>(b);
+      lo.special_point = static_cast<int>(k);
+      lo.point = sp.point;
+      res.labelled.push_back(std::move(lo));
+    }
+    for (double value : options.labels) {
+      const auto& pts = br.points;
+      for (size_t i = 0; i + 1 < pts.size(); ++i) {
+        const double a = pts[i].param - value, c = pts[i + 1].param - value;
+        if (!(a * c <= 0.0) || a == c) continue;
+        const OrbitPoint& near = std::abs(a) <= std::abs(c) ? pts[i] : pts[i + 1];
+        if (near.orbit.profile.cols() == 0) continue;
+        LabelledOrbit lo;
+        std::ostringstream nm;
+        nm << "Md=" << value;
+        lo.label = nm.str();
+        lo.branch = static_cast<int>(b);
+        lo.point = near;
+        lo.point.orbit.params[SingleTrack5::kMd] = value;
+        lo.point.param = value;
+        lo.point.params = lo.point.orbit.params;
+        res.labelled.push_back(std::move(lo));
+      }
+    }
+  }
+  for (LabelledOrbit& lo : res.labelled) {
+    OrbitPoint refined;
+    std::string why;
+    const bool is_value = lo.special_point < 0;
+    // A requested value must be corrected at its Md in any case.
+    const int nt = options.refine_factor > 1 || is_value ? fine : lo.point.orbit.ntst();
+    if (Refine(vf, lo.point.orbit, nt, po, &refined, &why)) {
+      refined.type = lo.point.type;
+      refined.step = lo.point.step;
+      refined.s = lo.point.s;
+      lo.point = refined;
+      lo.refined = true;
+    } else {
+      lo.message = "refinement failed: " + why;
+    }
+    const PeriodicOrbit& o = lo.point.orbit;
+    if (lo.point.switching_max.size() >= 2) {
+      lo.rear_saturates = lo.point.switching_max[SingleTrack5::kAdhesionRear] >= 0.0;
+      lo.front_saturates = lo.point.switching_max[SingleTrack5::kAdhesionFront] >= 0.0;
+    }
+    if (options.check_monodromy && o.profile.cols() > 0) {
+      lo.check = CheckMonodromy(vf, o, options.monodromy_tol);
+      lo.checked = true;
+    }
+  }
+  res.check_seconds = Seconds(t0);
+  return res;
+}
+
+}  // namespace vbif::vehicle
