@@ -14,46 +14,17 @@
 #include <sstream>
 #include <string>
 
+#include "vbif_process.h"
+
 namespace {
 
-struct RunResult {
-  int code = -1;
-  std::string out, err;
-};
-
-RunResult Vbif(const std::string& args) {
-  static int calls = 0;
-  const std::string err_file = testing::TempDir() + "vbif_orbits_cli_stderr_" +
-                               std::to_string(::getpid()) + "_" + std::to_string(++calls) + ".txt";
-  const std::string cmd = std::string(VBIF_BIN_DIR) + "/vbif " + args + " 2>" + err_file;
-  RunResult r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream e(err_file);
-  std::stringstream ss;
-  ss << e.rdbuf();
-  r.err = ss.str();
-  std::remove(err_file.c_str());
-  return r;
-}
+using namespace vbif::testing_cli;
 
 std::string Slurp(const std::string& path) {
   std::ifstream f(path);
   std::stringstream ss;
   ss << f.rdbuf();
   return ss.str();
-}
-
-void ExpectBadInput(const std::string& args, const std::string& named) {
-  const RunResult r = Vbif(args);
-  EXPECT_EQ(r.code, 2) << args << "\nstderr: " << r.err;
-  EXPECT_NE(r.err.find(named), std::string::npos) << args << "\nstderr: " << r.err;
-  EXPECT_TRUE(r.out.empty()) << args;
 }
 
 TEST(OrbitsCli, BadInputExitsTwoNamingTheFlagBeforeCreatingTheFolder) {
