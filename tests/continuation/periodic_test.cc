@@ -37,6 +37,7 @@
 #include "vbif/core/cvode.h"
 #include "vbif/core/model.h"
 #include "vbif/core/vector_field.h"
+#include "reference_models.h"
 
 namespace vbif {
 namespace {
@@ -103,24 +104,6 @@ struct TwoOscillators {
   }
   template <class T>
   void Switching(const Vec<T, 4>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
-};
-
-struct Lorenz {
-  static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
-  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
-  std::vector<VariableInfo> Params() const {
-    return {{"sigma", "1", ""}, {"r", "1", ""}, {"b", "1", ""}};
-  }
-  std::vector<VariableInfo> SwitchingNames() const { return {}; }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
-    (*dx)[0] = p[0] * (x[1] - x[0]);
-    (*dx)[1] = x[0] * (p[1] - x[2]) - x[1];
-    (*dx)[2] = x[0] * x[1] - p[2] * x[2];
-    return EvalStatus::kOk;
-  }
-  template <class T>
-  void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
 };
 
 struct Rossler {
@@ -380,7 +363,7 @@ TEST(PeriodicOrbits, NeimarkSackerOfTwoOscillators) {
 
 TEST(PeriodicOrbits, LorenzOrbitsFromTheSubcriticalHopfPoint) {
   const double sigma = 10.0, b = 8.0 / 3.0, r0 = 23.0;
-  const VectorField vf = MakeVectorField(Lorenz{});
+  const VectorField vf = MakeVectorField(reference::Lorenz{});
   const double s0 = std::sqrt(b * (r0 - 1.0));
   VectorXd x0(3), p0(3);
   x0 << s0, s0, r0 - 1.0;
