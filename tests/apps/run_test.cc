@@ -271,6 +271,9 @@ TEST(Run, OneAndTwoThreadsGiveIdenticalFiles) {
 // the CMA single-copy mechanism (ptrace is often forbidden in containers).
 TEST(Run, MpiTwoRanksGiveIdenticalFiles) {
 #ifndef VBIF_MPIEXEC
+  // Only a build configured with -DVBIF_WITH_MPI=OFF (or without Open MPI) gets
+  // here: scripts/setup.sh installs openmpi-bin and libopenmpi-dev, so CI and
+  // the quick start always run this test.
   GTEST_SKIP() << "vbif was built without MPI (cmake/VbifMpi.cmake)";
 #else
   const std::string dir = Fresh("mpi");
