@@ -81,6 +81,29 @@ std::string Num(double x) {
   return buf;
 }
 
+std::vector<double> ParseList(const std::string& text, const std::string& what) {
+  std::vector<double> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) out.push_back(ParseFinite(item, what));
+  return out;
+}
+
+std::pair<double, double> ParseInterval(const std::string& text, const std::string& what) {
+  const auto colon = text.find(':');
+  if (colon == std::string::npos) throw UsageError(what + ": '" + text + "' is not LO:HI");
+  const double lo = ParseFinite(text.substr(0, colon), what + " LO");
+  const double hi = ParseFinite(text.substr(colon + 1), what + " HI");
+  if (!(lo < hi)) throw UsageError(what + ": LO must be below HI, got '" + text + "'");
+  return {lo, hi};
+}
+
+void MakeOutputFolder(const std::string& out) {
+  std::error_code ec;
+  std::filesystem::create_directories(out, ec);
+  if (!std::filesystem::is_directory(out)) throw UsageError("--out: cannot create folder '" + out + "'");
+}
+
 void Print(std::ostream& os, const char* format, ...) {
   va_list args;
   va_start(args, format);

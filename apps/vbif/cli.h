@@ -10,6 +10,7 @@
 #include <ostream>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace vbif::cli {
@@ -37,6 +38,17 @@ const std::vector<Command>& Commands();
 
 // Parses `text` as a finite double; `what` names the flag in the message.
 double ParseFinite(const std::string& text, const std::string& what);
+
+// "a,b,c" -> numbers; `what` names the flag in messages.
+std::vector<double> ParseList(const std::string& text, const std::string& what);
+
+// "LO:HI" -> (LO, HI) with LO < HI; `what` names the flag in messages.
+std::pair<double, double> ParseInterval(const std::string& text, const std::string& what);
+
+// Creates the run folder `out` (--out) if missing; UsageError if that fails.
+// Called after every other input is checked and before any work, so that a
+// dry run with an impossible --out stops here (vbif run relies on this).
+void MakeOutputFolder(const std::string& out);
 
 // Parses the words with the options; --help prints `usage` and the options to
 // stdout and returns false (the caller then exits 0). Boost errors (unknown

@@ -94,15 +94,9 @@ int RunFoldCurve(const std::vector<std::string>& args, std::ostream& os) {
   po::variables_map vm;
   if (!ParseOptions(args, opts, kUsage, &vm)) return 0;
   if (model != "5dof") throw UsageError("--model: fold-curve supports 5dof (got '" + model + "')");
-  const auto colon = range.find(':');
-  if (colon == std::string::npos) throw UsageError("--gamma-deg-range: '" + range + "' is not LO:HI");
-  const double lo = ParseFinite(range.substr(0, colon), "--gamma-deg-range LO");
-  const double hi = ParseFinite(range.substr(colon + 1), "--gamma-deg-range HI");
-  if (!(lo < hi)) throw UsageError("--gamma-deg-range: LO " + range.substr(0, colon) + " must be below HI");
+  const auto [lo, hi] = ParseInterval(range, "--gamma-deg-range");
   const vehicle::VehicleParams vp = ModelParamsFromOptions(vm);
-  std::error_code ec;
-  std::filesystem::create_directories(out, ec);
-  if (!std::filesystem::is_directory(out)) throw UsageError("--out: cannot create folder '" + out + "'");
+  MakeOutputFolder(out);
 
   const auto t0 = std::chrono::steady_clock::now();
   const double gamma_mid = 0.5 * (lo + hi) * kDeg;

@@ -45,10 +45,7 @@ nlohmann::json Rows(const Eigen::MatrixXd& m) {
 
 // Positive diagonal weights "a,b,..." (n of them).
 Eigen::MatrixXd Diagonal(const std::string& text, int n, const std::string& flag) {
-  std::stringstream ss(text);
-  std::string item;
-  std::vector<double> v;
-  while (std::getline(ss, item, ',')) v.push_back(ParseFinite(item, flag));
+  const std::vector<double> v = ParseList(text, flag);
   if (static_cast<int>(v.size()) != n)
     throw UsageError(flag + ": expected " + std::to_string(n) + " comma-separated weights, got '" +
                      text + "'");

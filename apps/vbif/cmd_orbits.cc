@@ -115,9 +115,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   std::string why;
   if (!so.IsValid(&why)) throw UsageError(why);
 
-  std::error_code ec;
-  std::filesystem::create_directories(out, ec);
-  if (!std::filesystem::is_directory(out)) throw UsageError("--out: cannot create folder '" + out + "'");
+  MakeOutputFolder(out);
 
   const auto t0 = std::chrono::steady_clock::now();
   const vehicle::SingleTrack5 car(vp);

@@ -64,24 +64,6 @@ const char* kPortraitUsage =
     "attractor's last --orbit-periods periods, the columns of vbif simulate) and\n"
     "DIR/run.json (inputs, statuses, the period, tire loads and ellipse data).";
 
-// "a,b,c" -> numbers; `what` names the flag.
-std::vector<double> ParseList(const std::string& text, const std::string& what) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) out.push_back(ParseFinite(item, what));
-  return out;
-}
-
-std::pair<double, double> ParseRange(const std::string& text, const std::string& what) {
-  const auto colon = text.find(':');
-  if (colon == std::string::npos) throw UsageError(what + ": '" + text + "' is not LO:HI");
-  const double lo = ParseFinite(text.substr(0, colon), what);
-  const double hi = ParseFinite(text.substr(colon + 1), what);
-  if (!(lo < hi)) throw UsageError(what + ": need LO < HI, got '" + text + "'");
-  return {lo, hi};
-}
-
 // The folder of an output file must exist (checked before any work).
 void CheckOutFile(const std::string& out) {
   if (out.empty()) throw UsageError("--out: empty path");
@@ -378,8 +360,8 @@ int RunPhasePortrait(const std::vector<std::string>& args, std::ostream& os) {
   const double md = ParseFinite(common.md, "--Md");
   if (grid < 1 || grid > 50) throw UsageError("--grid: must be in 1..50");
   if (orbit_periods < 1 || orbit_periods > 100) throw UsageError("--orbit-periods: must be in 1..100");
-  const auto [b_lo, b_hi] = ParseRange(beta_range, "--beta-range");
-  const auto [w_lo, w_hi] = ParseRange(omega_range, "--omega-range");
+  const auto [b_lo, b_hi] = ParseInterval(beta_range, "--beta-range");
+  const auto [w_lo, w_hi] = ParseInterval(omega_range, "--omega-range");
   if (b_lo <= -M_PI_2 || b_hi >= M_PI_2) throw UsageError("--beta-range: must lie inside (-pi/2, pi/2)");
   vehicle::SimulationOptions so;
   so.t_end = ParseFinite(t_end_text, "--t-end");
@@ -398,9 +380,7 @@ int RunPhasePortrait(const std::vector<std::string>& args, std::ostream& os) {
   if (t_orbit < 0.0) throw UsageError("--orbit-t-end: must be >= 0");
   if (!(dt_orbit > 0.0)) throw UsageError("--orbit-dt: must be positive");
   if (t_orbit / dt_orbit > 1e7) throw UsageError("--orbit-dt: more than 1e7 rows");
-  std::error_code ec;
-  std::filesystem::create_directories(out, ec);
-  if (!std::filesystem::is_directory(out)) throw UsageError("--out: cannot create folder '" + out + "'");
+  MakeOutputFolder(out);
 
   const auto wall0 = std::chrono::steady_clock::now();
   const vehicle::SingleTrack5 car(vp);

@@ -269,13 +269,10 @@ TEST(Run, OneAndTwoThreadsGiveIdenticalFiles) {
 // root needs OMPI_ALLOW_RUN_AS_ROOT(_CONFIRM); --oversubscribe allows two ranks
 // on one core; binding is off (cpusets of containers); shared memory without
 // the CMA single-copy mechanism (ptrace is often forbidden in containers).
+// Compiled only when vbif is built with MPI (cmake/VbifMpi.cmake defines
+// VBIF_MPIEXEC); scripts/setup.sh installs Open MPI, so CI always builds it.
+#ifdef VBIF_MPIEXEC
 TEST(Run, MpiTwoRanksGiveIdenticalFiles) {
-#ifndef VBIF_MPIEXEC
-  // Only a build configured with -DVBIF_WITH_MPI=OFF (or without Open MPI) gets
-  // here: scripts/setup.sh installs openmpi-bin and libopenmpi-dev, so CI and
-  // the quick start always run this test.
-  GTEST_SKIP() << "vbif was built without MPI (cmake/VbifMpi.cmake)";
-#else
   const std::string dir = Fresh("mpi");
   WriteText(dir + "/study.toml", FourTasks());
   ASSERT_EQ(Vbif("run " + dir + "/study.toml --out " + dir + "/single --jobs 1").code, 0);
@@ -294,7 +291,7 @@ TEST(Run, MpiTwoRanksGiveIdenticalFiles) {
   EXPECT_NE(r.out.find("(2 rank(s)"), std::string::npos) << r.out;
   ExpectSameTrees(dir + "/single", dir + "/mpi");
   fs::remove_all(dir);
-#endif
 }
+#endif  // VBIF_MPIEXEC
 
 }  // namespace
