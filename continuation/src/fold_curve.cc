@@ -1,5 +1,7 @@
 #include "vbif/continuation/fold_curve.h"
 
+#include "codim2_internal.h"
+
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/QR>
@@ -34,40 +36,7 @@ int CountUnstable(const VectorXcd& ev, const MatrixXd& j, double tol) {
   return k;
 }
 
-// d/dt J_x(x + t v) and d/dt J_p(x + t v) by central differences with the
-// scaled step of MultilinearOptions::b_step (eps^(1/3) by default), as in
-// hopf_curve.cc. D J_x[v] u = B(v, u) = B(u, v) (symmetry of D^2 f).
-class Differences {
- public:
-  Differences(const VectorField& vf, const MultilinearOptions& o) : vf_(vf), o_(o) {
-    step_ = o_.b_step > 0.0 ? o_.b_step : std::cbrt(std::numeric_limits<double>::epsilon());
-  }
-  bool Directional(const VectorXd& x, const VectorXd& p, const VectorXd& v, MatrixXd* dj,
-                   MatrixXd* djp) const {
-    const Eigen::Index n = x.size();
-    const VectorXd scale =
-        o_.x_scale.size() == n ? VectorXd(o_.x_scale) : VectorXd(x.cwiseAbs().cwiseMax(1.0));
-    const double nv = (v.array().abs() / scale.array()).maxCoeff();
-    if (!(nv > 0.0)) {
-      dj->setZero(n, n);
-      if (djp) djp->setZero(n, p.size());
-      return true;
-    }
-    const double t = step_ / nv;
-    MatrixXd jp1, jm1, pp1, pm1;
-    if (vf_.Jacobian(x + t * v, p, nullptr, &jp1, djp ? &pp1 : nullptr) != EvalStatus::kOk ||
-        vf_.Jacobian(x - t * v, p, nullptr, &jm1, djp ? &pm1 : nullptr) != EvalStatus::kOk)
-      return false;
-    *dj = (jp1 - jm1) / (2.0 * t);
-    if (djp) *djp = (pp1 - pm1) / (2.0 * t);
-    return dj->allFinite() && (!djp || djp->allFinite());
-  }
-
- private:
-  const VectorField& vf_;
-  MultilinearOptions o_;
-  double step_;
-};
+using Differences = internal::JacobianDifferences;
 
 // The bordered matrix M = [[J, b], [c^T, 0]], factored.
 struct Bordered {
@@ -184,16 +153,7 @@ bool Renew(FoldSystem* sys, const VectorXd& z) {
   return true;
 }
 
-bool Tangent(const FoldSystem& sys, const VectorXd& z, VectorXd* t) {
-  VectorXd g;
-  MatrixXd jac;
-  if (!sys.Residual(z, &g, &jac)) return false;
-  Eigen::JacobiSVD<MatrixXd> svd(jac, Eigen::ComputeFullV);
-  const VectorXd& s = svd.singularValues();
-  if (!(s[s.size() - 1] > 1e-12 * s[0])) return false;
-  *t = svd.matrixV().col(sys.unknowns() - 1);
-  return t->allFinite();
-}
+using internal::Tangent;
 
 bool MakePoint(const FoldSystem& sys, const VectorXd& z, int pa, int pb,
                double arclength, double tol_stability, FoldCurvePoint* pt) {
@@ -228,15 +188,7 @@ bool FoldCurveOptions::IsValid(std::string* error) const {
     if (error) *error = what;
     return false;
   };
-  if (!(std::isfinite(ds_min) && ds_min > 0.0)) return fail("ds_min must be finite and > 0");
-  if (!(std::isfinite(ds_max) && ds_max >= ds_min)) return fail("ds_max must be finite and >= ds_min");
-  if (!(ds >= ds_min && ds <= ds_max)) return fail("ds must lie in [ds_min, ds_max]");
-  if (max_steps < 1) return fail("max_steps must be >= 1");
-  if (std::isnan(pa_min) || std::isnan(pa_max) || !(pa_min < pa_max))
-    return fail("pa_min must be < pa_max");
-  if (std::isnan(pb_min) || std::isnan(pb_max) || !(pb_min < pb_max))
-    return fail("pb_min must be < pb_max");
-  if (direction != 1 && direction != -1) return fail("direction must be +1 or -1");
+  if (!Codim2CurveOptions::IsValid(error)) return false;
   if (!(max_angle > 0.0 && max_angle <= M_PI)) return fail("max_angle must lie in (0, pi]");
   if (!(tol_stability >= 0.0) || !std::isfinite(tol_stability))
     return fail("tol_stability must be finite and >= 0");
@@ -245,15 +197,6 @@ bool FoldCurveOptions::IsValid(std::string* error) const {
     return fail("bracket_tol must be finite and > 0");
   if (location_max_iterations < 1) return fail("location_max_iterations must be >= 1");
   if (!(escape_limit > 0.0)) return fail("escape_limit must be > 0");
-  std::string sub;
-  if (!newton.IsValid(&sub)) {
-    if (error) *error = "newton." + sub;
-    return false;
-  }
-  if (!differences.IsValid(&sub)) {
-    if (error) *error = "differences." + sub;
-    return false;
-  }
   return true;
 }
 
@@ -424,9 +367,7 @@ BogdanovTakensResult LocateBogdanovTakens(const VectorField& vf, const VectorXd&
   if (x0.size() != n || !x0.allFinite()) Invalid("x0: mis-sized or non-finite");
   if (params0.size() != vf.num_params() || !params0.allFinite())
     Invalid("params0: mis-sized or non-finite");
-  if (param_a < 0 || param_a >= vf.num_params()) Invalid("param_a out of range");
-  if (param_b < 0 || param_b >= vf.num_params()) Invalid("param_b out of range");
-  if (param_a == param_b) Invalid("param_a and param_b must differ");
+  internal::CheckParameterPair(vf, param_a, param_b);
   {
     std::string err;
     if (!options.IsValid(&err)) Invalid("BogdanovTakensOptions." + err);
@@ -514,9 +455,7 @@ FoldCurveResult ContinueFoldCurve(const VectorField& vf, const VectorXd& x0,
                                   const FoldCurveOptions& options) {
   const int n = vf.dim();
   if (n < 1) Invalid("vf: empty vector field");
-  if (param_a < 0 || param_a >= vf.num_params()) Invalid("param_a out of range");
-  if (param_b < 0 || param_b >= vf.num_params()) Invalid("param_b out of range");
-  if (param_a == param_b) Invalid("param_a and param_b must differ");
+  internal::CheckParameterPair(vf, param_a, param_b);
   {
     std::string err;
     if (!options.IsValid(&err)) Invalid("FoldCurveOptions." + err);

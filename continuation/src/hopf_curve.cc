@@ -1,5 +1,6 @@
 #include "vbif/continuation/hopf_curve.h"
 
+#include "codim2_internal.h"
 #include "hopf_internal.h"
 #include "vbif/continuation/fold_curve.h"
 
@@ -32,9 +33,7 @@ class HopfCurveSystem {
  public:
   HopfCurveSystem(const VectorField& vf, const VectorXd& params, int pa, int pb,
                   const MultilinearOptions& differences)
-      : vf_(vf), params_(params), pa_(pa), pb_(pb), diff_(differences), n_(vf.dim()) {
-    step_ = diff_.b_step > 0.0 ? diff_.b_step : std::cbrt(std::numeric_limits<double>::epsilon());
-  }
+      : vf_(vf), params_(params), pa_(pa), pb_(pb), diff_(vf, differences), n_(vf.dim()) {}
 
   int n() const { return n_; }
   int unknowns() const { return 3 * n_ + 3; }
@@ -66,7 +65,8 @@ class HopfCurveSystem {
     if (!g->allFinite()) return false;
     if (!jac) return true;
     MatrixXd hr, hi, hpr, hpi;
-    if (!Directional(x, p, qr, &hr, &hpr) || !Directional(x, p, qi, &hi, &hpi)) return false;
+    if (!diff_.Directional(x, p, qr, &hr, &hpr) || !diff_.Directional(x, p, qi, &hi, &hpi))
+      return false;
     const MatrixXd eye = MatrixXd::Identity(n, n);
     jac->setZero(3 * n + 2, 3 * n + 3);
     const int io = 3 * n, ia = 3 * n + 1, ib = 3 * n + 2;
@@ -91,35 +91,11 @@ class HopfCurveSystem {
   }
 
  private:
-  // d/dt J_x(x + t v) and d/dt J_p(x + t v) by central differences with the
-  // scaled step of MultilinearOptions::b_step (eps^(1/3) by default).
-  bool Directional(const VectorXd& x, const VectorXd& p, const VectorXd& v, MatrixXd* dj,
-                   MatrixXd* djp) const {
-    const int n = n_;
-    const VectorXd scale =
-        diff_.x_scale.size() == n ? VectorXd(diff_.x_scale) : VectorXd(x.cwiseAbs().cwiseMax(1.0));
-    const double nv = (v.array().abs() / scale.array()).maxCoeff();
-    if (!(nv > 0.0)) {
-      dj->setZero(n, n);
-      djp->setZero(n, p.size());
-      return true;
-    }
-    const double t = step_ / nv;
-    MatrixXd jp1, jm1, pp1, pm1;
-    if (vf_.Jacobian(x + t * v, p, nullptr, &jp1, &pp1) != EvalStatus::kOk ||
-        vf_.Jacobian(x - t * v, p, nullptr, &jm1, &pm1) != EvalStatus::kOk)
-      return false;
-    *dj = (jp1 - jm1) / (2.0 * t);
-    *djp = (pp1 - pm1) / (2.0 * t);
-    return true;
-  }
-
   const VectorField& vf_;
   VectorXd params_;
   int pa_, pb_;
-  MultilinearOptions diff_;
+  internal::JacobianDifferences diff_;  // d(J v)/dx, d(J v)/dp along v = q_r, q_i
   int n_;
-  double step_;
   VectorXd c_;
 };
 
@@ -135,17 +111,7 @@ void Renormalise(HopfCurveSystem* sys, VectorXd* u) {
   u->segment(2 * n, n) = q.imag();
 }
 
-// The unit null vector of the system's Jacobian at u (false if it is rank deficient).
-bool Tangent(const HopfCurveSystem& sys, const VectorXd& u, VectorXd* t) {
-  VectorXd g;
-  MatrixXd jac;
-  if (!sys.Residual(u, &g, &jac)) return false;
-  Eigen::JacobiSVD<MatrixXd> svd(jac, Eigen::ComputeFullV);
-  const VectorXd& s = svd.singularValues();
-  if (!(s[s.size() - 1] > 1e-12 * s[0])) return false;
-  *t = svd.matrixV().col(sys.unknowns() - 1);
-  return t->allFinite();
-}
+using internal::Tangent;
 
 HopfCurvePoint MakePoint(const VectorField& vf, const HopfCurveSystem& sys, const VectorXd& u,
                          int pa, int pb, double arclength, const LyapunovOptions& lyap,
@@ -205,15 +171,7 @@ bool HopfCurveOptions::IsValid(std::string* error) const {
     if (error) *error = what;
     return false;
   };
-  if (!(std::isfinite(ds_min) && ds_min > 0.0)) return fail("ds_min must be finite and > 0");
-  if (!(std::isfinite(ds_max) && ds_max >= ds_min)) return fail("ds_max must be finite and >= ds_min");
-  if (!(ds >= ds_min && ds <= ds_max)) return fail("ds must lie in [ds_min, ds_max]");
-  if (max_steps < 1) return fail("max_steps must be >= 1");
-  if (std::isnan(pa_min) || std::isnan(pa_max) || !(pa_min < pa_max))
-    return fail("pa_min must be < pa_max");
-  if (std::isnan(pb_min) || std::isnan(pb_max) || !(pb_min < pb_max))
-    return fail("pb_min must be < pb_max");
-  if (direction != 1 && direction != -1) return fail("direction must be +1 or -1");
+  if (!Codim2CurveOptions::IsValid(error)) return false;
   if (!(gh_l1_tol >= 0.0) || !std::isfinite(gh_l1_tol)) return fail("gh_l1_tol must be >= 0");
   if (!(gh_bracket_tol > 0.0) || !std::isfinite(gh_bracket_tol))
     return fail("gh_bracket_tol must be > 0");
@@ -223,14 +181,6 @@ bool HopfCurveOptions::IsValid(std::string* error) const {
   if (!(bt_reach_factor > 0.0) || !std::isfinite(bt_reach_factor))
     return fail("bt_reach_factor must be finite and > 0");
   std::string sub;
-  if (!newton.IsValid(&sub)) {
-    if (error) *error = "newton." + sub;
-    return false;
-  }
-  if (!differences.IsValid(&sub)) {
-    if (error) *error = "differences." + sub;
-    return false;
-  }
   if (!lyapunov.IsValid(&sub)) {
     if (error) *error = "lyapunov." + sub;
     return false;
@@ -262,9 +212,7 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
                                   int param_b, const HopfCurveOptions& options) {
   const int n = vf.dim();
   if (n < 2) Invalid("vf: a Hopf curve needs dimension >= 2");
-  if (param_a < 0 || param_a >= vf.num_params()) Invalid("param_a out of range");
-  if (param_b < 0 || param_b >= vf.num_params()) Invalid("param_b out of range");
-  if (param_a == param_b) Invalid("param_a and param_b must differ");
+  internal::CheckParameterPair(vf, param_a, param_b);
   {
     std::string err;
     if (!options.IsValid(&err)) Invalid("HopfCurveOptions." + err);

@@ -67,40 +67,19 @@
 #include <string>
 #include <vector>
 
+#include "vbif/continuation/codim2.h"
 #include "vbif/continuation/hopf.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
 
 namespace vbif {
 
-struct FoldCurveOptions {
-  // Arclength step (initial, smallest, largest) in z = (x, p_a, p_b),
-  // unscaled Euclidean norm.
-  double ds = 0.02;
-  double ds_min = 1e-6;
-  double ds_max = 0.1;
-  int max_steps = 500;
-  // Bounds on the two parameters (the run stops on them, the last point
-  // re-solved exactly on the bound).
-  double pa_min = -std::numeric_limits<double>::infinity();
-  double pa_max = std::numeric_limits<double>::infinity();
-  double pb_min = -std::numeric_limits<double>::infinity();
-  double pb_max = std::numeric_limits<double>::infinity();
-  // Initial direction: +1 or -1, the sign of d p_b / ds at the start (of
-  // d p_a / ds if p_b is stationary there).
-  int direction = 1;
-  // Corrector (on the (n+1)-system plus the plane) and the polishing of the
-  // start (on f = 0, g = 0 in (x, p_a) at fixed p_b).
-  NewtonOptions newton = [] {
-    NewtonOptions o;
-    o.residual_abs_tol = 1e-12;
-    o.step_abs_tol = 1e-13;
-    o.step_rel_tol = 1e-12;
-    o.max_iterations = 12;
-    return o;
-  }();
-  // Differences for the second-derivative products (b_step, x_scale).
-  MultilinearOptions differences;
+// The common fields (steps, bounds, direction, the corrector and the
+// differences) are those of Codim2CurveOptions (codim2.h), with the step
+// measured in z = (x, p_a, p_b) and the corrector Newton on the (n+1)-system
+// plus the plane (it also polishes the start, f = 0, g = 0 in (x, p_a) at
+// fixed p_b).
+struct FoldCurveOptions : Codim2CurveOptions {
   // Largest angle between successive unit tangents [rad]; beyond it the step
   // is rejected and halved (guards against jumping between nearby folds).
   double max_angle = 0.35;

@@ -61,38 +61,18 @@
 #include <string>
 #include <vector>
 
+#include "vbif/continuation/codim2.h"
 #include "vbif/continuation/hopf.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
 
 namespace vbif {
 
-struct HopfCurveOptions {
-  // Arclength step (initial, smallest, largest) in the unknowns u (all of
-  // x, q, omega and the two parameters, unscaled Euclidean norm).
-  double ds = 0.02;
-  double ds_min = 1e-6;
-  double ds_max = 0.1;
-  int max_steps = 500;
-  // Bounds on the two parameters (the run stops on them).
-  double pa_min = -std::numeric_limits<double>::infinity();
-  double pa_max = std::numeric_limits<double>::infinity();
-  double pb_min = -std::numeric_limits<double>::infinity();
-  double pb_max = std::numeric_limits<double>::infinity();
-  // Initial direction: +1 or -1, the sign of d p_b / ds at the start (of
-  // d p_a / ds if p_b is stationary there).
-  int direction = 1;
-  // Corrector (on the (3n+2)-system plus the plane).
-  NewtonOptions newton = [] {
-    NewtonOptions o;
-    o.residual_abs_tol = 1e-12;
-    o.step_abs_tol = 1e-13;
-    o.step_rel_tol = 1e-12;
-    o.max_iterations = 12;
-    return o;
-  }();
-  // Differences for the second-derivative blocks (b_step, x_scale).
-  MultilinearOptions differences;
+// The common fields (steps, bounds, direction, the corrector and the
+// differences) are those of Codim2CurveOptions (codim2.h), with the step
+// measured in all the unknowns u = (x, q_r, q_i, omega, p_a, p_b) and the
+// corrector Newton on the (3n+2)-system plus the plane.
+struct HopfCurveOptions : Codim2CurveOptions {
   // l1 at every point, and GH detection.
   LyapunovOptions lyapunov;
   // Richardson extrapolation of l1 in the second-difference step: l1 =

@@ -1,0 +1,50 @@
+// Internal helpers shared by the two-parameter continuations fold_curve.cc and
+// hopf_curve.cc (not installed).
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/SVD>
+#include <string>
+
+#include "vbif/continuation/hopf.h"
+#include "vbif/core/vector_field.h"
+
+namespace vbif::internal {
+
+// Directional derivatives of the exact Jacobian: d/dt J_x(x + t v) and
+// d/dt J_p(x + t v) by central differences, with the perturbation scaled as
+// in MultilinearOptions (max_i |t v_i| / x_scale_i = b_step, eps^(1/3) by
+// default; x_scale empty: max(1, |x_i|)). By the symmetry of D^2 f,
+// D J_x[v] u = B(v, u) = B(u, v).
+class JacobianDifferences {
+ public:
+  JacobianDifferences(const VectorField& vf, const MultilinearOptions& o);
+  // *dj = d J_x / dt, and *djp = d J_p / dt unless djp is null. False if the
+  // field is undefined at x +- t v or a derivative is not finite.
+  bool Directional(const Eigen::VectorXd& x, const Eigen::VectorXd& p, const Eigen::VectorXd& v,
+                   Eigen::MatrixXd* dj, Eigen::MatrixXd* djp) const;
+
+ private:
+  const VectorField& vf_;
+  MultilinearOptions o_;
+  double step_;
+};
+
+// The unit null vector of a full-rank m x (m + 1) Jacobian (the curve's
+// tangent, up to sign) by SVD; false if the smallest singular value is below
+// 1e-12 of the largest (no unique tangent) or the vector is not finite.
+bool NullVector(const Eigen::MatrixXd& jac, Eigen::VectorXd* t);
+
+// The tangent at u of the curve sys.Residual(u) = 0 (up to sign).
+template <class System>
+bool Tangent(const System& sys, const Eigen::VectorXd& u, Eigen::VectorXd* t) {
+  Eigen::VectorXd g;
+  Eigen::MatrixXd jac;
+  return sys.Residual(u, &g, &jac) && NullVector(jac, t);
+}
+
+// Throws std::invalid_argument unless param_a and param_b are two distinct
+// parameter indices of vf.
+void CheckParameterPair(const VectorField& vf, int param_a, int param_b);
+
+}  // namespace vbif::internal
