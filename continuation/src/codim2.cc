@@ -22,16 +22,8 @@ bool Codim2CurveOptions::IsValid(std::string* error) const {
   if (std::isnan(pb_min) || std::isnan(pb_max) || !(pb_min < pb_max))
     return fail("pb_min must be < pb_max");
   if (direction != 1 && direction != -1) return fail("direction must be +1 or -1");
-  std::string sub;
-  if (!newton.IsValid(&sub)) {
-    if (error) *error = "newton." + sub;
-    return false;
-  }
-  if (!differences.IsValid(&sub)) {
-    if (error) *error = "differences." + sub;
-    return false;
-  }
-  return true;
+  return internal::NestedValid(newton, "newton", error) &&
+         internal::NestedValid(differences, "differences", error);
 }
 
 namespace internal {

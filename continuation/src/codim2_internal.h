@@ -43,6 +43,16 @@ bool Tangent(const System& sys, const Eigen::VectorXd& u, Eigen::VectorXd* t) {
   return sys.Residual(u, &g, &jac) && NullVector(jac, t);
 }
 
+// True if the nested options o are valid; otherwise false with *error =
+// "<name>.<what o's IsValid says>".
+template <class Options>
+bool NestedValid(const Options& o, const char* name, std::string* error) {
+  std::string sub;
+  if (o.IsValid(&sub)) return true;
+  if (error) *error = std::string(name) + "." + sub;
+  return false;
+}
+
 // Throws std::invalid_argument unless param_a and param_b are two distinct
 // parameter indices of vf.
 void CheckParameterPair(const VectorField& vf, int param_a, int param_b);

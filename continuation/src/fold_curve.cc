@@ -205,16 +205,8 @@ bool BogdanovTakensOptions::IsValid(std::string* error) const {
     if (error) *error = "zero_tol must lie in (0, 1)";
     return false;
   }
-  std::string sub;
-  if (!newton.IsValid(&sub)) {
-    if (error) *error = "newton." + sub;
-    return false;
-  }
-  if (!differences.IsValid(&sub)) {
-    if (error) *error = "differences." + sub;
-    return false;
-  }
-  return true;
+  return internal::NestedValid(newton, "newton", error) &&
+         internal::NestedValid(differences, "differences", error);
 }
 
 const char* ToString(FoldCurveStatus status) {

@@ -180,12 +180,7 @@ bool HopfCurveOptions::IsValid(std::string* error) const {
     return fail("bt_lookahead must be finite and > 0");
   if (!(bt_reach_factor > 0.0) || !std::isfinite(bt_reach_factor))
     return fail("bt_reach_factor must be finite and > 0");
-  std::string sub;
-  if (!lyapunov.IsValid(&sub)) {
-    if (error) *error = "lyapunov." + sub;
-    return false;
-  }
-  return true;
+  return internal::NestedValid(lyapunov, "lyapunov", error);
 }
 
 const char* ToString(HopfCurveStatus status) {
