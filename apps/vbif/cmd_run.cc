@@ -39,7 +39,7 @@ const char* kUsage =
     "\n"
     "Runs the tasks of a study file (README, \"Batch studies\"): each [[task]] is\n"
     "one run of vbif continue, hopf-curve, fold-curve, orbits, phase-portrait,\n"
-    "steady or lqr, its keys the subcommand's flags (gamma_deg = 5 -> --gamma-deg 5). The whole file is\n"
+    "maneuver, steady or lqr, its keys the subcommand's flags (gamma_deg = 5 -> --gamma-deg 5). The whole file is\n"
     "checked first (one line FILE:LINE: key 'KEY': ..., exit 2, nothing written).\n"
     "Tasks run in file order on N threads; each writes DIR/<name>/ (the run\n"
     "folder, log.txt with its report, task.json with its spec) only once it\n"

@@ -19,6 +19,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os);
 int RunSimulate(const std::vector<std::string>& args, std::ostream& os);
 int RunPhasePortrait(const std::vector<std::string>& args, std::ostream& os);
 int RunLqr(const std::vector<std::string>& args, std::ostream& os);
+int RunManeuverCommand(const std::vector<std::string>& args, std::ostream& os);
+int RunTune(const std::vector<std::string>& args, std::ostream& os);
 
 const std::vector<Command>& Commands() {
   static const std::vector<Command> kCommands = {
@@ -33,6 +35,10 @@ const std::vector<Command>& Commands() {
        RunFoldCurve},
       {"lqr", "the LQR gain at a steady state (eqs 36-41), with A, B and closed-loop eigenvalues",
        RunLqr},
+      {"maneuver", "a closed-loop maneuver from a TOML file: LQR/explicit controllers switched by time or event (Figs 14-16)",
+       RunManeuverCommand},
+      {"tune", "NLopt search of one maneuver phase's LQR weights (Q, R) for fast convergence",
+       RunTune},
       {"simulate", "a trajectory with the latent x-y trace (CVODE), events, Poincare period",
        RunSimulate},
       {"phase-portrait", "trajectories from a grid in (arctan(sigma/v), omega), Fig 10",

@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 // steady and lqr, prints its result (the task's log.txt). Kinds whose command
 // is not registered in this build are left out (StudyKinds).
 const char* const kKinds[] = {"continue", "hopf-curve", "fold-curve", "orbits", "phase-portrait",
-                              "steady",   "lqr"};
+                              "maneuver", "steady",     "lqr"};
 
 // The --out of a dry run: no folder can be created under a character device,
 // so a subcommand stops with its "--out: cannot create folder" error, which
@@ -296,7 +296,7 @@ Study LoadStudy(const std::string& path) {
 
     // Translation to the subcommand's words, with a check of each TOML type.
     nlohmann::json spec_flags = nlohmann::json::object();
-    std::string params_text;
+    std::string params_text, file_text;
     for (const auto& [key, e] : entries) {
       const toml::node& v = *e.value;
       const std::string flag = "--" + Dashed(key);
@@ -339,24 +339,26 @@ Study LoadStudy(const std::string& path) {
         Fail(path, e.line, key, "expected a single value (string or number), got " + TypeName(v));
       }
       std::string value = *text;
-      if (key == "params") {
-        // A parameter file, relative to the study file.
+      if (key == "params" || key == "file") {
+        // A parameter file (or a maneuver's file), relative to the study file.
         if (!v.is_string()) Fail(path, e.line, key, "expected a file name, got " + TypeName(v));
         const fs::path p(value);
         value = (p.is_absolute() ? p : study_dir / p).lexically_normal().string();
         if (value.empty()) value = ".";
         std::ifstream in(value, std::ios::binary);
         if (!fs::is_regular_file(value, ec) || !in)
-          Fail(path, e.line, key, "cannot read parameter file '" + value + "'");
+          Fail(path, e.line, key, std::string("cannot read ") + (key == "params" ? "parameter" : "input") +
+                                      " file '" + value + "'");
         std::ostringstream ss;
         ss << in.rdbuf();
-        params_text = ss.str();
+        (key == "params" ? params_text : file_text) = ss.str();
       }
       task.args.push_back(flag);
       task.args.push_back(value);
     }
     task.spec = {{"name", task.name}, {"kind", task.kind}, {"flags", spec_flags}};
     if (entries.count("params")) task.spec["params_file_text"] = params_text;
+    if (entries.count("file")) task.spec["file_text"] = file_text;
 
     // A dry run: the subcommand's own checks of every value (numbers,
     // choices, ranges, parameter names), stopped at its --out.
