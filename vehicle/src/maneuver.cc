@@ -435,6 +435,11 @@ struct TuneContext {
 
 double Evaluate(TuneContext& c, const std::vector<double>& z, PhaseSummary* summary_out,
                 Gain5* k_out) {
+  // A point already simulated (NLopt starts with the initial point, which is
+  // evaluated first): its cost, without a simulation.
+  if (!summary_out && !k_out)
+    for (std::size_t i = 0; i < c.zs.size(); ++i)
+      if (c.zs[i] == z) return c.result->history[i].cost;
   ManeuverController& ctl = c.spec.phases[static_cast<std::size_t>(c.phase)].controller;
   for (int i = 0; i < 5; ++i) ctl.q[i] = std::pow(10.0, z[static_cast<std::size_t>(i)]);
   for (int i = 0; i < 2; ++i) ctl.r[i] = std::pow(10.0, z[static_cast<std::size_t>(5 + i)]);
@@ -476,6 +481,17 @@ TuneResult TuneLqrWeights(const SingleTrack5& car, const ManeuverSpec& spec_in, 
   if (p.controller.source != GainSource::kLqr) {
     p.controller = ManeuverController();  // eq (37)
     p.controller.mirror = false;
+  }
+  // The targets of phases 0..N are found once (MDBM dominates a short run)
+  // and then given explicitly: the same states in every evaluation.
+  for (int k = 0; k <= phase; ++k) {
+    ManeuverPhase& pk = c.spec.phases[static_cast<std::size_t>(k)];
+    if (pk.target.explicit_state) continue;
+    ResolvedPhase rp;
+    std::string msg;
+    if (ResolvePhase(car, pk, k, &rp, &msg) != ManeuverStatus::kOk) throw std::invalid_argument(msg);
+    pk.target.explicit_state = true;
+    pk.target.x = rp.x_star;
   }
   // Nominal duration: to the next timed start, else to t_end.
   c.duration_hint = c.spec.t_end - (p.start.at_event ? 0.0 : p.start.t);
@@ -531,7 +547,7 @@ TuneResult TuneLqrWeights(const SingleTrack5& car, const ManeuverSpec& spec_in, 
       result.best = result.history[i];
       z_best = c.zs[i];
     }
-  // Re-run the best weights for the gain and the summary (not counted as a search step).
+  // Re-run the best weights for the gain and the summary (not counted).
   const int evals = result.evaluations;
   const std::size_t hist = result.history.size();
   Evaluate(c, z_best, &result.summary, &result.k);

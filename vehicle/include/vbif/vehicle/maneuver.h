@@ -194,7 +194,7 @@ std::vector<PhaseSummary> SummarizePhases(const ManeuverSpec& spec,
 // failure) or a failed simulation costs 3 D. NLopt's subplex is deterministic
 // for a given start and budget, and so is the cost: the search is reproducible.
 struct TuneOptions {
-  int max_evals = 200;        // simulations, >= 1
+  int max_evals = 200;        // cost evaluations, >= 1 (a point met twice is simulated once)
   double log10_min = -3.0, log10_max = 3.0;
   double initial_step = 0.5;  // [decades]
   double saturation_weight = 10.0;  // [s] per unit saturated fraction
@@ -212,7 +212,7 @@ struct TuneEvaluation {
 
 struct TuneResult {
   std::string message;     // NLopt's outcome
-  int evaluations = 0;     // simulations run
+  int evaluations = 0;     // simulations run (<= max_evals)
   TuneEvaluation initial;  // the phase's own weights (the first evaluation)
   TuneEvaluation best;
   Gain5 k = Gain5::Zero();  // the LQR gain of the best weights
@@ -221,8 +221,10 @@ struct TuneResult {
 };
 
 // Tunes the LQR weights of phase `phase` (its controller becomes kLqr, from
-// its own Q, R when it has them, else eq 37). Throws std::invalid_argument on
-// an invalid spec, phase index or options.
+// its own Q, R when it has them, else eq 37). The targets of phases 0..N are
+// resolved once, before the search. Throws std::invalid_argument on an
+// invalid spec, phase index or options, and when a target of phases 0..N
+// cannot be resolved (the message of ResolvePhase).
 TuneResult TuneLqrWeights(const SingleTrack5& car, const ManeuverSpec& spec, int phase,
                           const TuneOptions& opts = {});
 
