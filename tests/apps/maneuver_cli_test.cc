@@ -146,4 +146,26 @@ TEST(ManeuverCli, WritesTrajectorySummaryAndRunRecord) {
   fs::remove_all(dir);
 }
 
+// kind = "maneuver" in a study: the file relative to the study file, the
+// run folder renamed into OUT/<name>, a bad maneuver file rejected up front.
+TEST(ManeuverCli, RunsAsAStudyTask) {
+  const std::string dir = TempFolder("study");
+  Write(dir, "good.toml", kGood);
+  const std::string study = Write(dir, "study.toml", "[[task]]\nname = \"m\"\nkind = \"maneuver\"\nfile = \"good.toml\"\n");
+  const RunResult r = Vbif("run " + study + " --out " + dir + "/out");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(dir + "/out/m/trajectory.csv"));
+  EXPECT_TRUE(fs::exists(dir + "/out/m/summary.json"));
+  std::ifstream tj(dir + "/out/m/task.json");
+  const nlohmann::json task = nlohmann::json::parse(tj);
+  EXPECT_EQ(task["spec"]["file_text"], kGood);
+  Write(dir, "bad.toml", "t_end = 1.0\n");
+  const std::string bad = Write(dir, "bad_study.toml", "[[task]]\nname = \"b\"\nkind = \"maneuver\"\nfile = \"bad.toml\"\n");
+  const RunResult rb = Vbif("run " + bad + " --out " + dir + "/out_bad");
+  EXPECT_EQ(rb.code, 2) << rb.err;
+  EXPECT_NE(rb.err.find("key 'phase'"), std::string::npos) << rb.err;
+  EXPECT_FALSE(fs::exists(dir + "/out_bad"));
+  fs::remove_all(dir);
+}
+
 }  // namespace
