@@ -146,6 +146,27 @@ TEST(ManeuverCli, WritesTrajectorySummaryAndRunRecord) {
   fs::remove_all(dir);
 }
 
+// A target whose linearisation is not stabilisable (a locked-wheel skid:
+// steering cannot act on sliding tires) is a numerical failure: exit 1, the
+// file and the phase's line in the message, no output folder.
+TEST(ManeuverCli, FailedDesignExitsOneAndWritesNothing) {
+  const std::string dir = TempFolder("design");
+  const std::string file = Write(dir, "skid.toml",
+                                 "t_end = 1.0\n\n[[phase]]\nname = \"skid\"\n"
+                                 "target = { gamma_deg = 10, Md = 0, state = { v = 10, sigma = 0, "
+                                 "omega = 0, Omega_r = 0, Omega_f = 0 } }\n"
+                                 "controller = { source = \"lqr\" }\n");
+  const RunResult r = Vbif("maneuver " + file + " --out " + dir + "/out");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_EQ(Lines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find(file + ":3: phase 0 'skid': LQR design failed"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("not_stabilizable"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/out"));
+  for (const auto& e : fs::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".out.tmp"), std::string::npos) << "left " << e.path();
+  fs::remove_all(dir);
+}
+
 // kind = "maneuver" in a study: the file relative to the study file, the
 // run folder renamed into OUT/<name>, a bad maneuver file rejected up front.
 TEST(ManeuverCli, RunsAsAStudyTask) {

@@ -201,8 +201,9 @@ TEST(Maneuver, LastPhaseStopsTheRunAtTheNextStart) {
 }
 
 // A design that cannot be made is a status with the phase in its message,
-// never a gain: no steady state of the asked type, and a target where the
-// model cannot be linearised (a wheel and its centre at rest).
+// never a gain: no steady state of the asked type, a target where the model
+// cannot be linearised (a wheel and its centre at rest), and a target whose
+// linearisation is not stabilisable.
 TEST(Maneuver, FailedTargetOrDesignIsAnErrorNotAGain) {
   const SingleTrack5 car;
   ManeuverSpec spec;
@@ -226,6 +227,23 @@ TEST(Maneuver, FailedTargetOrDesignIsAnErrorNotAGain) {
   EXPECT_FALSE(r.ok());
   EXPECT_TRUE(r.status == ManeuverStatus::kDesignFailed || r.status == ManeuverStatus::kTargetNotFound);
   EXPECT_NE(r.message.find("phase 0 'at rest'"), std::string::npos) << r.message;
+  EXPECT_TRUE(r.simulation.rows.empty());
+
+  // Not stabilisable: a locked-wheel skid (v = 10 m/s, both wheels at rest).
+  // A locked tire slides with mu Fz against its contact point's velocity
+  // whatever the wheel's direction, so gamma has no effect on (7), and the
+  // neutral modes of the skid (eigenvalues 0) cannot be moved: the PBH test
+  // of SolveLqr fails, and the phase gets no gain.
+  ManeuverPhase skid = Phase("locked skid", SteadyType::kOther, kGamma, nullptr);
+  skid.target.explicit_state = true;
+  skid.target.md = 0.0;
+  skid.target.x << 10.0, 0.0, 0.0, 0.0, 0.0;
+  spec.phases = {skid};
+  r = RunManeuver(car, spec);
+  EXPECT_EQ(r.status, ManeuverStatus::kDesignFailed);
+  EXPECT_NE(r.message.find("phase 0 'locked skid'"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find("not_stabilizable"), std::string::npos) << r.message;
+  EXPECT_TRUE(r.phases.empty());
   EXPECT_TRUE(r.simulation.rows.empty());
 }
 

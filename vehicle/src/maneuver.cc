@@ -298,15 +298,14 @@ std::vector<PhaseSummary> SummarizePhases(const ManeuverSpec& spec,
     s.final_state_error = BodyState(last->s) - p.x_star;
     s.final_error = ScaledError(BodyState(last->s), p.x_star);
     s.converged = s.final_error < spec.tolerance;
-    if (s.converged) {
-      // The first row after the last bad one.
-      double t_ok = pr.front()->t;
-      if (any_bad)
-        for (const SimulationRow* r : pr)
-          if (r->t > t_bad) {
-            t_ok = r->t;
-            break;
-          }
+    if (s.converged && any_bad) {
+      // The first row after the last bad one (never bad: 0).
+      double t_ok = t_bad;
+      for (const SimulationRow* r : pr)
+        if (r->t > t_bad) {
+          t_ok = r->t;
+          break;
+        }
       s.t_converge = std::max(0.0, t_ok - s.t_start);
     }
     s.rows = grid;
