@@ -40,7 +40,8 @@ const char* kManeuverUsage =
     "summary.json (per phase: target, gain, closed-loop eigenvalues, convergence,\n"
     "peak steering, final error, saturated fraction; the simulation's status and\n"
     "timing) and run.json (the file's text, the effective options, the vehicle\n"
-    "parameters). DIR must be missing or empty unless --force, which replaces it.";
+    "parameters). DIR must be missing or empty; --force replaces a previous\n"
+    "maneuver output (a folder with summary.json and trajectory.csv).";
 
 const char* kTuneUsage =
     "usage: vbif tune FILE.toml --phase N [--max-evals M] [--out FILE.json]\n"
@@ -114,11 +115,18 @@ struct OutputFolder {
     if (out.empty()) throw UsageError("--out: empty path");
     target = fs::path(out).lexically_normal();
     if (target.filename().empty()) target = target.parent_path();
+    const std::string leaf = target.filename().string();
+    if (leaf.empty() || leaf == "." || leaf == "..")
+      throw UsageError("--out: '" + out + "' must name a folder (not ., .. or /)");
     std::error_code ec;
     if (fs::exists(target, ec)) {
       if (!fs::is_directory(target, ec)) throw UsageError("--out: '" + out + "' exists and is not a folder");
       if (!fs::is_empty(target, ec)) {
         if (!force) throw UsageError("--out: folder '" + out + "' is not empty (--force replaces it)");
+        // --force replaces only a previous maneuver output, never another folder.
+        if (!fs::is_regular_file(target / "summary.json", ec) || !fs::is_regular_file(target / "trajectory.csv", ec))
+          throw UsageError("--out: folder '" + out + "' is not a vbif maneuver output (no summary.json and "
+                           "trajectory.csv); --force replaces only those");
         replace = true;
       }
     }
@@ -230,7 +238,7 @@ int RunTune(const std::vector<std::string>& args, std::ostream& os) {
   opts.add_options()
       ("file", po::value(&file)->required(), "the maneuver file (TOML; also the first positional word)")
       ("phase", po::value(&phase)->required(), "the phase whose LQR weights are tuned (0-based)")
-      ("max-evals", po::value(&max_evals)->default_value(200), "simulations at most (>= 1)")
+      ("max-evals", po::value(&max_evals)->default_value(200), "cost evaluations at most (>= 1; a repeated point is not re-simulated)")
       ("log10-range", po::value(&range)->default_value("-3:3"), "bounds of log10 of every weight")
       ("initial-step", po::value(&step)->default_value("0.5"), "initial step [decades]")
       ("saturation-weight", po::value(&satw)->default_value("10"), "cost [s] per unit saturated fraction")

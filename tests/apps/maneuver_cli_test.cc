@@ -133,6 +133,12 @@ TEST(ManeuverCli, WritesTrajectorySummaryAndRunRecord) {
   EXPECT_EQ(again.code, 2);
   EXPECT_NE(again.err.find("--force"), std::string::npos) << again.err;
   EXPECT_EQ(Vbif("maneuver " + file + " --out " + out + " --force").code, 0);
+  // --force never replaces a folder that is not a maneuver output.
+  fs::create_directories(dir + "/other");
+  Write(dir + "/other", "keep.txt", "x");
+  const RunResult other = Vbif("maneuver " + file + " --out " + dir + "/other --force");
+  EXPECT_EQ(other.code, 2);
+  EXPECT_TRUE(fs::exists(dir + "/other/keep.txt"));
   // Tune with a budget of 3 simulations writes its JSON.
   const RunResult t = Vbif("tune " + file + " --phase 0 --max-evals 3 --out " + dir + "/tune.json");
   ASSERT_EQ(t.code, 0) << t.err;
