@@ -198,6 +198,17 @@ TEST(Maneuver, LastPhaseStopsTheRunAtTheNextStart) {
   EXPECT_EQ(r.summaries.size(), 1u);
   EXPECT_EQ(r.simulation.t, 2.5);
   EXPECT_EQ(r.summaries[0].t_end, 2.5);
+  // An event start of the next phase stops the run at the event.
+  spec.phases[1].start.at_event = true;
+  spec.phases[1].start.state = kSimV;
+  spec.phases[1].start.level = 2.0;
+  spec.phases[1].start.direction = 1;
+  const ManeuverResult re = RunManeuver(car, spec, ro);
+  ASSERT_TRUE(re.ok()) << re.message;
+  EXPECT_EQ(re.simulation.status, SimulationStatus::kStoppedByEvent);
+  EXPECT_NEAR(re.simulation.s[kSimV], 2.0, 1e-6);  // CVODE's located root (as above)
+  EXPECT_EQ(re.summaries[0].t_end, re.simulation.t);
+  EXPECT_LT(re.simulation.t, 2.5);
 }
 
 // A design that cannot be made is a status with the phase in its message,

@@ -371,6 +371,12 @@ ManeuverResult RunManeuver(const SingleTrack5& car, const ManeuverSpec& spec,
     if (beyond) {
       e.terminal = true;
       so.events.push_back(e);
+      // Should the event not fire, the next timed phase would end phase N.
+      for (int j = k + 1; j < n_all; ++j)
+        if (!spec.phases[static_cast<std::size_t>(j)].start.at_event) {
+          so.t_end = spec.phases[static_cast<std::size_t>(j)].start.t;
+          break;
+        }
       break;
     }
     e.next_mode = k;
