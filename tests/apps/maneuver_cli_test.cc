@@ -173,6 +173,21 @@ TEST(ManeuverCli, FailedDesignExitsOneAndWritesNothing) {
   fs::remove_all(dir);
 }
 
+// Every example maneuver file parses: the dry run (an --out under a character
+// device, as vbif run uses) gets past the file and stops at --out.
+TEST(ManeuverCli, ExampleFilesParse) {
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(std::string(VBIF_SOURCE_DIR) + "/examples/maneuvers")) {
+    if (e.path().extension() != ".toml") continue;
+    ++files;
+    const RunResult r = Vbif("maneuver " + e.path().string() + " --out /dev/null/vbif-run-dry-run");
+    EXPECT_EQ(r.code, 2) << e.path();
+    EXPECT_NE(r.err.find("--out: cannot create folder '/dev/null/vbif-run-dry-run'"), std::string::npos)
+        << e.path() << ": " << r.err;
+  }
+  EXPECT_GE(files, 9);  // fig14_donut, fig14_drift, fig15, fig16, their _lqr twins, fig16_lqr_tuned
+}
+
 // kind = "maneuver" in a study: the file relative to the study file, the
 // run folder renamed into OUT/<name>, a bad maneuver file rejected up front.
 TEST(ManeuverCli, RunsAsAStudyTask) {
