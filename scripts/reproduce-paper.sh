@@ -213,12 +213,61 @@ step_fig12_13() {
   "$PY" scripts/plot_simulation.py fig13 --in "$OUT/sim/md541.5" --out "$OUT"
 }
 
+# Figs 14-16 (Section 5): closed-loop maneuvers from standstill with the LQR
+# controllers (42) at the donut D and the drifting C (gamma = +-10 deg, Md =
+# 696.7 N m), run by vbif maneuver from examples/maneuvers/<name>.toml into
+# $OUT/maneuvers/<name>/ (trajectory.csv, summary.json). Each figure is drawn
+# twice: with the published gains of eq (41) and with the gains vbif computes
+# (files *_lqr.toml); the README says which converge.
+run_maneuver() {
+  local name=$1 dir="$OUT/maneuvers/$1" tmp
+  mkdir -p "$OUT/maneuvers"
+  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+  rmdir "$tmp"
+  printf '[paper]   vbif maneuver examples/maneuvers/%s.toml -> %s\n' "$name" "$dir"
+  if ! "$VBIF" maneuver "examples/maneuvers/$name.toml" --out "$tmp" >"$tmp.log"; then
+    cat "$tmp.log" >&2
+    rm -rf "$tmp" "$tmp.log"
+    printf '[paper] command failed: vbif maneuver examples/maneuvers/%s.toml\n' "$name" >&2
+    return 1
+  fi
+  sed 's/^/[paper]     /' "$tmp.log"
+  rm -f "$tmp.log"
+  replace_dir "$tmp" "$dir"
+}
+
+step_fig14() {
+  local sfx
+  for sfx in "" _lqr; do
+    run_maneuver "fig14_donut$sfx"
+    run_maneuver "fig14_drift$sfx"
+    "$PY" scripts/plot_maneuver.py fig14 --in "$OUT/maneuvers/fig14_donut$sfx" \
+      "$OUT/maneuvers/fig14_drift$sfx" --out "$OUT" --name "fig14$sfx"
+  done
+}
+
+step_fig15() {
+  local sfx
+  for sfx in "" _lqr; do
+    run_maneuver "fig15$sfx"
+    "$PY" scripts/plot_maneuver.py fig15 --in "$OUT/maneuvers/fig15$sfx" --out "$OUT" --name "fig15$sfx"
+  done
+}
+
+step_fig16() {
+  local sfx
+  for sfx in "" _lqr; do
+    run_maneuver "fig16$sfx"
+    "$PY" scripts/plot_maneuver.py fig16 --in "$OUT/maneuvers/fig16$sfx" --out "$OUT" --name "fig16$sfx"
+  done
+}
+
 # The comparison table: computed against published values (stdout).
 step_compare() {
   "$PY" scripts/compare_paper.py compare --dir "$OUT"
 }
 
-all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a fig9bg fig10 fig11 fig12_13 compare)
+all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a fig9bg fig10 fig11 fig12_13 fig14 fig15 fig16 compare)
 
 # --- main --------------------------------------------------------------------
 steps=("$@")
