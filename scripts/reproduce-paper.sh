@@ -262,12 +262,19 @@ step_fig16() {
   done
 }
 
+# Eq (41): is the published gain an LQR gain of vbif's linearisation for some
+# diagonal weights? (scripts/check_eq41.py; README, "Model notes").
+step_eq41() {
+  capture "$OUT/eq41.txt" "$PY" scripts/check_eq41.py --vbif "$VBIF"
+  sed 's/^/[paper]     /' "$OUT/eq41.txt"
+}
+
 # The comparison table: computed against published values (stdout).
 step_compare() {
   "$PY" scripts/compare_paper.py compare --dir "$OUT"
 }
 
-all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a fig9bg fig10 fig11 fig12_13 fig14 fig15 fig16 compare)
+all_steps=(table2 tableB1 fig3 fig6 fig7 fig8 fig9a fig9bg fig10 fig11 fig12_13 fig14 fig15 fig16 eq41 compare)
 
 # --- main --------------------------------------------------------------------
 steps=("$@")

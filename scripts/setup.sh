@@ -27,6 +27,7 @@ packages=(
   python3
   python3-numpy
   python3-matplotlib
+  python3-scipy
 )
 
 command -v dpkg-query >/dev/null 2>&1 ||
