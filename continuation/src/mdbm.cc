@@ -28,27 +28,55 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-// Open-addressing hash map from a 64-bit key to a 64-bit slot (linear probing,
-// power-of-two capacity, Fibonacci hashing). No allocation per insertion.
+// Open-addressing hash map from a 64-bit key to a 64-bit slot and a 64-bit
+// payload (linear probing, power-of-two capacity, Fibonacci hashing). Key,
+// slot and payload share one entry, so a lookup touches one cache line. No
+// allocation per insertion.
 class KeyTable {
  public:
+  struct Entry {
+    std::uint64_t key;
+    std::int64_t slot;
+    std::uint64_t payload;
+  };
+
   explicit KeyTable(std::size_t expected = 1024) { Rehash(Capacity(expected)); }
 
   // The slot stored for key, or -1.
   std::int64_t Find(std::uint64_t key) const {
+    const Entry* e = FindEntry(key);
+    return e ? e->slot : -1;
+  }
+
+  // The entry stored for key, or nullptr.
+  const Entry* FindEntry(std::uint64_t key) const {
     for (std::size_t i = Hash(key);; i = (i + 1) & mask_) {
-      if (keys_[i] == key) return slots_[i];
-      if (keys_[i] == kEmpty) return -1;
+      const Entry& e = entries_[i];
+      if (e.key == key) return &e;
+      if (e.key == kEmpty) return nullptr;
     }
   }
 
-  // Stores key -> slot; key must be absent.
-  void Insert(std::uint64_t key, std::int64_t slot) {
-    if (2 * (size_ + 1) > keys_.size()) Rehash(2 * keys_.size());
+  // Empties the table, keeping its storage unless it is far larger than
+  // `expected` entries need.
+  void Clear(std::size_t expected) {
+    const std::size_t want = Capacity(expected);
+    if (entries_.size() < want || entries_.size() > 256 * want) {
+      entries_.clear();
+      entries_.shrink_to_fit();
+      Rehash(want);
+      return;
+    }
+    std::fill(entries_.begin(), entries_.end(), Entry{kEmpty, -1, 0});
+    size_ = 0;
+  }
+
+  // Stores key -> (slot, payload); key must be absent.
+  void Insert(std::uint64_t key, std::int64_t slot, std::uint64_t payload = 0) {
+    if (2 * (size_ + 1) > entries_.size()) Rehash(2 * entries_.size());
     std::size_t i = Hash(key);
-    while (keys_[i] != kEmpty) i = (i + 1) & mask_;
-    keys_[i] = key;
-    slots_[i] = slot;
+    while (entries_[i].key != kEmpty) i = (i + 1) & mask_;
+    entries_[i] = Entry{key, slot, payload};
     ++size_;
   }
 
@@ -64,23 +92,30 @@ class KeyTable {
     return static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ull) >> shift_);
   }
   void Rehash(std::size_t capacity) {
-    std::vector<std::uint64_t> old_keys(capacity, kEmpty);
-    std::vector<std::int64_t> old_slots(capacity, -1);
-    old_keys.swap(keys_);
-    old_slots.swap(slots_);
+    std::vector<Entry> old(capacity, Entry{kEmpty, -1, 0});
+    old.swap(entries_);
     mask_ = capacity - 1;
     shift_ = 64;
     for (std::size_t c = capacity; c > 1; c /= 2) --shift_;
     size_ = 0;
-    for (std::size_t i = 0; i < old_keys.size(); ++i)
-      if (old_keys[i] != kEmpty) Insert(old_keys[i], old_slots[i]);
+    for (const Entry& e : old)
+      if (e.key != kEmpty) Insert(e.key, e.slot, e.payload);
   }
 
-  std::vector<std::uint64_t> keys_;
-  std::vector<std::int64_t> slots_;
+  std::vector<Entry> entries_;
   std::size_t mask_ = 0;
   int shift_ = 64;
   std::size_t size_ = 0;
+};
+
+// The node cache of an MDBM run: node values, sign masks and the hash table
+// of the refined nodes. One per thread is kept between runs (its storage is
+// reused, so repeated searches do not fault in fresh pages each time).
+struct MdbmWorkspace {
+  std::vector<double> values;
+  std::vector<std::uint64_t> masks;
+  KeyTable table{4096};
+  bool busy = false;
 };
 
 // Grid, node cache and cells of one MDBM run. Coordinates are integers on the
@@ -90,8 +125,14 @@ class KeyTable {
 // a dense array (slots 0..dense_count_-1), finer ones behind the hash table.
 class MdbmGrid {
  public:
-  MdbmGrid(const MdbmFunction& f, const MdbmOptions& o)
-      : f_(f), n_(static_cast<int>(o.lower.size())), k_(o.refinements) {
+  MdbmGrid(const MdbmFunction& f, const MdbmOptions& o, MdbmWorkspace* ws)
+      : f_(f),
+        n_(static_cast<int>(o.lower.size())),
+        k_(o.refinements),
+        values_(ws->values),
+        masks_(ws->masks),
+        table_(ws->table) {
+    table_.Clear(4096);
     n0_.resize(n_);
     m_.resize(n_);
     stride_.resize(n_);
@@ -110,6 +151,16 @@ class MdbmGrid {
     }
     dense_count_ = dense;
     full_mask_ = (std::uint64_t{1} << (2 * n_)) - 1;
+    // The node coordinates of every finest-grid index, one formula for a node
+    // at every level (exact at both ends of the box).
+    axis_.resize(n_);
+    for (int d = 0; d < n_; ++d) {
+      axis_[d].resize(static_cast<std::size_t>(m_[d] + 1));
+      for (std::int64_t i = 0; i <= m_[d]; ++i) {
+        const double t = static_cast<double>(i) / static_cast<double>(m_[d]);
+        axis_[d][static_cast<std::size_t>(i)] = (1.0 - t) * lower_[d] + t * upper_[d];
+      }
+    }
     x_.resize(n_);
     num_corners_ = 1 << n_;
   }
@@ -173,16 +224,57 @@ class MdbmGrid {
         }
     }
     std::vector<std::uint64_t> sub_mask(num_sub);
-    std::vector<std::int32_t> node(n_), digit(n_);
+    // Sub-node j of a cell: digits (0, 1, 2) per dimension, key offset from
+    // the cell's lower corner.
+    std::vector<std::int32_t> sub_digit(static_cast<std::size_t>(num_sub) * n_);
+    std::vector<std::uint64_t> sub_key(num_sub);
+    {
+      std::vector<std::int32_t> digit(n_, 0);
+      for (int j = 0; j < num_sub; ++j) {
+        std::uint64_t key = 0;
+        for (int d = 0; d < n_; ++d) {
+          sub_digit[j * n_ + d] = digit[d];
+          key += static_cast<std::uint64_t>(digit[d] * half) * stride_[d];
+        }
+        sub_key[j] = key;
+        for (int d = 0; d < n_ && ++digit[d] == 3; ++d) digit[d] = 0;
+      }
+    }
+    const std::int32_t low = (std::int32_t{1} << k_) - 1;
+    std::vector<std::int32_t> node(n_);
+    // on_level0[3 d + digit]: the sub-node coordinate in dimension d is on the
+    // level-0 grid.
+    std::vector<char> on_level0(3 * n_);
     kept->clear();
     const std::size_t num_cells = cells.size() / n_;
     for (std::size_t cell = 0; cell < num_cells; ++cell) {
       const std::int32_t* lo = &cells[cell * n_];
-      std::fill(digit.begin(), digit.end(), 0);
+      const std::uint64_t base = Key(lo);
+      for (int d = 0; d < n_; ++d)
+        for (int t = 0; t < 3; ++t) on_level0[3 * d + t] = ((lo[d] + t * half) & low) == 0;
       for (int j = 0; j < num_sub; ++j) {
-        for (int d = 0; d < n_; ++d) node[d] = lo[d] + digit[d] * half;
-        sub_mask[j] = masks_[GetSlot(node.data())];
-        for (int d = 0; d < n_ && ++digit[d] == 3; ++d) digit[d] = 0;
+        const std::int32_t* dj = &sub_digit[j * n_];
+        bool level0 = true;
+        for (int d = 0; d < n_ && level0; ++d) level0 = on_level0[3 * d + dj[d]];
+        if (level0) {
+          for (int d = 0; d < n_; ++d) node[d] = lo[d] + dj[d] * half;
+          sub_mask[j] = masks_[DenseIndex(node.data())];
+          continue;
+        }
+        const std::uint64_t key = base + sub_key[j];
+        const KeyTable::Entry* e = table_.FindEntry(key);
+        if (e) {
+          sub_mask[j] = e->payload;
+          continue;
+        }
+        for (int d = 0; d < n_; ++d) node[d] = lo[d] + dj[d] * half;
+        const std::int64_t slot = static_cast<std::int64_t>(masks_.size());
+        masks_.push_back(0);
+        values_.resize(values_.size() + n_);
+        for (int d = 0; d < n_; ++d) x_[d] = Axis(d, node[d]);
+        Evaluate(slot);
+        table_.Insert(key, slot, masks_[slot]);
+        sub_mask[j] = masks_[slot];
       }
       for (int b = 0; b < num_corners_; ++b) {
         std::uint64_t acc = 0;
@@ -208,10 +300,7 @@ class MdbmGrid {
   bool Defined(std::int64_t slot) const { return (masks_[slot] & kUndefinedBit) == 0; }
   // Coordinate d of finest-grid index i: exact at both ends of the box, and
   // one formula for a node at every level.
-  double Axis(int d, std::int64_t i) const {
-    const double t = static_cast<double>(i) / static_cast<double>(m_[d]);
-    return (1.0 - t) * lower_[d] + t * upper_[d];
-  }
+  double Axis(int d, std::int64_t i) const { return axis_[d][static_cast<std::size_t>(i)]; }
   std::uint64_t Key(const std::int32_t* coords) const {
     std::uint64_t key = 0;
     for (int d = 0; d < n_; ++d) key += static_cast<std::uint64_t>(coords[d]) * stride_[d];
@@ -236,21 +325,6 @@ class MdbmGrid {
     for (int d = 0; d < n_; ++d)
       idx += static_cast<std::int64_t>(coords[d] >> k_) * dense_stride_[d];
     return idx;
-  }
-
-  // The slot of a node, evaluating f there on first use.
-  std::int64_t GetSlot(const std::int32_t* coords) {
-    if (IsLevel0(coords)) return DenseIndex(coords);
-    const std::uint64_t key = Key(coords);
-    const std::int64_t found = table_.Find(key);
-    if (found >= 0) return found;
-    const std::int64_t slot = static_cast<std::int64_t>(masks_.size());
-    masks_.push_back(0);
-    values_.resize(values_.size() + n_);
-    for (int d = 0; d < n_; ++d) x_[d] = Axis(d, coords[d]);
-    Evaluate(slot);
-    table_.Insert(key, slot);
-    return slot;
   }
 
   // f at x_ into the slot's values and sign mask: bit j if f_j >= 0, bit n+j
@@ -281,11 +355,12 @@ class MdbmGrid {
   Eigen::VectorXd lower_, upper_;
   std::int64_t dense_count_ = 0;
   std::uint64_t full_mask_ = 0;
-  std::vector<double> values_;
-  std::vector<std::uint64_t> masks_;
-  KeyTable table_{4096};
+  std::vector<double>& values_;
+  std::vector<std::uint64_t>& masks_;
+  KeyTable& table_;
   Eigen::VectorXd x_;
   std::vector<int> child_corner_;
+  std::vector<std::vector<double>> axis_;
   MdbmDiagnostics diag_;
 };
 
@@ -483,7 +558,16 @@ MdbmResult FindRootsMdbm(const MdbmFunction& f, const MdbmPolishFn& polish,
     return result;
   }
 
-  MdbmGrid grid(f, options);
+  // This thread's workspace, or a fresh one if f itself runs MDBM.
+  thread_local MdbmWorkspace thread_workspace;
+  MdbmWorkspace local_workspace;
+  MdbmWorkspace* ws = thread_workspace.busy ? &local_workspace : &thread_workspace;
+  struct Busy {
+    MdbmWorkspace* ws;
+    explicit Busy(MdbmWorkspace* w) : ws(w) { ws->busy = true; }
+    ~Busy() { ws->busy = false; }
+  } busy(ws);
+  MdbmGrid grid(f, options, ws);
   std::vector<std::int32_t> cells = grid.Level0(), next;
   auto& diag = grid.diag();
   diag.cells_per_level.push_back(static_cast<std::int64_t>(cells.size() / n));

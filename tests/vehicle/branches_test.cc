@@ -197,3 +197,87 @@ TEST(Fig8, HopfCriticalityChangesBetweenTenAndFifteenDegrees) {
 
 }  // namespace
 }  // namespace vbif::vehicle
+
+namespace vbif::vehicle {
+namespace {
+
+// The mirror symmetry behind BranchStudyOptions::use_mirror_symmetry is exact
+// in floating point: f(S x; -gamma, Md) = S f(x; gamma, Md) bit for bit, with
+// S = diag(1, -1, -1, 1, 1), at states in adhesion and in total sliding, and
+// the Jacobians satisfy J(S x; -gamma) = S J(x; gamma) S.
+TEST(Fig8Mirror, ModelIsExactlySymmetric) {
+  const SingleTrack5 car;
+  const VectorField field = MakeVectorField(car);
+  const Eigen::VectorXd s = (Eigen::VectorXd(5) << 1, -1, -1, 1, 1).finished();
+  int tested = 0;
+  for (double g : {3.0, 10.0, 15.0, 27.0})
+    for (double md : {1.0, 54.1, 487.7, 900.0})
+      for (int k = 0; k < 25; ++k) {
+        // Deterministic spread of states: slow and fast, both yaw directions,
+        // small and large wheel slips.
+        const double t = 0.37 * k;
+        Eigen::VectorXd x(5);
+        x << 0.5 + 1.3 * k, 4.0 * std::sin(3.1 * t), 1.5 * std::cos(2.3 * t),
+            (0.5 + 1.3 * k) / 0.3 * (1.0 + 0.4 * std::sin(1.7 * t)),
+            (0.5 + 1.3 * k) / 0.3 * (1.0 + 0.05 * std::cos(0.9 * t));
+        const Eigen::VectorXd p = Eigen::Vector2d(g * kDeg, md);
+        const Eigen::VectorXd pm = Eigen::Vector2d(-g * kDeg, md);
+        Eigen::VectorXd f, fm;
+        Eigen::MatrixXd j, jm;
+        ASSERT_EQ(field.F(x, p, &f), EvalStatus::kOk);
+        ASSERT_EQ(field.F(MirrorState5(x), pm, &fm), EvalStatus::kOk);
+        for (int i = 0; i < 5; ++i) EXPECT_EQ(fm[i], s[i] * f[i]) << "row " << i;
+        ASSERT_EQ(field.Jacobian(x, p, &f, &j), EvalStatus::kOk);
+        ASSERT_EQ(field.Jacobian(MirrorState5(x), pm, &fm, &jm), EvalStatus::kOk);
+        EXPECT_EQ((jm - s.asDiagonal() * j * s.asDiagonal()).cwiseAbs().maxCoeff(), 0.0);
+        ++tested;
+      }
+  EXPECT_EQ(tested, 400);
+}
+
+// The mirrored gamma = 10 deg study: every branch point and special point is
+// an equilibrium at gamma = -10 deg to round-off, and it agrees with the study
+// computed directly at -10 deg (same branches, same special points).
+TEST(Fig8Mirror, MirroredStudyMatchesTheDirectStudy) {
+  const SingleTrack5 car;
+  const VectorField field = MakeVectorField(car);
+  BranchStudyOptions o = DefaultStudy5();
+  o.use_mirror_symmetry = true;
+  const BranchStudies both = ContinueSteadyStates5(car, {10.0 * kDeg, -10.0 * kDeg}, o);
+  ASSERT_EQ(both.studies.size(), 2u);
+  EXPECT_FALSE(both.studies[0].mirrored);
+  EXPECT_TRUE(both.studies[1].mirrored);
+  EXPECT_EQ(both.searches, o.seeds);
+  const BranchStudyResult& m = both.studies[1];
+  Eigen::VectorXd f;
+  for (const auto& run : m.seeded.runs) {
+    for (const BranchPoint& pt : run.result.branch.points) {
+      ASSERT_DOUBLE_EQ(pt.params[0], -10.0 * kDeg);
+      ASSERT_EQ(field.F(pt.x, pt.params, &f), EvalStatus::kOk);
+      EXPECT_LE(f.cwiseAbs().maxCoeff(), 1e-8 * (1.0 + pt.x.cwiseAbs().maxCoeff()))
+          << "Md " << pt.param;
+    }
+  }
+  const BranchStudyResult direct = ContinueSteadyStates5(car, -10.0 * kDeg, DefaultStudy5());
+  ASSERT_EQ(direct.seeded.runs.size(), m.seeded.runs.size());
+  for (size_t k = 0; k < m.seeded.runs.size(); ++k) {
+    const auto& sm = m.seeded.runs[k].result.branch.special_points;
+    const auto& sd = direct.seeded.runs[k].result.branch.special_points;
+    ASSERT_EQ(sm.size(), sd.size()) << "branch " << k;
+    for (size_t i = 0; i < sm.size(); ++i) {
+      EXPECT_EQ(sm[i].type, sd[i].type);
+      EXPECT_EQ(sm[i].n_unstable_before, sd[i].n_unstable_before);
+      EXPECT_EQ(sm[i].n_unstable_after, sd[i].n_unstable_after);
+      if (sm[i].type == PointType::kSingular) {
+        EXPECT_NEAR(sm[i].values.at("asymptote"), sd[i].values.at("asymptote"), 1e-3);
+      } else {
+        EXPECT_NEAR(sm[i].point.param, sd[i].point.param, 1e-6) << ToString(sm[i].type);
+        EXPECT_LE((sm[i].point.x - sd[i].point.x).cwiseAbs().maxCoeff(), 1e-6)
+            << ToString(sm[i].type);
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace vbif::vehicle

@@ -27,6 +27,15 @@ struct BranchStudyOptions {
   // sigma grow without bound as omega -> 0 (the model has no aerodynamic
   // drag). It then ends with a SING point at the extrapolated asymptote.
   double escape_limit = 2e3;
+  // Studies of several steering angles (the vector overload of
+  // ContinueSteadyStates5): derive the study at -gamma from the one at +gamma
+  // by the car's mirror symmetry (MirrorStudy5) instead of computing it. The
+  // 5-DoF model with gamma'' = 0 is exactly symmetric under (gamma, v, sigma,
+  // omega, Omega_r, Omega_f) -> (-gamma, v, -sigma, -omega, Omega_r, Omega_f)
+  // (IEEE sign flips are exact, cos is even and sin odd), so the mirrored
+  // branches are equilibria at -gamma to round-off and carry the same special
+  // points; with gamma'' != 0 the option is ignored. Fig 8's driver uses it.
+  bool use_mirror_symmetry = false;
 };
 
 // Study options with continuation steps suited to each model's varied input:
@@ -41,11 +50,40 @@ struct BranchStudyResult {
   // Wall time [s] of the MDBM seed searches and of the continuation of every
   // branch from the seeds (seeded.wall_time).
   double seeding_seconds = 0.0;
+  int seed_searches = 0;        // MDBM searches (one per seed value)
+  long seed_evaluations = 0;    // residual evaluations of the MDBM grids, all searches
+  bool mirrored = false;        // derived by MirrorStudy5 (no search, no continuation)
 };
 
 // 5-DoF model varying Md (param "Md") at fixed gamma [rad].
 BranchStudyResult ContinueSteadyStates5(const SingleTrack5& car, double gamma,
                                         const BranchStudyOptions& opts);
+
+// Several steering angles [rad], one study each, in the order given. All
+// MDBM searches (every gamma and seed value) share one pool of opts.threads
+// threads, and so do the continuations of the studies. With
+// opts.use_mirror_symmetry a gamma whose mirror -gamma comes earlier in the
+// list is MirrorStudy5 of that study (Fig 8: +-5, +-10, +-15 deg costs three
+// studies). Each study's seeding_seconds is the sum of its searches' times.
+struct BranchStudies {
+  std::vector<BranchStudyResult> studies;
+  double seeding_seconds = 0.0;       // wall time of all MDBM searches
+  double continuation_seconds = 0.0;  // wall time of all continuations and mirrors
+  int searches = 0;                   // MDBM searches
+  long evaluations = 0;               // their residual evaluations
+};
+BranchStudies ContinueSteadyStates5(const SingleTrack5& car, const std::vector<double>& gammas,
+                                    const BranchStudyOptions& opts);
+
+// The 5-DoF state mirrored: (v, sigma, omega, Omega_r, Omega_f) ->
+// (v, -sigma, -omega, Omega_r, Omega_f).
+Eigen::VectorXd MirrorState5(const Eigen::VectorXd& x);
+
+// The study at -gamma from the one at gamma (5-DoF, gamma'' = 0): every
+// branch point, tangent, special point and null vector mirrored, gamma
+// negated; eigenvalues, stability, test values, Hopf frequency and l1 are
+// invariant (J_x(-) = S J_x S with S = diag(1, -1, -1, 1, 1)).
+BranchStudyResult MirrorStudy5(const BranchStudyResult& study);
 
 // 2.5-DoF model varying v at fixed gamma [rad].
 BranchStudyResult ContinueSteadyStates25(const SingleTrack25& car, double gamma,
