@@ -1,6 +1,7 @@
 #include "vbif/vehicle/branches.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <exception>
 #include <cmath>
@@ -20,8 +21,10 @@ std::vector<double> SeedValues(const BranchStudyOptions& o) {
   return v;
 }
 
-// Runs task(i) for i in [0, count) on `threads` threads (task i on thread
-// i mod threads); rethrows the first exception.
+// Runs task(i) for i in [0, count) on `threads` threads, each taking the next
+// task when it is done with one (searches differ in cost); each task writes
+// only its own result, so the results do not depend on the scheduling.
+// Rethrows the first exception (in thread order).
 template <class Task>
 void RunPool(size_t count, int threads_option, const Task& task) {
   if (count == 0) return;
@@ -29,9 +32,10 @@ void RunPool(size_t count, int threads_option, const Task& task) {
   const int threads = std::clamp(threads_option > 0 ? threads_option : std::max(hw, 1), 1,
                                  static_cast<int>(count));
   std::vector<std::exception_ptr> errors(threads);
+  std::atomic<size_t> next{0};
   auto work = [&](int t) {
     try {
-      for (size_t i = t; i < count; i += threads) task(i);
+      for (size_t i = next++; i < count; i = next++) task(i);
     } catch (...) {
       errors[t] = std::current_exception();
     }
