@@ -1,7 +1,13 @@
 // Benchmark: branches of 5-DoF steady states in Md from 1 to 900 N m (Fig 8):
-// one gamma = 10 deg study (MDBM seeding + continuation + special points) and
-// the continuation of the gamma = 10 deg cornering/donut branch alone, then all
-// six steering angles of Fig 8 (+-5, +-10, +-15 deg). Median of repeated runs.
+// the continuation of the gamma = 10 deg cornering/donut branch alone, then
+// all of Fig 8's data (+-5, +-10, +-15 deg: MDBM seeding at 5 torques each,
+// continuation of every branch found with all special points) two ways: the
+// six studies one by one, and as Fig 8's driver runs them (one thread pool,
+// the -gamma studies mirrored from the +gamma ones). Seeding, continuation,
+// total and process CPU time (median and minimum of repeated runs), MDBM
+// searches and residual evaluations. Then the Hopf curve for gamma in
+// [3, 20] deg. --dump FILE / --dump-direct FILE: every special point of the
+// six studies (driver / one by one) with 17 digits, for before/after diffs.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
