@@ -103,6 +103,13 @@ BranchStudyOptions DefaultStudy5() {
   BranchStudyOptions o;
   o.from = 1.0;
   o.to = 900.0;
+  // MDBM seeding: an initial grid half as fine as FindSteadyStates5's default
+  // ({16, 16, 16, 10}, depth 3) and one more halving, so the finest cells are
+  // about as fine (7 * 16 = 112 intervals in v, sigma, omega and 4 * 16 = 64
+  // in Sx_r against 120 and 72) at half the residual evaluations: the coarse
+  // levels only keep the cells where every component changes sign.
+  o.steady.grid_points = {8, 8, 8, 5};
+  o.steady.depth = 4;
   o.continuation.ds = 1.0;
   o.continuation.ds_min = 1e-8;
   o.continuation.ds_max = 20.0;

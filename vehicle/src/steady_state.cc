@@ -234,8 +234,9 @@ SteadyResult FindSteadyStates5(const SingleTrack5& car, double gamma, double md,
   };
   // Default grid: 16 nodes in v, sigma, omega and 10 in Sx_r, whose range is
   // narrower relative to the features of the residual.
-  const std::vector<int> grid =
-      opts.grid > 0 ? std::vector<int>(4, opts.grid) : std::vector<int>{16, 16, 16, 10};
+  const std::vector<int> grid = !opts.grid_points.empty() ? opts.grid_points
+                                : opts.grid > 0          ? std::vector<int>(4, opts.grid)
+                                                         : std::vector<int>{16, 16, 16, 10};
   SteadyResult res = RunSearch(box, grid, opts.depth, f, polish);
   for (SteadyState& st : res.states)
     st.x = Eigen::VectorXd(StateFromSearch5(car, st.x.data(), cg, sg));
@@ -263,7 +264,10 @@ SteadyResult FindSteadyStates25(const SingleTrack25& car, double gamma, double v
   const MdbmPolishFn polish = [&](const Eigen::VectorXd& y) {
     return Polish(full, y, opts.polisher);
   };
-  SteadyResult res = RunSearch(box, std::vector<int>(2, opts.grid > 0 ? opts.grid : 40), opts.depth, f, polish);
+  const std::vector<int> grid = !opts.grid_points.empty()
+                                    ? opts.grid_points
+                                    : std::vector<int>(2, opts.grid > 0 ? opts.grid : 40);
+  SteadyResult res = RunSearch(box, grid, opts.depth, f, polish);
   for (SteadyState& s : res.states) {
     const double resid = s.residual;
     s = Describe25(car, s.x, gamma, v, opts.tol_stability);

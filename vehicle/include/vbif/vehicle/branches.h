@@ -40,7 +40,15 @@ struct BranchStudyOptions {
 
 // Study options with continuation steps suited to each model's varied input:
 // Md in N m (ds 1, ds_max 20, 2000 steps per direction, range 1..900) and v
-// in m/s (ds 0.1, ds_max 1, range 0.5..30).
+// in m/s (ds 0.1, ds_max 1, range 0.5..30). The 5-DoF seeding searches start
+// from a coarser MDBM grid ({8, 8, 8, 5} nodes in v, sigma, omega, Sx_r) with
+// one more refinement (depth 4) than FindSteadyStates5's default: finest
+// cells about as fine, half the residual evaluations. Both searches are
+// resolution-limited only next to folds, where two states can share a finest
+// cell: over gamma = 3, 5, ..., 20 deg (8 values) x 101 Md in 1..900 N m this
+// one finds 1138 of the default's 1139 states (not one at gamma = 3 deg,
+// Md = 525.7 N m, by a fold) plus 4 that the default misses, and at the
+// default seed values exactly the same states.
 BranchStudyOptions DefaultStudy5();
 BranchStudyOptions DefaultStudy25();
 

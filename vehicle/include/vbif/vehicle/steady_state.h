@@ -41,6 +41,9 @@ struct SteadyOptions {
   // inverted or non-finite interval.
   std::vector<BoxRange> box;
   int grid = 0;   // initial MDBM grid points per dimension; 0 = the model's default
+  // Initial MDBM grid points for each search coordinate (5-DoF: 4 entries,
+  // 2.5-DoF: 2); overrides `grid` when not empty.
+  std::vector<int> grid_points;
   int depth = 3;  // MDBM refinement depth (each level halves the kept cells)
   double tol_stability = 1e-9;  // Re(lambda) > tol counts as unstable [1/s]
   Polisher polisher = Polisher::kNative;  // both converge to the same roots; native is faster
