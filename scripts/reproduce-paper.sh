@@ -223,7 +223,7 @@ run_maneuver() {
   local name=$1 dir="$OUT/maneuvers/$1" tmp
   mkdir -p "$OUT/maneuvers"
   tmp=$(mktemp -d "$dir.tmp.XXXXXX")
-  rmdir "$tmp"
+  chmod 755 "$tmp"
   printf '[paper]   vbif maneuver examples/maneuvers/%s.toml -> %s\n' "$name" "$dir"
   if ! "$VBIF" maneuver "examples/maneuvers/$name.toml" --out "$tmp" >"$tmp.log"; then
     cat "$tmp.log" >&2
@@ -246,21 +246,18 @@ step_fig14() {
   done
 }
 
-step_fig15() {
-  local sfx
+# maneuver_figure FIG: runs examples/maneuvers/FIG.toml and FIG_lqr.toml and
+# draws each (fig15, fig16: one maneuver folder a figure).
+maneuver_figure() {
+  local fig=$1 sfx
   for sfx in "" _lqr; do
-    run_maneuver "fig15$sfx"
-    "$PY" scripts/plot_maneuver.py fig15 --in "$OUT/maneuvers/fig15$sfx" --out "$OUT" --name "fig15$sfx"
+    run_maneuver "$fig$sfx"
+    "$PY" scripts/plot_maneuver.py "$fig" --in "$OUT/maneuvers/$fig$sfx" --out "$OUT" --name "$fig$sfx"
   done
 }
 
-step_fig16() {
-  local sfx
-  for sfx in "" _lqr; do
-    run_maneuver "fig16$sfx"
-    "$PY" scripts/plot_maneuver.py fig16 --in "$OUT/maneuvers/fig16$sfx" --out "$OUT" --name "fig16$sfx"
-  done
-}
+step_fig15() { maneuver_figure fig15; }
+step_fig16() { maneuver_figure fig16; }
 
 # Eq (41): is the published gain an LQR gain of vbif's linearisation for some
 # diagonal weights? (scripts/check_eq41.py; README, "Model notes").

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "cli.h"
+#include "json_util.h"
 #include "model_options.h"
 #include "vbif/vehicle/control.h"
 #include "vbif/vehicle/steady_state.h"
@@ -26,22 +27,6 @@ const char* kUsage =
     "rows (gamma, Md) and columns (v, sigma, omega, Omega_r, Omega_f). A state whose\n"
     "linearisation is not stabilizable, or a Riccati solve that fails its checks\n"
     "(residual, Hurwitz closed loop), is an error (exit 1), not a gain.";
-
-nlohmann::json Complexes(const Eigen::VectorXcd& z) {
-  nlohmann::json a = nlohmann::json::array();
-  for (int i = 0; i < z.size(); ++i) a.push_back({z[i].real(), z[i].imag()});
-  return a;
-}
-
-nlohmann::json Rows(const Eigen::MatrixXd& m) {
-  nlohmann::json a = nlohmann::json::array();
-  for (int i = 0; i < m.rows(); ++i) {
-    nlohmann::json row = nlohmann::json::array();
-    for (int j = 0; j < m.cols(); ++j) row.push_back(m(i, j));
-    a.push_back(row);
-  }
-  return a;
-}
 
 // Positive diagonal weights "a,b,..." (n of them).
 Eigen::MatrixXd Diagonal(const std::string& text, int n, const std::string& flag) {
@@ -120,14 +105,14 @@ int RunLqr(const std::vector<std::string>& args, std::ostream& os) {
   out["type"] = state;
   out["state"] = st;
   out["inputs"] = {{"gamma", gamma}, {"Md", mdv}};
-  out["open_loop_eigenvalues"] = Complexes(s.eigenvalues);
-  out["A"] = Rows(d.lin.a);
-  out["B"] = Rows(d.lin.b);
-  out["Q"] = Rows(q);
-  out["R"] = Rows(r);
-  out["P"] = Rows(d.care.p);
-  out["K"] = Rows(d.care.k);
-  out["closed_loop_eigenvalues"] = Complexes(d.care.closed_loop_eigenvalues);
+  out["open_loop_eigenvalues"] = JsonComplexes(s.eigenvalues);
+  out["A"] = JsonRows(d.lin.a);
+  out["B"] = JsonRows(d.lin.b);
+  out["Q"] = JsonRows(q);
+  out["R"] = JsonRows(r);
+  out["P"] = JsonRows(d.care.p);
+  out["K"] = JsonRows(d.care.k);
+  out["closed_loop_eigenvalues"] = JsonComplexes(d.care.closed_loop_eigenvalues);
   out["riccati_relative_residual"] = d.care.residual;
   out["controllability_singular_values"] =
       std::vector<double>(d.care.controllability.singular_values.data(),

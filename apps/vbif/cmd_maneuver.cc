@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "cli.h"
+#include "json_util.h"
 #include "maneuver_file.h"
 #include "vbif/vehicle/maneuver.h"
 
@@ -333,7 +334,7 @@ int RunTune(const std::vector<std::string>& args, std::ostream& os) {
         {"evaluations", tr.evaluations},
         {"initial", eval_json(tr.initial)},
         {"best", eval_json(tr.best)},
-        {"K", MatrixJson(tr.k)},
+        {"K", JsonRows(tr.k)},
         {"summary",
          {{"converged", s.converged},
           {"t_converge", s.converged ? nlohmann::json(s.t_converge) : nlohmann::json()},

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "cli.h"
+#include "json_util.h"
 #include "model_options.h"
 #include "vbif/core/vector_field.h"
 #include "vbif/vehicle/simulate.h"
@@ -74,12 +75,6 @@ void CheckOutFile(const std::string& out) {
   if (std::filesystem::is_directory(out)) throw UsageError("--out: '" + out + "' is a folder");
 }
 
-nlohmann::json Complexes(const Eigen::VectorXcd& z) {
-  nlohmann::json a = nlohmann::json::array();
-  for (int i = 0; i < z.size(); ++i) a.push_back({z[i].real(), z[i].imag()});
-  return a;
-}
-
 nlohmann::json Vector(const Eigen::VectorXd& v) {
   nlohmann::json a = nlohmann::json::array();
   for (int i = 0; i < v.size(); ++i) a.push_back(std::isfinite(v[i]) ? nlohmann::json(v[i]) : nlohmann::json());
@@ -95,7 +90,7 @@ nlohmann::json SteadyJson(const vehicle::SteadyState& s, const vehicle::SingleTr
           {"Sx_r", s.Sx_r}, {"Sy_r", s.Sy_r}, {"Sx_f", s.Sx_f}, {"Sy_f", s.Sy_f},
           {"saturated_rear", s.saturated_rear},
           {"saturated_front", s.saturated_front},
-          {"eigenvalues", Complexes(s.eigenvalues)},
+          {"eigenvalues", JsonComplexes(s.eigenvalues)},
           {"residual", s.residual}};
 }
 

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "cli.h"
+#include "json_util.h"
 #include "model_options.h"
 #include "vbif/vehicle/steady_state.h"
 
@@ -28,12 +29,6 @@ const char* kUsage =
     "search coordinate); defaults v=0.5:40,sigma=-15:15,omega=-4:4 and\n"
     "Sx_r=-0.02:0.99 for Md >= 0 (-10:0.02 for Md < 0). 2.5-DoF names: sigma,\n"
     "omega; defaults sigma=-15:15,omega=-4:4.";
-
-nlohmann::json Complexes(const Eigen::VectorXcd& z) {
-  nlohmann::json a = nlohmann::json::array();
-  for (int i = 0; i < z.size(); ++i) a.push_back({z[i].real(), z[i].imag()});
-  return a;
-}
 
 std::vector<vehicle::BoxRange> ParseBox(const std::string& spec) {
   std::vector<vehicle::BoxRange> out;
@@ -132,7 +127,7 @@ int RunSteady(const std::vector<std::string>& args, std::ostream& os) {
     }
     j["saturated_rear"] = s.saturated_rear;
     j["saturated_front"] = s.saturated_front;
-    j["eigenvalues"] = Complexes(s.eigenvalues);
+    j["eigenvalues"] = JsonComplexes(s.eigenvalues);
     j["n_unstable"] = s.n_unstable;
     j["type"] = vehicle::ToString(s.type);
     states.push_back(j);

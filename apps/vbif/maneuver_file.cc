@@ -8,6 +8,9 @@
 #include <sstream>
 #include <toml++/toml.h>
 
+#include "json_util.h"
+#include "toml_util.h"
+
 namespace vbif::cli {
 namespace {
 
@@ -21,18 +24,6 @@ const char* const kSimNames[] = {"x", "y", "psi", "v", "sigma", "omega", "Omega_
 const char* const kBodyNames[] = {"v", "sigma", "omega", "Omega_r", "Omega_f"};
 
 int LineOf(const toml::node& n) { return int(n.source().begin.line); }
-
-std::string TypeName(const toml::node& v) {
-  switch (v.type()) {
-    case toml::node_type::table: return "a table";
-    case toml::node_type::array: return "an array";
-    case toml::node_type::string: return "a string";
-    case toml::node_type::integer: return "an integer";
-    case toml::node_type::floating_point: return "a number";
-    case toml::node_type::boolean: return "a boolean";
-    default: return "a date or time";
-  }
-}
 
 // One table of the file: its known keys are read through it, and Finish()
 // rejects the keys nobody asked for.
@@ -65,7 +56,7 @@ class Reader {
       if (!std::isfinite(f->get())) Fail(LineOf(n), key, "not a finite number");
       return f->get();
     }
-    Fail(LineOf(n), key, "expected a number, got " + TypeName(n));
+    Fail(LineOf(n), key, "expected a number, got " + TomlTypeName(n));
   }
   double Number(const std::string& key, double def) {
     const toml::node* n = Get(key);
@@ -75,18 +66,18 @@ class Reader {
     return Number(Require(key, hint), key);
   }
   std::string String(const toml::node& n, const std::string& key) const {
-    if (!n.is_string()) Fail(LineOf(n), key, "expected a string, got " + TypeName(n));
+    if (!n.is_string()) Fail(LineOf(n), key, "expected a string, got " + TomlTypeName(n));
     return n.as_string()->get();
   }
   bool Bool(const std::string& key, bool def) {
     const toml::node* n = Get(key);
     if (!n) return def;
-    if (!n->is_boolean()) Fail(LineOf(*n), key, "expected true or false, got " + TypeName(*n));
+    if (!n->is_boolean()) Fail(LineOf(*n), key, "expected true or false, got " + TomlTypeName(*n));
     return n->as_boolean()->get();
   }
   std::vector<double> Numbers(const toml::node& n, const std::string& key, std::size_t count) const {
     const auto* a = n.as_array();
-    if (!a) Fail(LineOf(n), key, "expected an array of " + std::to_string(count) + " numbers, got " + TypeName(n));
+    if (!a) Fail(LineOf(n), key, "expected an array of " + std::to_string(count) + " numbers, got " + TomlTypeName(n));
     if (a->size() != count)
       Fail(LineOf(n), key, "expected " + std::to_string(count) + " numbers, got " + std::to_string(a->size()));
     std::vector<double> v;
@@ -94,7 +85,7 @@ class Reader {
     return v;
   }
   const toml::table& Table(const toml::node& n, const std::string& key) const {
-    if (!n.is_table()) Fail(LineOf(n), key, "expected a table, got " + TypeName(n));
+    if (!n.is_table()) Fail(LineOf(n), key, "expected a table, got " + TomlTypeName(n));
     return *n.as_table();
   }
 
@@ -135,33 +126,13 @@ ManeuverFile LoadManeuverFile(const std::string& path) {
     ss << in.rdbuf();
     mf.text = ss.str();
   }
-  toml::table doc;
-  try {
-    doc = toml::parse(mf.text, path);
-  } catch (const toml::parse_error& e) {
-    const int line = int(e.source().begin.line);
-    std::istringstream in(mf.text);
-    std::string text;
-    for (int i = 0; i < line && std::getline(in, text); ++i) {
-    }
-    std::ostringstream os;
-    os << path << ":" << line << ": ";
-    const size_t eq = text.find('=');
-    if (eq != std::string::npos) {
-      std::string key = text.substr(0, eq);
-      key.erase(0, key.find_first_not_of(" \t"));
-      key.erase(key.find_last_not_of(" \t") + 1);
-      if (!key.empty()) os << "key '" << key << "': ";
-    }
-    os << "TOML syntax error: " << e.description();
-    throw UsageError(os.str());
-  }
+  toml::table doc = ParseTomlText(mf.text, path);
 
   vehicle::ManeuverSpec& spec = mf.spec;
   Reader top(path, doc, "", 1);
   top.Get("description");
   if (const auto* d = doc.get("description"); d && !d->is_string())
-    top.Fail(LineOf(*d), "description", "expected a string, got " + TypeName(*d));
+    top.Fail(LineOf(*d), "description", "expected a string, got " + TomlTypeName(*d));
   spec.t_end = top.RequireNumber("t_end", "the end time [s]");
   if (!(spec.t_end > 0.0)) top.Fail(LineOf(*doc.get("t_end")), "t_end", "must be > 0");
   spec.dt = top.Number("dt", 0.01);
@@ -231,7 +202,7 @@ ManeuverFile LoadManeuverFile(const std::string& path) {
   const toml::node* phases = top.Get("phase");
   if (!phases) top.FailHere("phase", "missing: the maneuver has no [[phase]]");
   if (!phases->is_array_of_tables() || phases->as_array()->empty())
-    top.Fail(LineOf(*phases), "phase", "expected [[phase]] tables, got " + TypeName(*phases));
+    top.Fail(LineOf(*phases), "phase", "expected [[phase]] tables, got " + TomlTypeName(*phases));
   top.Finish("description, t_end, dt, standstill_eps, tolerance, rtol, atol, initial_state, limits, params, param, phase");
 
   double last_start = 0.0;
@@ -277,7 +248,7 @@ ManeuverFile LoadManeuverFile(const std::string& path) {
       }
       e.Finish("state, value, direction");
     } else {
-      ph.Fail(LineOf(*sn), "start", "expected a time [s] or a table { state, value, direction }, got " + TypeName(*sn));
+      ph.Fail(LineOf(*sn), "start", "expected a time [s] or a table { state, value, direction }, got " + TomlTypeName(*sn));
     }
 
     // target
@@ -356,22 +327,6 @@ ManeuverFile LoadManeuverFile(const std::string& path) {
   return mf;
 }
 
-nlohmann::json MatrixJson(const Eigen::MatrixXd& m) {
-  nlohmann::json a = nlohmann::json::array();
-  for (int i = 0; i < m.rows(); ++i) {
-    nlohmann::json row = nlohmann::json::array();
-    for (int j = 0; j < m.cols(); ++j) row.push_back(m(i, j));
-    a.push_back(row);
-  }
-  return a;
-}
-
-nlohmann::json ComplexJson(const Eigen::VectorXcd& z) {
-  nlohmann::json a = nlohmann::json::array();
-  for (int i = 0; i < z.size(); ++i) a.push_back({z[i].real(), z[i].imag()});
-  return a;
-}
-
 nlohmann::json PhaseJson(const vehicle::ManeuverPhase& phase, const vehicle::ResolvedPhase& r,
                          const vehicle::PhaseSummary& s) {
   nlohmann::json state = nlohmann::json::object(), err = nlohmann::json::object();
@@ -386,12 +341,12 @@ nlohmann::json PhaseJson(const vehicle::ManeuverPhase& phase, const vehicle::Res
                            {"Md", r.md_star},
                            {"state", state},
                            {"residual", r.residual},
-                           {"open_loop_eigenvalues", ComplexJson(r.open_loop_eigenvalues)}};
+                           {"open_loop_eigenvalues", JsonComplexes(r.open_loop_eigenvalues)}};
   const vehicle::ManeuverController& c = phase.controller;
   nlohmann::json ctl = {{"source", vehicle::ToString(c.source)},
                         {"mirror", c.mirror},
-                        {"K", MatrixJson(r.k)},
-                        {"closed_loop_eigenvalues", ComplexJson(r.closed_loop_eigenvalues)},
+                        {"K", JsonRows(r.k)},
+                        {"closed_loop_eigenvalues", JsonComplexes(r.closed_loop_eigenvalues)},
                         {"linearly_stable", r.linearly_stable}};
   if (c.source == vehicle::GainSource::kLqr) {
     ctl["Q"] = std::vector<double>(c.q.data(), c.q.data() + 5);

@@ -31,8 +31,4 @@ ManeuverFile LoadManeuverFile(const std::string& path);
 nlohmann::json PhaseJson(const vehicle::ManeuverPhase& phase, const vehicle::ResolvedPhase& r,
                          const vehicle::PhaseSummary& s);
 
-// Rows of a matrix / [re, im] pairs.
-nlohmann::json MatrixJson(const Eigen::MatrixXd& m);
-nlohmann::json ComplexJson(const Eigen::VectorXcd& z);
-
 }  // namespace vbif::cli

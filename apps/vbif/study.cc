@@ -12,6 +12,8 @@
 #include <sstream>
 #include <toml++/toml.h>
 
+#include "toml_util.h"
+
 namespace vbif::cli {
 namespace {
 
@@ -84,18 +86,6 @@ std::string Dashed(std::string key) {
   for (char& ch : key)
     if (ch == '_') ch = '-';
   return key;
-}
-
-std::string TypeName(const toml::node& v) {
-  switch (v.type()) {
-    case toml::node_type::table: return "a table";
-    case toml::node_type::array: return "an array";
-    case toml::node_type::string: return "a string";
-    case toml::node_type::integer: return "an integer";
-    case toml::node_type::floating_point: return "a number";
-    case toml::node_type::boolean: return "a boolean";
-    default: return "a date or time";
-  }
 }
 
 // The text of one flag value for a string, integer or float; floats print
@@ -194,28 +184,7 @@ Study LoadStudy(const std::string& path) {
   study.path = path;
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw UsageError("cannot read study file '" + path + "'");
-  toml::table doc;
-  try {
-    doc = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    // Name the key of the offending line when it has one (KEY = ...).
-    const int line = int(e.source().begin.line);
-    std::ifstream in(path);
-    std::string text;
-    for (int i = 0; i < line && std::getline(in, text); ++i) {
-    }
-    std::ostringstream os;
-    os << path << ":" << line << ": ";
-    const size_t eq = text.find('=');
-    if (eq != std::string::npos) {
-      std::string key = text.substr(0, eq);
-      key.erase(0, key.find_first_not_of(" \t"));
-      key.erase(key.find_last_not_of(" \t") + 1);
-      if (!key.empty()) os << "key '" << key << "': ";
-    }
-    os << "TOML syntax error: " << e.description();
-    throw UsageError(os.str());
-  }
+  const toml::table doc = ParseTomlFile(path);
 
   const std::vector<std::string> kinds = StudyKinds();
   std::string kind_list;
@@ -254,7 +223,7 @@ Study LoadStudy(const std::string& path) {
     // name and kind.
     const toml::node* name = t.get("name");
     if (!name) Fail(path, task_line, "name", "missing (every [[task]] needs a unique name)");
-    if (!name->is_string()) Fail(path, LineOf(name->source()), "name", "expected a string, got " + TypeName(*name));
+    if (!name->is_string()) Fail(path, LineOf(name->source()), "name", "expected a string, got " + TomlTypeName(*name));
     task.name = name->as_string()->get();
     if (!NameOk(task.name))
       Fail(path, LineOf(name->source()), "name",
@@ -266,7 +235,7 @@ Study LoadStudy(const std::string& path) {
     const toml::node* kind = t.get("kind");
     if (!kind && defaults) kind = defaults->get("kind");
     if (!kind) Fail(path, task_line, "kind", "missing (one of " + kind_list + ")");
-    if (!kind->is_string()) Fail(path, LineOf(kind->source()), "kind", "expected a string, got " + TypeName(*kind));
+    if (!kind->is_string()) Fail(path, LineOf(kind->source()), "kind", "expected a string, got " + TomlTypeName(*kind));
     task.kind = kind->as_string()->get();
     if (std::find(kinds.begin(), kinds.end(), task.kind) == kinds.end())
       Fail(path, LineOf(kind->source()), "kind", "unknown kind '" + task.kind + "' (one of " + kind_list + ")");
@@ -307,7 +276,7 @@ Study LoadStudy(const std::string& path) {
         if (v.as_boolean()->get()) task.args.push_back(flag);
         continue;
       }
-      if (!takes_value) Fail(path, e.line, key, flag + " is a switch: expected true or false, got " + TypeName(v));
+      if (!takes_value) Fail(path, e.line, key, flag + " is a switch: expected true or false, got " + TomlTypeName(v));
       if (key == "param") {
         // Vehicle-parameter overrides: a table NAME = VALUE, an array of
         // "NAME=VALUE" strings, or one such string (model_options.cc).
@@ -316,18 +285,18 @@ Study LoadStudy(const std::string& path) {
             const auto text = ScalarText(pv);
             if (!text || pv.is_string())
               Fail(path, LineOf(pk.source()), "param." + std::string(pk.str()),
-                   "expected a number, got " + TypeName(pv));
+                   "expected a number, got " + TomlTypeName(pv));
             task.args.push_back(flag);
             task.args.push_back(std::string(pk.str()) + "=" + *text);
           }
         } else if (const auto* arr = v.as_array()) {
           for (const auto& x : *arr) {
-            if (!x.is_string()) Fail(path, e.line, key, "expected strings NAME=VALUE, got " + TypeName(x));
+            if (!x.is_string()) Fail(path, e.line, key, "expected strings NAME=VALUE, got " + TomlTypeName(x));
             task.args.push_back(flag);
             task.args.push_back(x.as_string()->get());
           }
         } else {
-          if (!v.is_string()) Fail(path, e.line, key, "expected a table { NAME = VALUE }, got " + TypeName(v));
+          if (!v.is_string()) Fail(path, e.line, key, "expected a table { NAME = VALUE }, got " + TomlTypeName(v));
           task.args.push_back(flag);
           task.args.push_back(v.as_string()->get());
         }
@@ -336,12 +305,12 @@ Study LoadStudy(const std::string& path) {
       const auto text = ScalarText(v);
       if (!text) {
         if (v.is_floating_point()) Fail(path, e.line, key, "not a finite number");
-        Fail(path, e.line, key, "expected a single value (string or number), got " + TypeName(v));
+        Fail(path, e.line, key, "expected a single value (string or number), got " + TomlTypeName(v));
       }
       std::string value = *text;
       if (key == "params" || key == "file") {
         // A parameter file (or a maneuver's file), relative to the study file.
-        if (!v.is_string()) Fail(path, e.line, key, "expected a file name, got " + TypeName(v));
+        if (!v.is_string()) Fail(path, e.line, key, "expected a file name, got " + TomlTypeName(v));
         const fs::path p(value);
         value = (p.is_absolute() ? p : study_dir / p).lexically_normal().string();
         if (value.empty()) value = ".";
