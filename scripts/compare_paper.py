@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
 """Assembles the paper's tables from vbif outputs and compares them with the
-published values of "From donuts to drifting" (Table 2, Table B1).
+published values of "From donuts to drifting" (Table 2, Table B1, the LQR gains
+of eq (41)).
 
   compare_paper.py table2  --dir out/paper   # steady_<row>.json -> table2.json, table2.csv
   compare_paper.py tableB1 --dir out/paper   # tire_Sx*_Sy*_<model>.json -> tableB1.json, tableB1.csv
   compare_paper.py compare --dir out/paper   # prints quantity, published, computed, difference
+                                             # (also reads lqr_drifting.json, lqr_donut.json of vbif lqr --json)
 
 Exits 1 with a one-line message on stderr when an input is missing or malformed.
 """
@@ -35,6 +37,18 @@ TABLE2 = [
      "v": 13.63, "sigma": 4.02, "omega": -0.39, "Omega_r": 54.64, "Omega_f": 46.33,
      "Sx_r": 0.17, "Sy_r": -0.28, "Sx_f": 0.0, "Sy_f": -0.18},
 ]
+
+# Eq (41): the LQR gains at the drifting state C and the donut D (gamma = 10 deg,
+# Md = 696.7 N m, Q = I, R = I/2); rows gamma, Md; columns v, sigma, omega,
+# Omega_r, Omega_f.
+EQ41 = {
+    "drifting": ("K_C", [[-3.2418, 2.0429, -7.9585, -0.0197, -1.1311],
+                         [-0.2272, -0.1002, 0.2201, -0.0315, -0.0023]]),
+    "donut": ("K_D", [[2.1612, 5.2897, -13.0428, 0.1002, 0.9900],
+                      [-0.2204, 0.0926, -0.3553, -0.0235, -0.0023]]),
+}
+EQ41_ROWS = ("gamma", "Md")
+EQ41_COLS = ("v", "sigma", "omega", "Omega_r", "Omega_f")
 
 # Table B1: tire forces at Fz = 5000 N; "combined" is the paper's analytical
 # approximation (20), "exact" its numerical computation (App. B).
@@ -211,6 +225,18 @@ def comparison_rows(d):
                 note = (f"{rel:+.1f} %; at printed slips Sx={row['Sx']} Sy={row['Sy']}: "
                         f"{number(printed, q, f'{d}/tableB1.json'):.6g}")
                 rows.append((label, pub, got, note))
+    for state, (name, published) in EQ41.items():
+        path = os.path.join(d, f"lqr_{state}.json")
+        k = load_json(path).get("K")
+        if not (isinstance(k, list) and len(k) == 2 and all(len(r) == 5 for r in k)):
+            raise InputError(f"{path}: no 2 x 5 gain 'K'")
+        for i, rname in enumerate(EQ41_ROWS):
+            for j, cname in enumerate(EQ41_COLS):
+                pub, got = published[i][j], float(k[i][j])
+                # Four printed decimals: matched when the value rounds to them.
+                note = ("printed digits" if abs(got - pub) <= 0.00005 + 1e-12 else
+                        f"ratio {got / pub:.3g}; not an LQR gain of vbif's A, B (README)")
+                rows.append((f"Eq 41 {name}[{rname},{cname}]", pub, got, note))
     return rows
 
 

@@ -259,9 +259,16 @@ maneuver_figure() {
 step_fig15() { maneuver_figure fig15; }
 step_fig16() { maneuver_figure fig16; }
 
-# Eq (41): is the published gain an LQR gain of vbif's linearisation for some
-# diagonal weights? (scripts/check_eq41.py; README, "Model notes").
+# Eq (41): vbif's LQR gains at C and D (lqr_drifting.json, lqr_donut.json, for
+# the comparison table), and whether the published gain is an LQR gain of
+# vbif's linearisation for some diagonal weights (scripts/check_eq41.py;
+# README, "Model notes").
 step_eq41() {
+  local state
+  for state in drifting donut; do
+    capture "$OUT/lqr_$state.json" "$VBIF" lqr --model 5dof --gamma-deg 10 --Md 696.7 \
+      --state "$state" --json
+  done
   capture "$OUT/eq41.txt" "$PY" scripts/check_eq41.py --vbif "$VBIF"
   sed 's/^/[paper]     /' "$OUT/eq41.txt"
 }
