@@ -10,6 +10,7 @@
 //   bench_orbits_car [gamma_deg = 10] [max_steps = 3000]
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <numbers>
@@ -52,28 +53,40 @@ int main(int argc, char** argv) {
   o.p_max = st.to;
   o.max_steps = max_steps;
   t0 = Clock::now();
+  const std::clock_t c0 = std::clock();
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
   const double total = std::chrono::duration<double>(Clock::now() - t0).count();
+  const double cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
   const PeriodicDiagnostics& d = r.diagnostics;
   // Floquet multipliers alone, on every stored orbit of the branch.
   int n_floquet = 0;
   t0 = Clock::now();
+  const std::clock_t c1 = std::clock();
   for (const OrbitPoint& p : r.branch.points) {
     if (p.orbit.profile.cols() == 0) continue;
     const FloquetResult f = FloquetMultipliers(vf, p.orbit, vehicle::SingleTrack5::kMd);
     n_floquet += f.ok ? 1 : 0;
   }
   const double floquet_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  const double floquet_cpu = static_cast<double>(std::clock() - c1) / CLOCKS_PER_SEC;
   std::printf("car orbits, gamma = %g deg: Hopf Md = %.6f, steady-state study %.2f s\n", gamma_deg,
               h.param_value, steady_s);
   std::printf("  status %s (%s), last Md = %.6f\n", ToString(r.status), r.message.c_str(),
               r.branch.points.empty() ? NAN : r.branch.points.back().param);
+  for (const OrbitSpecialPoint& sp : r.branch.special_points)
+    std::printf("  %-4s Md = %.8f  T = %.5f  amplitude %.4f  %s\n", ToString(sp.type), sp.point.param,
+                sp.point.period, sp.point.amplitude, sp.test_name.c_str());
   std::printf("  steps %d, corrector failures %d, corrector solves %d, mesh adaptations %d, "
               "product eigensolver %d, unexplained retries %d\n",
               d.steps, d.corrector_failures, d.corrector_solves, d.mesh_adaptations,
               d.product_floquet, d.unexplained_retries);
-  std::printf("  continuation %.3f s, %.2f ms/step\n", total, d.steps > 0 ? 1e3 * total / d.steps : NAN);
-  std::printf("  Floquet multipliers alone: %d orbits, %.3f s, %.2f ms/orbit\n", n_floquet, floquet_s,
-              n_floquet > 0 ? 1e3 * floquet_s / n_floquet : NAN);
+  std::printf("  corrector solves: %d Newton, %d location, %d mesh adaptation, %d rejected steps\n",
+              d.newton_iterations, d.location_solves, d.adaptation_solves, d.rejected_solves);
+  std::printf("  continuation %.3f s wall, %.3f s CPU, %.2f ms/step wall, %.2f ms/step CPU; "
+              "Floquet within it %.3f s wall\n",
+              total, cpu, d.steps > 0 ? 1e3 * total / d.steps : NAN,
+              d.steps > 0 ? 1e3 * cpu / d.steps : NAN, d.floquet_time);
+  std::printf("  Floquet multipliers alone: %d orbits, %.3f s wall, %.3f s CPU, %.2f ms/orbit CPU\n",
+              n_floquet, floquet_s, floquet_cpu, n_floquet > 0 ? 1e3 * floquet_cpu / n_floquet : NAN);
   return 0;
 }

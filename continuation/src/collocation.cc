@@ -82,8 +82,8 @@ void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
 // of m, pivots chosen among rows [0, ncand); rows >= ncand are eliminated but
 // never pivot. Afterwards rows [0, npiv) hold an upper-triangular block in
 // those columns and every other row is zero there. false on an exact zero pivot.
-bool Eliminate(RowMatrix& m, int npiv, int ncand) {
-  const int rows = static_cast<int>(m.rows()), cols = static_cast<int>(m.cols());
+bool Eliminate(RowMatrix& m, int npiv, int ncand, int rows) {
+  const int cols = static_cast<int>(m.cols());
   double* a = m.data();
   for (int c = 0; c < npiv; ++c) {
     int p = c;
@@ -181,14 +181,15 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
   const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
   const int raw_cols = npiv + 2 * n + 2;
   raw_.assign(ntst_, MatrixXd::Zero(nm, raw_cols));
-  work_.assign(ntst_, RowMatrix::Zero(nm + 2, raw_cols + 1));
+  // Two border rows, and two more for a second, homogeneous system.
+  work_.assign(ntst_, RowMatrix::Zero(nm + 4, raw_cols + 1));
   res_.assign(ntst_, VectorXd::Zero(nm));
   per_res_ = VectorXd::Zero(n);
   pivots_.assign(ntst_, RowMatrix::Zero(n, 3 * n + 3));
-  stack_ = RowMatrix::Zero(2 * n + 2, 3 * n + 3);
+  stack_ = RowMatrix::Zero(2 * n + 4, 3 * n + 3);
   carry_ = MatrixXd::Zero(n, 2 * n + 3);
-  carry_border_ = MatrixXd::Zero(2, 2 * n + 3);
-  mesh_border_ = MatrixXd::Zero(2, n * (ntst_ + 1));
+  carry_border_ = MatrixXd::Zero(4, 2 * n + 3);
+  mesh_border_ = MatrixXd::Zero(4, n * (ntst_ + 1));
   a_star_ = MatrixXd::Zero(n, n);
   b_star_ = MatrixXd::Zero(n, n);
   x_ = VectorXd::Zero(n);
@@ -257,13 +258,29 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
 
 bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
                               bool homogeneous, Eigen::VectorXd* du) {
+  return Solve(border, border_rhs, homogeneous, du, nullptr, Eigen::Vector2d::Zero(), nullptr);
+}
+
+bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
+                              bool homogeneous, Eigen::VectorXd* du, const Eigen::MatrixXd* border2,
+                              const Eigen::Vector2d& border2_rhs, Eigen::VectorXd* du2) {
   const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
   const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
   const int nn = n * nodes_;
+  const bool two = border2 != nullptr && du2 != nullptr;
+  // Border rows: 2, or 4 with the second system's (rows 2, 3); they never
+  // pivot, so the collocation rows' elimination is the same for both.
+  const int nb = two ? 4 : 2;
   // Border coefficients on the mesh values (node j m), on g, and its rhs.
-  for (int j = 0; j <= ntst_; ++j) mesh_border_.middleCols(j * n, n) = border.middleCols(j * m * n, n);
-  Eigen::Matrix2d g_border = border.middleCols(nn, 2);
-  Eigen::Vector2d rhs_border = border_rhs;
+  for (int j = 0; j <= ntst_; ++j) {
+    mesh_border_.block(0, j * n, 2, n) = border.middleCols(j * m * n, n);
+    if (two) mesh_border_.block(2, j * n, 2, n) = border2->middleCols(j * m * n, n);
+  }
+  Eigen::Matrix<double, 4, 2> g_border = Eigen::Matrix<double, 4, 2>::Zero();
+  g_border.topRows(2) = border.middleCols(nn, 2);
+  if (two) g_border.bottomRows(2) = border2->middleCols(nn, 2);
+  Eigen::Vector4d rhs_border = Eigen::Vector4d::Zero();
+  rhs_border.head(2) = border_rhs;
   for (int j = 0; j < ntst_; ++j) {
     RowMatrix& w = work_[j];
     w.topLeftCorner(nm, cb) = raw_[j];
@@ -271,14 +288,16 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
       w.col(cb).head(nm).setZero();
     else
       w.col(cb).head(nm) = -res_[j];
-    w.bottomRows(2).setZero();
-    for (int i = 1; i < m; ++i)
+    w.bottomRows(4).setZero();
+    for (int i = 1; i < m; ++i) {
       w.block(nm, (i - 1) * n, 2, n) = border.middleCols((j * m + i) * n, n);
-    if (!Eliminate(w, npiv, nm)) return false;
-    mesh_border_.middleCols(j * n, n) += w.block(nm, cl, 2, n);
-    mesh_border_.middleCols((j + 1) * n, n) += w.block(nm, cr, 2, n);
-    g_border += w.block(nm, cg, 2, 2);
-    rhs_border += w.block(nm, cb, 2, 1);
+      if (two) w.block(nm + 2, (i - 1) * n, 2, n) = border2->middleCols((j * m + i) * n, n);
+    }
+    if (!Eliminate(w, npiv, nm, nm + nb)) return false;
+    mesh_border_.block(0, j * n, nb, n) += w.block(nm, cl, nb, n);
+    mesh_border_.block(0, (j + 1) * n, nb, n) += w.block(nm, cr, nb, n);
+    g_border.topRows(nb) += w.block(nm, cg, nb, 2);
+    rhs_border.head(nb) += w.block(nm, cb, nb, 1);
   }
   // Reduced block-bidiagonal system, eliminated sequentially.
   // carry_ columns: v_0 | v_cur | g | rhs.
@@ -287,10 +306,10 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
     carry_.middleCols(0, n) = w0.block(npiv, cl, n, n);
     carry_.middleCols(n, n) = w0.block(npiv, cr, n, n);
     carry_.middleCols(2 * n, 3) = w0.block(npiv, cg, n, 3);
-    carry_border_.middleCols(0, n) = mesh_border_.middleCols(0, n);
-    carry_border_.middleCols(n, n) = mesh_border_.middleCols(n, n);
-    carry_border_.middleCols(2 * n, 2) = g_border;
-    carry_border_.col(2 * n + 2) = rhs_border;
+    carry_border_.block(0, 0, nb, n) = mesh_border_.block(0, 0, nb, n);
+    carry_border_.block(0, n, nb, n) = mesh_border_.block(0, n, nb, n);
+    carry_border_.block(0, 2 * n, nb, 2) = g_border.topRows(nb);
+    carry_border_.block(0, 2 * n + 2, nb, 1) = rhs_border.head(nb);
   }
   for (int k = 1; k < ntst_; ++k) {
     const RowMatrix& wk = work_[k];
@@ -302,51 +321,66 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
     stack_.block(n, 0, n, n) = wk.block(npiv, cl, n, n);
     stack_.block(n, 2 * n, n, n) = wk.block(npiv, cr, n, n);
     stack_.block(n, 3 * n, n, 3) = wk.block(npiv, cg, n, 3);
-    stack_.block(2 * n, 0, 2, n) = carry_border_.middleCols(n, n);
-    stack_.block(2 * n, n, 2, n) = carry_border_.middleCols(0, n);
-    stack_.block(2 * n, 2 * n, 2, n) = mesh_border_.middleCols((k + 1) * n, n);
-    stack_.block(2 * n, 3 * n, 2, 3) = carry_border_.middleCols(2 * n, 3);
-    if (!Eliminate(stack_, n, 2 * n)) return false;
+    stack_.block(2 * n, 0, nb, n) = carry_border_.block(0, n, nb, n);
+    stack_.block(2 * n, n, nb, n) = carry_border_.block(0, 0, nb, n);
+    stack_.block(2 * n, 2 * n, nb, n) = mesh_border_.block(0, (k + 1) * n, nb, n);
+    stack_.block(2 * n, 3 * n, nb, 3) = carry_border_.block(0, 2 * n, nb, 3);
+    if (!Eliminate(stack_, n, 2 * n, 2 * n + nb)) return false;
     pivots_[k] = stack_.topRows(n);
     carry_.middleCols(0, n) = stack_.block(n, n, n, n);
     carry_.middleCols(n, n) = stack_.block(n, 2 * n, n, n);
     carry_.middleCols(2 * n, 3) = stack_.block(n, 3 * n, n, 3);
-    carry_border_.middleCols(0, n) = stack_.block(2 * n, n, 2, n);
-    carry_border_.middleCols(n, n) = stack_.block(2 * n, 2 * n, 2, n);
-    carry_border_.middleCols(2 * n, 3) = stack_.block(2 * n, 3 * n, 2, 3);
+    carry_border_.block(0, 0, nb, n) = stack_.block(2 * n, n, nb, n);
+    carry_border_.block(0, n, nb, n) = stack_.block(2 * n, 2 * n, nb, n);
+    carry_border_.block(0, 2 * n, nb, 3) = stack_.block(2 * n, 3 * n, nb, 3);
   }
   a_star_ = carry_.middleCols(0, n);
   b_star_ = carry_.middleCols(n, n);
-  // Final (2n + 2) system in (v_0, v_N, g).
+  // Final (2n + 2) system in (v_0, v_N, g), with the border rows `first`.
   const int fs = 2 * n + 2;
-  MatrixXd fin = MatrixXd::Zero(fs, fs);
-  VectorXd frhs(fs);
-  fin.block(0, 0, n, 2 * n + 2) = carry_.leftCols(2 * n + 2);
-  frhs.head(n) = carry_.col(2 * n + 2);
-  fin.block(n, 0, n, n) = -MatrixXd::Identity(n, n);
-  fin.block(n, n, n, n) = MatrixXd::Identity(n, n);
-  if (homogeneous)
-    frhs.segment(n, n).setZero();
-  else
-    frhs.segment(n, n) = -per_res_;
-  fin.block(2 * n, 0, 2, 2 * n + 2) = carry_border_.leftCols(2 * n + 2);
-  frhs.tail(2) = carry_border_.col(2 * n + 2);
-  // Row equilibration: the carried rows of a strongly unstable orbit scale
-  // like |mu_max| (A* = -B* M), the periodicity rows like 1, so that
-  // FullPivLU's relative pivot threshold would call a well-posed system
-  // singular at |mu| ~ 1e10. Scaling rows changes no solution.
-  for (int i = 0; i < fs; ++i) {
-    const double s = fin.row(i).cwiseAbs().maxCoeff();
-    if (!(s > 0.0) || !std::isfinite(s)) return false;
-    fin.row(i) /= s;
-    frhs[i] /= s;
-  }
-  Eigen::FullPivLU<MatrixXd> lu(fin);
-  if (!lu.isInvertible()) return false;
-  const VectorXd z = lu.solve(frhs);
-  if (!z.allFinite()) return false;
+  const auto final_solve = [&](int first, bool hom, const Eigen::Vector2d& brhs, VectorXd* z) {
+    MatrixXd fin = MatrixXd::Zero(fs, fs);
+    VectorXd frhs(fs);
+    fin.block(0, 0, n, 2 * n + 2) = carry_.leftCols(2 * n + 2);
+    if (hom)
+      frhs.head(n).setZero();
+    else
+      frhs.head(n) = carry_.col(2 * n + 2);
+    fin.block(n, 0, n, n) = -MatrixXd::Identity(n, n);
+    fin.block(n, n, n, n) = MatrixXd::Identity(n, n);
+    if (hom)
+      frhs.segment(n, n).setZero();
+    else
+      frhs.segment(n, n) = -per_res_;
+    fin.block(2 * n, 0, 2, 2 * n + 2) = carry_border_.block(first, 0, 2, 2 * n + 2);
+    // The second system is homogeneous in the collocation rows: its border
+    // rows keep their own right-hand side through the elimination.
+    frhs.tail(2) = first == 0 ? Eigen::Vector2d(carry_border_.block(0, 2 * n + 2, 2, 1)) : brhs;
+    // Row equilibration: the carried rows of a strongly unstable orbit scale
+    // like |mu_max| (A* = -B* M), the periodicity rows like 1, so that
+    // FullPivLU's relative pivot threshold would call a well-posed system
+    // singular at |mu| ~ 1e10. Scaling rows changes no solution.
+    for (int i = 0; i < fs; ++i) {
+      const double sc = fin.row(i).cwiseAbs().maxCoeff();
+      if (!(sc > 0.0) || !std::isfinite(sc)) return false;
+      fin.row(i) /= sc;
+      frhs[i] /= sc;
+    }
+    Eigen::FullPivLU<MatrixXd> lu(fin);
+    if (!lu.isInvertible()) return false;
+    *z = lu.solve(frhs);
+    return z->allFinite();
+  };
+  VectorXd z;
+  if (!final_solve(0, homogeneous, border_rhs, &z)) return false;
   BackSubstitute(z.head(n), z.segment(n, n), z.tail<2>(), homogeneous, du);
-  return du->allFinite();
+  if (!du->allFinite()) return false;
+  if (two) {
+    if (!final_solve(2, true, border2_rhs, &z)) return false;
+    BackSubstitute(z.head(n), z.segment(n, n), z.tail<2>(), true, du2);
+    if (!du2->allFinite()) return false;
+  }
+  return true;
 }
 
 void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::VectorXd& vn,

@@ -117,6 +117,7 @@ class Engine {
   void Rebuild(const VectorXd& mesh, int ncol) {
     sys_ = std::make_unique<CollocationSystem>(vf_, pidx_, mesh, ncol);
     border_ = MatrixXd::Zero(2, sys_->size());
+    have_tangent_ = false;
   }
 
   CollocationSystem& sys() { return *sys_; }
@@ -147,9 +148,15 @@ class Engine {
 
   // Newton on collocation + phase (against `ref`) + row 1 of border_
   // (residual row1 . (u - base) - target). On success *u is the solution.
+  // With want_tangent, every iteration also solves (same elimination) the
+  // tangent system at its iterate u_k: the Jacobian at u_k bordered by the
+  // phase row against u_k and row 1, rhs (0, 1); Finish takes the last one
+  // (a Jacobian and phase row <= newton_tol relative from the solution).
   bool Newton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-              std::string* why) {
+              std::string* why, bool want_tangent = false) {
     SetPhaseRow(ref);
+    have_tangent_ = false;
+    if (want_tangent) border2_.resize(2, sys_->size());
     VectorXd du;
     for (int it = 1; it <= o_.max_newton_iterations; ++it) {
       if (sys_->Linearize(*u, params_) != EvalStatus::kOk) {
@@ -158,10 +165,21 @@ class Engine {
       }
       const Eigen::Vector2d rb(-border_.row(0).dot(*u - ref), -(border_.row(1).dot(*u - base) - target));
       ++diag_->corrector_solves;
-      if (!sys_->Solve(border_, rb, false, &du)) {
+      bool solved;
+      if (want_tangent) {
+        sys_->IntegralRow(u->head(nn()), true, &row_);
+        border2_.row(0).head(nn()) = row_.transpose();
+        border2_(0, nn()) = border2_(0, nn() + 1) = 0.0;
+        border2_.row(1) = border_.row(1);
+        solved = sys_->Solve(border_, rb, false, &du, &border2_, Eigen::Vector2d(0.0, 1.0), &tangent_);
+      } else {
+        solved = sys_->Solve(border_, rb, false, &du);
+      }
+      if (!solved) {
         *why = "singular collocation system";
         return false;
       }
+      have_tangent_ = want_tangent;
       *u += du;
       ++diag_->newton_iterations;
       *its = it;
@@ -176,10 +194,12 @@ class Engine {
     return false;
   }
 
-  // At a solution u: tangent (bordered by the phase row against u itself and
-  // border row 1 as set), multipliers and test functions. The Jacobian is
-  // the one of Newton's last iterate, a step of <= newton_tol relative from
-  // u: its tangent and multipliers differ from those at u by O(newton_tol).
+  // At a solution u: tangent (bordered by the phase row against Newton's
+  // last iterate and border row 1 as set; solved with Newton's last step when
+  // Newton was asked for it, else here against u itself), multipliers and
+  // test functions. The Jacobian is the one of Newton's last iterate, a step
+  // of <= newton_tol relative from u: its tangent and multipliers differ from
+  // those at u by O(newton_tol).
   bool Finish(const VectorXd& u, State* s, std::string* why) {
     const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
     if (!(sys_->ResidualNorm() <= o_.residual_tol * scale)) {
@@ -188,12 +208,16 @@ class Engine {
       *why = m.str();
       return false;
     }
-    SetPhaseRow(u);
     VectorXd t;
-    ++diag_->corrector_solves;
-    if (!sys_->Solve(border_, Eigen::Vector2d(0.0, 1.0), true, &t)) {
-      *why = "singular collocation system at the solution";
-      return false;
+    if (have_tangent_) {
+      t = tangent_;  // solved alongside Newton's last step
+    } else {
+      SetPhaseRow(u);
+      ++diag_->corrector_solves;
+      if (!sys_->Solve(border_, Eigen::Vector2d(0.0, 1.0), true, &t)) {
+        *why = "singular collocation system at the solution";
+        return false;
+      }
     }
     const double nt = std::sqrt(Inner(t, t));
     if (!(nt > 0.0) || !std::isfinite(nt)) {
@@ -202,6 +226,7 @@ class Engine {
     }
     s->u = u;
     s->t = t / nt;
+    const auto tf = std::chrono::steady_clock::now();
     s->floquet = ClassifyMultipliers(sys_->Multipliers(), o_.tol_stability);
     if (NeedsProduct(s->floquet, o_.product_floquet_above)) {
       // A singular interval block gives non-finite factors, which the
@@ -216,6 +241,8 @@ class Engine {
         ++diag_->product_floquet;
       }
     }
+    diag_->floquet_time +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
     s->pd = PdTest(s->floquet.multipliers);
     s->ns = NsTest(s->floquet.multipliers, s->floquet.trivial_index);
     s->lpc = s->t[nn() + 1];
@@ -242,14 +269,38 @@ class Engine {
     }
   }
 
-  // Predictor from `a` with step ds, corrector, tangent, Floquet, tests.
-  bool Step(const State& a, double ds, State* b, bool check_angle, std::string* why) {
+  // At a solution u, without tangent and multipliers: the residual check,
+  // the switching extrema and the parameter (what the grazing and parameter
+  // bound tests need).
+  bool FinishLight(const VectorXd& u, State* s, std::string* why) {
+    const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
+    if (!(sys_->ResidualNorm() <= o_.residual_tol * scale)) {
+      std::ostringstream m;
+      m << "collocation residual " << sys_->ResidualNorm() << " above residual_tol";
+      *why = m.str();
+      return false;
+    }
+    s->u = u;
+    s->t.resize(0);
+    s->floquet = FloquetResult();
+    Switching(u, s);
+    return true;
+  }
+
+  // Predictor from `a` with step ds, corrector, tangent, Floquet, tests. The
+  // corrector solves the equations of the predictor a.u + ds a.t (phase
+  // condition against it, arclength plane from a.u) from the initial guess
+  // *guess if given (else the predictor itself): a guess changes the
+  // iterations, not the solution. full = false: FinishLight instead of
+  // Finish (no tangent, no multipliers).
+  bool Step(const State& a, double ds, State* b, bool check_angle, std::string* why,
+            const VectorXd* guess = nullptr, bool full = true) {
     const VectorXd pred = a.u + ds * a.t;
-    VectorXd u = pred;
+    VectorXd u = guess ? *guess : pred;
     SetArclengthRow(a.t);
     int its = 0;
-    if (!Newton(&u, pred, a.u, ds, &its, why)) return false;
-    if (!Finish(u, b, why)) return false;
+    if (!Newton(&u, pred, a.u, ds, &its, why, full)) return false;
+    if (!(full ? Finish(u, b, why) : FinishLight(u, b, why))) return false;
     b->newton_iterations = its;
     if (check_angle) {
       const double c = std::clamp(Inner(b->t, a.t), -1.0, 1.0);
@@ -267,7 +318,7 @@ class Engine {
     VectorXd u = u0;
     SetParamRow();
     int its = 0;
-    if (!Newton(&u, u0, u0, 0.0, &its, why)) return false;
+    if (!Newton(&u, u0, u0, 0.0, &its, why, true)) return false;
     if (!Finish(u, s, why)) return false;
     s->newton_iterations = its;
     if (sign < 0) s->t = -s->t, s->lpc = -s->lpc;
@@ -325,8 +376,26 @@ class Engine {
   PeriodicOptions o_;
   PeriodicDiagnostics* diag_;
   std::unique_ptr<CollocationSystem> sys_;
-  MatrixXd border_;
+  MatrixXd border_, border2_;
   VectorXd row_;
+  // The tangent solved with Newton's last step (valid while have_tangent_).
+  VectorXd tangent_;
+  bool have_tangent_ = false;
+};
+
+// Adds the corrector solves made during its lifetime to *counter.
+class SolveCounter {
+ public:
+  SolveCounter(PeriodicDiagnostics* d, int* counter)
+      : d_(d), counter_(counter), start_(d->corrector_solves) {}
+  ~SolveCounter() { *counter_ += d_->corrector_solves - start_; }
+  SolveCounter(const SolveCounter&) = delete;
+  SolveCounter& operator=(const SolveCounter&) = delete;
+
+ private:
+  PeriodicDiagnostics* d_;
+  int* counter_;
+  int start_;
 };
 
 // A test function of a State, with its special-point type and name.
@@ -335,6 +404,7 @@ struct TestSpec {
   std::string name;
   std::function<double(const State&)> value;
   int expected_delta;  // expected |change| of n_unstable (-1: none)
+  bool needs_floquet;  // value() reads the multipliers or the tangent
 };
 
 // The continuation loop shared by every start.
@@ -345,20 +415,20 @@ class Runner {
       : eng_(eng), o_(o), obs_(obs), res_(res) {
     if (o.detect_pd)
       tests_.push_back({PointType::kPeriodDoubling, "period_doubling",
-                        [](const State& s) { return s.pd; }, 1});
+                        [](const State& s) { return s.pd; }, 1, true});
     if (o.detect_lpc)
       tests_.push_back({PointType::kFoldOfCycles, "fold_of_cycles",
-                        [](const State& s) { return s.lpc; }, 1});
+                        [](const State& s) { return s.lpc; }, 1, true});
     if (o.detect_ns)
       tests_.push_back({PointType::kNeimarkSacker, "neimark_sacker",
-                        [](const State& s) { return s.ns; }, 2});
+                        [](const State& s) { return s.ns; }, 2, true});
     if (o.detect_nonsmooth)
       for (int k = 0; k < vf.num_switching(); ++k) {
         const std::string nm = vf.switching_names()[k].name;
         tests_.push_back({PointType::kNonsmooth, "graze_min:" + nm,
-                          [k](const State& s) { return s.hmin[k]; }, -1});
+                          [k](const State& s) { return s.hmin[k]; }, -1, false});
         tests_.push_back({PointType::kNonsmooth, "graze_max:" + nm,
-                          [k](const State& s) { return s.hmax[k]; }, -1});
+                          [k](const State& s) { return s.hmax[k]; }, -1, false});
       }
   }
 
@@ -376,10 +446,18 @@ class Runner {
   // Illinois on sigma in (0, hi) for fn(State from a) = 0. *out is the last
   // corrected trial; it is left untouched (empty for a fresh State) and false
   // is returned when no trial corrected.
-  bool Locate(const State& a, double hi, double ga, double gb,
-              const std::function<double(const State&)>& fn, State* out, double* sig,
+  // b is the corrected state at sigma = hi (the step's end), the initial
+  // guess of every trial is interpolated between the bracket's corrected
+  // states (a at 0, b at hi, then the trials): the trials solve the same
+  // equations as from the predictor, in fewer Newton iterations. full =
+  // false: fn needs no tangent or multipliers; the trials skip them and the
+  // returned *out gets them by one more corrector from its own solution.
+  bool Locate(const State& a, const State& b, double hi, double ga, double gb,
+              const std::function<double(const State&)>& fn, bool full, State* out, double* sig,
               double* lo_out, double* hi_out, int* its, std::string* msg) {
+    const SolveCounter count(&res_->diagnostics, &res_->diagnostics.location_solves);
     double lo = 0.0, flo = ga, fhi = gb;
+    VectorXd ulo = a.u, uhi = b.u, guess;
     int side = 0;
     bool have = false;
     *its = 0;
@@ -390,7 +468,12 @@ class Runner {
       State trial;
       std::string why;
       ++*its;
-      if (!eng_->Step(a, sigma, &trial, false, &why)) {
+      const double w = (sigma - lo) / (hi - lo);
+      guess = (1.0 - w) * ulo + w * uhi;
+      // Where Newton's domain of attraction is small, the interpolated guess
+      // can miss what the predictor reaches: then from the predictor.
+      if (!eng_->Step(a, sigma, &trial, false, &why, &guess, full) &&
+          !eng_->Step(a, sigma, &trial, false, &why, nullptr, full)) {
         *msg = "location corrector failed: " + why;
         break;
       }
@@ -403,11 +486,11 @@ class Runner {
         break;
       }
       if ((g > 0) == (flo > 0)) {
-        lo = sigma, flo = g;
+        lo = sigma, flo = g, ulo = trial.u;
         if (side == -1) fhi *= 0.5;
         side = -1;
       } else {
-        hi = sigma, fhi = g;
+        hi = sigma, fhi = g, uhi = trial.u;
         if (side == 1) flo *= 0.5;
         side = 1;
       }
@@ -416,6 +499,19 @@ class Runner {
     *lo_out = lo;
     *hi_out = hi;
     if (!have) return false;
+    if (!full) {
+      // Tangent and multipliers of the last trial: its own solution is the guess.
+      State done;
+      std::string why;
+      guess = out->u;
+      if (!eng_->Step(a, *sig, &done, false, &why, &guess, true)) {
+        *msg = "location corrector failed: " + why;
+        *out = State();
+        return false;
+      }
+      done.newton_iterations = out->newton_iterations;
+      *out = done;
+    }
     return hi - lo <= tol;
   }
 
@@ -437,7 +533,9 @@ class Runner {
       }
       State next;
       std::string why;
+      const int solves0 = res_->diagnostics.corrector_solves;
       if (!eng_->Step(cur, ds, &next, true, &why)) {
+        res_->diagnostics.rejected_solves += res_->diagnostics.corrector_solves - solves0;
         ++res_->diagnostics.corrector_failures;
         ds *= 0.5;
         if (ds < o_.ds_min) {
@@ -461,7 +559,8 @@ class Runner {
         const auto fn = [this, pb](const State& s) { return eng_->Param(s) - pb; };
         // Locate leaves `at` empty when no trial corrected (e.g. its first
         // trial lands where the vector field is undefined): never read it then.
-        const bool located = Locate(cur, ds, pc - pb, pn - pb, fn, &at, &sg, &lo, &hi, &its, &msg);
+        const bool located =
+            Locate(cur, next, ds, pc - pb, pn - pb, fn, false, &at, &sg, &lo, &hi, &its, &msg);
         if (at.u.size() > 0 &&
             (located || std::abs(eng_->Param(at) - pb) <= 1e-9 * std::max(1.0, std::abs(pb)))) {
           next = at;
@@ -546,6 +645,7 @@ class Runner {
   }
 
   void Adapt(State* cur) {
+    const SolveCounter count(&res_->diagnostics, &res_->diagnostics.adaptation_solves);
     const PeriodicOrbit o = eng_->sys().Unpack(cur->u, eng_->params());
     const PeriodicOrbit t = eng_->sys().Unpack(cur->t, eng_->params());
     const PeriodicOrbit a = AdaptMesh(o);
@@ -593,7 +693,8 @@ class Runner {
       double sg = sigma_b, lo = 0, hi = sigma_b;
       int its = 0;
       std::string msg;
-      const bool conv = Locate(a, sigma_b, ga, gb, ts.value, &at, &sg, &lo, &hi, &its, &msg);
+      const bool conv =
+          Locate(a, b, sigma_b, ga, gb, ts.value, ts.needs_floquet, &at, &sg, &lo, &hi, &its, &msg);
       if (its == 0 || at.u.size() == 0) continue;
       if (ts.type == PointType::kNeimarkSacker &&
           !NsPairIsComplex(at.floquet.multipliers, at.floquet.trivial_index))

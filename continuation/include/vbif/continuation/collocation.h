@@ -124,6 +124,14 @@ class CollocationSystem {
   // Monodromy() and the multipliers refer to this linearisation.
   bool Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs, bool homogeneous,
              Eigen::VectorXd* du);
+  // The same, and with the same elimination of the collocation rows (the
+  // border rows never pivot) also the homogeneous system bordered by
+  // `border2` (2 x size()) with border2_rhs in its border rows, into *du2
+  // (e.g. the tangent at Newton's iterate alongside the Newton step). false
+  // if either system is numerically singular.
+  bool Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs, bool homogeneous,
+             Eigen::VectorXd* du, const Eigen::MatrixXd* border2, const Eigen::Vector2d& border2_rhs,
+             Eigen::VectorXd* du2);
 
   // The monodromy matrix M = -B*^{-1} A* of the last solve.
   Eigen::MatrixXd Monodromy() const;

@@ -272,6 +272,14 @@ struct PeriodicDiagnostics {
   // Points whose multipliers came from the product eigensolver.
   int product_floquet = 0;
   int unexplained_retries = 0;
+  // Where the corrector solves went: event location (special points and
+  // parameter bounds), mesh adaptation, rejected steps (failed correctors
+  // and tangent-angle rejections).
+  int location_solves = 0;
+  int adaptation_solves = 0;
+  int rejected_solves = 0;
+  // Time in the Floquet multipliers (pencil and product eigensolver) [s].
+  double floquet_time = 0.0;
   // PD/LPC/NS candidates not reported, with the reason.
   std::vector<std::string> unexplained;
   double wall_time = 0.0;  // [s]
