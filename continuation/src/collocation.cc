@@ -4,6 +4,7 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -254,6 +255,28 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
   residual_norm_ = std::max(rnorm, per_res_.lpNorm<Eigen::Infinity>());
   if (!std::isfinite(residual_norm_)) return EvalStatus::kUndefined;
   return EvalStatus::kOk;
+}
+
+double CollocationSystem::ResidualAt(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
+  const int n = n_, m = ncol_;
+  const Eigen::Map<const MatrixXd> prof(u.data(), n, nodes_);
+  const double period = u[n * nodes_];
+  pfull_ = params;
+  pfull_[pidx_] = u[n * nodes_ + 1];
+  double rnorm = (prof.col(nodes_ - 1) - prof.col(0)).lpNorm<Eigen::Infinity>();
+  VectorXd rk(n);
+  for (int j = 0; j < ntst_; ++j) {
+    const double h = mesh_[j + 1] - mesh_[j];
+    for (int k = 0; k < m; ++k) {
+      x_.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
+      if (vf_.F(x_, pfull_, &f_) != EvalStatus::kOk) return std::numeric_limits<double>::infinity();
+      rk.noalias() = prof.middleCols(j * m, m + 1) * basis_.d.row(k).transpose();
+      rk /= h;
+      rk -= period * f_;
+      rnorm = std::max(rnorm, rk.lpNorm<Eigen::Infinity>());
+    }
+  }
+  return std::isfinite(rnorm) ? rnorm : std::numeric_limits<double>::infinity();
 }
 
 bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,

@@ -201,13 +201,7 @@ class Engine {
   // of <= newton_tol relative from u: its tangent and multipliers differ from
   // those at u by O(newton_tol).
   bool Finish(const VectorXd& u, State* s, std::string* why) {
-    const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
-    if (!(sys_->ResidualNorm() <= o_.residual_tol * scale)) {
-      std::ostringstream m;
-      m << "collocation residual " << sys_->ResidualNorm() << " above residual_tol";
-      *why = m.str();
-      return false;
-    }
+    if (!ResidualOk(u, why)) return false;
     VectorXd t;
     if (have_tangent_) {
       t = tangent_;  // solved alongside Newton's last step
@@ -269,17 +263,25 @@ class Engine {
     }
   }
 
+  // The collocation residual at the corrected u itself (not at Newton's last
+  // linearisation point, one step before) against residual_tol.
+  bool ResidualOk(const VectorXd& u, std::string* why) {
+    const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
+    const double res = sys_->ResidualAt(u, params_);
+    if (!(res <= o_.residual_tol * scale)) {
+      std::ostringstream m;
+      m << "collocation residual " << res << " above residual_tol";
+      *why = m.str();
+      return false;
+    }
+    return true;
+  }
+
   // At a solution u, without tangent and multipliers: the residual check,
   // the switching extrema and the parameter (what the grazing and parameter
   // bound tests need).
   bool FinishLight(const VectorXd& u, State* s, std::string* why) {
-    const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
-    if (!(sys_->ResidualNorm() <= o_.residual_tol * scale)) {
-      std::ostringstream m;
-      m << "collocation residual " << sys_->ResidualNorm() << " above residual_tol";
-      *why = m.str();
-      return false;
-    }
+    if (!ResidualOk(u, why)) return false;
     s->u = u;
     s->t.resize(0);
     s->floquet = FloquetResult();

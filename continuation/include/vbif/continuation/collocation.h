@@ -116,6 +116,9 @@ class CollocationSystem {
   EvalStatus Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params);
   // The infinity norm of the last Linearize's collocation and periodicity residual.
   double ResidualNorm() const { return residual_norm_; }
+  // The same norm at U (f only, no Jacobian; the linearisation is kept):
+  // +inf if f is undefined at a collocation point.
+  double ResidualAt(const Eigen::VectorXd& u, const Eigen::VectorXd& params);
 
   // Solves J dU = rhs, where J is the last Linearize's Jacobian bordered by
   // the two rows `border` (2 x size()), and rhs is minus the last residual
