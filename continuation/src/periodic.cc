@@ -888,12 +888,16 @@ ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>
       }
     }
   };
+  // One QR object and identity for all factors and cycles (no allocation
+  // per factor beyond the product with Q).
+  Eigen::HouseholderQR<MatrixXd> qr(n, n);
+  const MatrixXd ident = MatrixXd::Identity(n, n);
   for (int cycle = 1; cycle <= max_cycles; ++cycle) {
     q = q0;
     for (int k = 0; k < k_count; ++k) {
       z.noalias() = factors[k] * q;
-      Eigen::HouseholderQR<MatrixXd> qr(z);
-      q = qr.householderQ() * MatrixXd::Identity(n, n);
+      qr.compute(z);
+      q = qr.householderQ() * ident;
       r[k] = qr.matrixQR().triangularView<Eigen::Upper>();
       for (int i = 0; i < n; ++i)
         if (r[k](i, i) < 0.0) r[k].row(i) *= -1.0, q.col(i) *= -1.0;
