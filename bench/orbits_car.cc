@@ -1,11 +1,15 @@
 // Benchmark of the car's periodic orbits (Fig 9(d-e)): the orbits born at the
 // Hopf point of the 5-DoF car at gamma = 10 deg continued in Md over
 // [480, 550] N m with DefaultOrbitOptions5 (ntst 80, ncol 4, mesh adapted
-// every 3 steps), as vbif orbits does. Reports the accepted steps, the total
-// wall time of the continuation, ms per step (corrector, tangent, Floquet
-// multipliers, event location and mesh adaptation included), and the cost of
-// the Floquet multipliers alone (FloquetMultipliers re-run on every stored
-// orbit: one linearisation and condensation plus the eigenvalue solve).
+// every 3 steps), as vbif orbits does. Reports the special points, the
+// accepted steps, the corrector solves (Newton iterations) and where they
+// went (event location, mesh adaptation, rejected steps), the wall and CPU
+// time of the continuation and per step (corrector, tangent, Floquet
+// multipliers, event location and mesh adaptation included), the time spent
+// in the Floquet multipliers within it, and the cost of the Floquet
+// multipliers alone (FloquetMultipliers re-run on every stored orbit: one
+// linearisation and condensation plus the eigenvalue solve). On a shared
+// machine the CPU times are the figures to compare.
 //
 //   bench_orbits_car [gamma_deg = 10] [max_steps = 3000]
 #include <chrono>
