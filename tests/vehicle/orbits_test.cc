@@ -134,6 +134,37 @@ TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
   EXPECT_LT(std::abs(pd[0] - pd[1]) / pd[1], 1e-6) << pd[0] << " vs " << pd[1];
 }
 
+// Issue 4: where a wheel speed reaches zero along an orbit (here the front
+// wheel, which turns back while the car pivots about it) the tire stays
+// defined, the first such orbit is recorded as an event (graze_min:Omega_f),
+// and the branch continues through it to the end of the range (it used to
+// stop at 544.5 N m on a residual check made one Newton step before the
+// corrected orbit).
+TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
+  const OrbitBranchRun& b = Study10().branches[0];
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  PeriodicOptions o = DefaultOrbitOptions5();
+  o.p_min = 486.0;
+  o.p_max = 550.0;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, b.hopf, o);
+  EXPECT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const OrbitSpecialPoint* reversal = nullptr;
+  for (const OrbitSpecialPoint& sp : r.branch.special_points)
+    if (sp.test_name == "graze_min:Omega_f" && !reversal) reversal = &sp;
+  ASSERT_NE(reversal, nullptr);
+  EXPECT_EQ(reversal->status, SpecialPointStatus::kConverged);
+  // On the located orbit the front wheel speed just reaches zero: its
+  // minimum over the orbit is zero relative to its range.
+  const Eigen::VectorXd wf = reversal->point.orbit.profile.row(SingleTrack5::kOmegaF).transpose();
+  EXPECT_LT(std::abs(wf.minCoeff()), 1e-3 * (wf.maxCoeff() - wf.minCoeff()));
+  // Beyond it the orbits go on, with the front wheel turning back somewhere.
+  const OrbitPoint& last = r.branch.points.back();
+  EXPECT_EQ(last.param, 550.0);
+  ASSERT_GE(last.switching_min.size(), 4);
+  EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
+  EXPECT_TRUE(last.stable);
+}
+
 TEST(CarOrbits, InvalidOptionsThrowNamingTheField) {
   OrbitStudyOptions o;
   o.from = 500.0;
