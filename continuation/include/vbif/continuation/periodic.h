@@ -156,9 +156,10 @@ struct PeriodicOptions {
   // Weights of T and p in the arclength inner product.
   double period_weight = 1.0;
   double param_weight = 1.0;
-  // Corrector: Newton until ||dU||_inf <= newton_tol * max(1, ||U||_inf)
-  // and the collocation residual <= residual_tol * max(1, ||T f||), at most
-  // max_newton_iterations iterations.
+  // Corrector: Newton until ||dU||_inf <= newton_tol * max(1, ||U||_inf),
+  // at most max_newton_iterations iterations; the corrected orbit is then
+  // accepted if its own collocation residual (evaluated at it, not at the
+  // last linearisation point) is <= residual_tol * max(1, ||u||_inf).
   int max_newton_iterations = 10;
   double newton_tol = 1e-12;
   double residual_tol = 1e-7;
