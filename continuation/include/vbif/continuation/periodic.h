@@ -156,9 +156,10 @@ struct PeriodicOptions {
   // Weights of T and p in the arclength inner product.
   double period_weight = 1.0;
   double param_weight = 1.0;
-  // Corrector: Newton until ||dU||_inf <= newton_tol * max(1, ||U||_inf)
-  // and the collocation residual <= residual_tol * max(1, ||T f||), at most
-  // max_newton_iterations iterations.
+  // Corrector: Newton until ||dU||_inf <= newton_tol * max(1, ||U||_inf),
+  // at most max_newton_iterations iterations; the corrected orbit is then
+  // accepted if its own collocation residual (evaluated at it, not at the
+  // last linearisation point) is <= residual_tol * max(1, ||u||_inf).
   int max_newton_iterations = 10;
   double newton_tol = 1e-12;
   double residual_tol = 1e-7;
@@ -272,6 +273,14 @@ struct PeriodicDiagnostics {
   // Points whose multipliers came from the product eigensolver.
   int product_floquet = 0;
   int unexplained_retries = 0;
+  // Where the corrector solves went: event location (special points and
+  // parameter bounds), mesh adaptation, rejected steps (failed correctors
+  // and tangent-angle rejections).
+  int location_solves = 0;
+  int adaptation_solves = 0;
+  int rejected_solves = 0;
+  // Time in the Floquet multipliers (pencil and product eigensolver) [s].
+  double floquet_time = 0.0;
   // PD/LPC/NS candidates not reported, with the reason.
   std::vector<std::string> unexplained;
   double wall_time = 0.0;  // [s]
