@@ -57,6 +57,10 @@ class KeyTable {
     }
   }
 
+  // Hints the cache to load the bucket where a lookup of key starts (lookups
+  // of a cell's sub-nodes are then overlapped instead of missing one by one).
+  void Prefetch(std::uint64_t key) const { __builtin_prefetch(&entries_[Hash(key)]); }
+
   // Empties the table, keeping its storage unless it is far larger than
   // `expected` entries need.
   void Clear(std::size_t expected) {
@@ -245,6 +249,8 @@ class MdbmGrid {
     // on_level0[3 d + digit]: the sub-node coordinate in dimension d is on the
     // level-0 grid.
     std::vector<char> on_level0(3 * n_);
+    // is_level0[j]: sub-node j of the current cell is a level-0 node.
+    std::vector<char> is_level0(num_sub);
     kept->clear();
     const std::size_t num_cells = cells.size() / n_;
     for (std::size_t cell = 0; cell < num_cells; ++cell) {
@@ -252,11 +258,18 @@ class MdbmGrid {
       const std::uint64_t base = Key(lo);
       for (int d = 0; d < n_; ++d)
         for (int t = 0; t < 3; ++t) on_level0[3 * d + t] = ((lo[d] + t * half) & low) == 0;
+      // First pass: classify the sub-nodes and prefetch the hash buckets of
+      // the others, so that their cache misses overlap.
       for (int j = 0; j < num_sub; ++j) {
         const std::int32_t* dj = &sub_digit[j * n_];
         bool level0 = true;
         for (int d = 0; d < n_ && level0; ++d) level0 = on_level0[3 * d + dj[d]];
-        if (level0) {
+        is_level0[j] = level0;
+        if (!level0) table_.Prefetch(base + sub_key[j]);
+      }
+      for (int j = 0; j < num_sub; ++j) {
+        const std::int32_t* dj = &sub_digit[j * n_];
+        if (is_level0[j]) {
           for (int d = 0; d < n_; ++d) node[d] = lo[d] + dj[d] * half;
           sub_mask[j] = masks_[DenseIndex(node.data())];
           continue;
