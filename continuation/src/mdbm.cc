@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <mutex>
 #include <numeric>
 #include <sstream>
 #include <stdexcept>
@@ -24,20 +26,30 @@ constexpr std::uint64_t kUndefinedBit = std::uint64_t{1} << 63;
 
 using Clock = std::chrono::steady_clock;
 
+// A node's sign mask (bits 0..2n-1, n <= kMaxDim, and kUndefinedBit) in the
+// 32 bits of a hash-table payload, and back.
+std::uint32_t PackMask(std::uint64_t mask) {
+  return static_cast<std::uint32_t>(mask & 0x7FFFFFFFu) | ((mask & kUndefinedBit) ? 0x80000000u : 0u);
+}
+std::uint64_t UnpackMask(std::uint32_t packed) {
+  return (packed & 0x7FFFFFFFu) | ((packed & 0x80000000u) ? kUndefinedBit : 0);
+}
+static_assert(2 * kMaxDim < 31, "sign masks must fit a 32-bit payload");
+
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-// Open-addressing hash map from a 64-bit key to a 64-bit slot and a 64-bit
+// Open-addressing hash map from a 64-bit key to a 32-bit slot and a 32-bit
 // payload (linear probing, power-of-two capacity, Fibonacci hashing). Key,
-// slot and payload share one entry, so a lookup touches one cache line. No
-// allocation per insertion.
+// slot and payload share one 16-byte entry, so a lookup touches one cache
+// line and a cache line holds four entries. No allocation per insertion.
 class KeyTable {
  public:
   struct Entry {
     std::uint64_t key;
-    std::int64_t slot;
-    std::uint64_t payload;
+    std::int32_t slot;
+    std::uint32_t payload;
   };
 
   explicit KeyTable(std::size_t expected = 1024) { Rehash(Capacity(expected)); }
@@ -76,11 +88,13 @@ class KeyTable {
   }
 
   // Stores key -> (slot, payload); key must be absent.
-  void Insert(std::uint64_t key, std::int64_t slot, std::uint64_t payload = 0) {
+  void Insert(std::uint64_t key, std::int64_t slot, std::uint32_t payload = 0) {
+    if (slot > std::numeric_limits<std::int32_t>::max())
+      throw std::length_error("MDBM: more than 2^31 grid nodes or cells");
     if (2 * (size_ + 1) > entries_.size()) Rehash(2 * entries_.size());
     std::size_t i = Hash(key);
     while (entries_[i].key != kEmpty) i = (i + 1) & mask_;
-    entries_[i] = Entry{key, slot, payload};
+    entries_[i] = Entry{key, static_cast<std::int32_t>(slot), payload};
     ++size_;
   }
 
@@ -113,13 +127,45 @@ class KeyTable {
 };
 
 // The node cache of an MDBM run: node values, sign masks and the hash table
-// of the refined nodes. One per thread is kept between runs (its storage is
-// reused, so repeated searches do not fault in fresh pages each time).
+// of the refined nodes. Workspaces are kept in a process-wide pool between
+// runs (their storage is reused, so repeated searches, also on threads that
+// are created for each batch of searches, do not fault in fresh pages each
+// time); each run leases one, so concurrent and nested runs get their own.
 struct MdbmWorkspace {
   std::vector<double> values;
   std::vector<std::uint64_t> masks;
   KeyTable table{4096};
-  bool busy = false;
+};
+
+class WorkspaceLease {
+ public:
+  WorkspaceLease() {
+    std::lock_guard<std::mutex> lock(Mutex());
+    auto& pool = Pool();
+    if (!pool.empty()) {
+      ws_ = std::move(pool.back());
+      pool.pop_back();
+    }
+    if (!ws_) ws_ = std::make_unique<MdbmWorkspace>();
+  }
+  ~WorkspaceLease() {
+    std::lock_guard<std::mutex> lock(Mutex());
+    Pool().push_back(std::move(ws_));
+  }
+  WorkspaceLease(const WorkspaceLease&) = delete;
+  WorkspaceLease& operator=(const WorkspaceLease&) = delete;
+  MdbmWorkspace* get() { return ws_.get(); }
+
+ private:
+  static std::mutex& Mutex() {
+    static std::mutex m;
+    return m;
+  }
+  static std::vector<std::unique_ptr<MdbmWorkspace>>& Pool() {
+    static auto* pool = new std::vector<std::unique_ptr<MdbmWorkspace>>();  // never destroyed
+    return *pool;
+  }
+  std::unique_ptr<MdbmWorkspace> ws_;
 };
 
 // Grid, node cache and cells of one MDBM run. Coordinates are integers on the
@@ -277,7 +323,7 @@ class MdbmGrid {
         const std::uint64_t key = base + sub_key[j];
         const KeyTable::Entry* e = table_.FindEntry(key);
         if (e) {
-          sub_mask[j] = e->payload;
+          sub_mask[j] = UnpackMask(e->payload);
           continue;
         }
         for (int d = 0; d < n_; ++d) node[d] = lo[d] + dj[d] * half;
@@ -286,7 +332,7 @@ class MdbmGrid {
         values_.resize(values_.size() + n_);
         for (int d = 0; d < n_; ++d) x_[d] = Axis(d, node[d]);
         Evaluate(slot);
-        table_.Insert(key, slot, masks_[slot]);
+        table_.Insert(key, slot, PackMask(masks_[slot]));
         sub_mask[j] = masks_[slot];
       }
       for (int b = 0; b < num_corners_; ++b) {
@@ -435,12 +481,28 @@ std::vector<std::vector<int>> GroupCells(const MdbmGrid& grid,
 // Zero of the least-squares affine fit f ~ a0 + A s over the defined corners,
 // in the cell's local coordinates s in [-1, 1]^n. False if underdetermined or
 // singular.
-bool AffineZero(const MdbmGrid& grid, const std::int32_t* lo, Eigen::VectorXd* s) {
+// Buffers of AffineZero reused across the cells of a run, and the QR
+// factorisation of the design matrix with every corner defined (the same for
+// every such cell; computed once, the same arithmetic as a fresh one).
+struct AffineScratch {
+  explicit AffineScratch(int n)
+      : node(n), design(1 << n, n + 1), values(1 << n, n), coef(n + 1, n), a0(n), a(n, n) {}
+  std::vector<std::int32_t> node;
+  Eigen::MatrixXd design, values, coef;
+  Eigen::VectorXd a0;
+  Eigen::MatrixXd a;
+  bool full_qr_ready = false;
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> full_qr, qr;
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu;
+};
+
+bool AffineZero(const MdbmGrid& grid, const std::int32_t* lo, AffineScratch* w,
+                Eigen::VectorXd* s) {
   const int n = grid.n();
   const int num_corners = 1 << n;
-  std::vector<std::int32_t> node(n);
-  Eigen::MatrixXd design(num_corners, n + 1);
-  Eigen::MatrixXd values(num_corners, n);
+  std::vector<std::int32_t>& node = w->node;
+  Eigen::MatrixXd& design = w->design;
+  Eigen::MatrixXd& values = w->values;
   int rows = 0;
   for (int c = 0; c < num_corners; ++c) {
     for (int d = 0; d < n; ++d) node[d] = lo[d] + (c >> d & 1);
@@ -452,15 +514,23 @@ bool AffineZero(const MdbmGrid& grid, const std::int32_t* lo, Eigen::VectorXd* s
     ++rows;
   }
   if (rows < n + 1) return false;
-  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(design.topRows(rows));
+  const bool full = rows == num_corners;
+  if (full && !w->full_qr_ready) {
+    w->full_qr.compute(design);
+    w->full_qr_ready = true;
+  }
+  if (!full) w->qr.compute(design.topRows(rows));
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr = full ? w->full_qr : w->qr;
   if (qr.rank() < n + 1) return false;
-  const Eigen::MatrixXd coef = qr.solve(values.topRows(rows));  // (n+1) x n
-  const Eigen::VectorXd a0 = coef.row(0).transpose();
-  const Eigen::MatrixXd a = coef.bottomRows(n).transpose();  // df/ds
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu(a);
+  Eigen::MatrixXd& coef = w->coef;
+  coef = qr.solve(values.topRows(rows));  // (n+1) x n
+  w->a0 = coef.row(0).transpose();
+  w->a = coef.bottomRows(n).transpose();  // df/ds
+  Eigen::PartialPivLU<Eigen::MatrixXd>& lu = w->lu;
+  lu.compute(w->a);
   if (!(lu.matrixLU().diagonal().cwiseAbs().minCoeff() > 0.0) || !(lu.rcond() > 1e-12))
     return false;
-  *s = lu.solve(-a0);
+  *s = lu.solve(-w->a0);
   return s->allFinite();
 }
 
@@ -571,16 +641,9 @@ MdbmResult FindRootsMdbm(const MdbmFunction& f, const MdbmPolishFn& polish,
     return result;
   }
 
-  // This thread's workspace, or a fresh one if f itself runs MDBM.
-  thread_local MdbmWorkspace thread_workspace;
-  MdbmWorkspace local_workspace;
-  MdbmWorkspace* ws = thread_workspace.busy ? &local_workspace : &thread_workspace;
-  struct Busy {
-    MdbmWorkspace* ws;
-    explicit Busy(MdbmWorkspace* w) : ws(w) { ws->busy = true; }
-    ~Busy() { ws->busy = false; }
-  } busy(ws);
-  MdbmGrid grid(f, options, ws);
+  // A pooled workspace (a different one if f itself runs MDBM).
+  WorkspaceLease lease;
+  MdbmGrid grid(f, options, lease.get());
   std::vector<std::int32_t> cells = grid.Level0(), next;
   auto& diag = grid.diag();
   diag.cells_per_level.push_back(static_cast<std::int64_t>(cells.size() / n));
@@ -618,13 +681,14 @@ MdbmResult FindRootsMdbm(const MdbmFunction& f, const MdbmPolishFn& polish,
       width = options.upper - options.lower;
   std::vector<MdbmRoot> roots;
   Eigen::VectorXd fx(n);
+  AffineScratch affine(n);
   for (const std::vector<int>& group : groups) {
     int best = group.front();
     double best_score = std::numeric_limits<double>::infinity();
     best_s.setZero();
     for (size_t gi = 0; gi < group.size() && gi < kMaxScoredCells; ++gi) {
       const int cell = group[gi];
-      if (!AffineZero(grid, &cells[cell * n], &s)) continue;
+      if (!AffineZero(grid, &cells[cell * n], &affine, &s)) continue;
       const double score = s.lpNorm<Eigen::Infinity>();
       if (score < best_score) {
         best_score = score;
