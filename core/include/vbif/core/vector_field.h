@@ -78,6 +78,28 @@ EvalStatus ModelJacobian(const M& model, const Vec<double, M::kDim>& x,
   return EvalStatus::kOk;
 }
 
+// f(x, p) and J_x alone: derivatives in the n state directions only (the
+// parameters enter as constants), the same values as ModelJacobian's.
+template <Model M>
+EvalStatus ModelStateJacobian(const M& model, const Vec<double, M::kDim>& x,
+                              const Vec<double, M::kNumParams>& p, Vec<double, M::kDim>* f,
+                              Eigen::Matrix<double, M::kDim, M::kDim>* jx) {
+  constexpr int n = M::kDim, np = M::kNumParams;
+  using D = Dual<n>;
+  Vec<D, n> xd;
+  Vec<D, np> pd;
+  for (int i = 0; i < n; ++i) xd[i] = D::Variable(x[i], i);
+  for (int i = 0; i < np; ++i) pd[i] = D(p[i]);
+  Vec<D, n> fd;
+  const EvalStatus s = model.template Rhs<D>(xd, pd, &fd);
+  if (s != EvalStatus::kOk) return s;
+  for (int i = 0; i < n; ++i) {
+    if (f) (*f)[i] = fd[i].value();
+    if (jx) jx->row(i) = fd[i].grad().transpose();
+  }
+  return EvalStatus::kOk;
+}
+
 // The steady-state residual x -> f(x, p) of a model at fixed parameters, with
 // its exact Jacobian J_x, for the Newton solvers. Captures the model by
 // reference: it must outlive the function.
@@ -87,7 +109,7 @@ ResidualFn ModelResidual(const M& model, const Vec<double, M::kNumParams>& p) {
   return [&model, p](const Eigen::VectorXd& x, Eigen::VectorXd* fx, Eigen::MatrixXd* jx) {
     Vec<double, n> fv;
     Eigen::Matrix<double, n, n> a;
-    if (ModelJacobian(model, Vec<double, n>(x), p, &fv, jx ? &a : nullptr, nullptr) !=
+    if (ModelStateJacobian(model, Vec<double, n>(x), p, &fv, jx ? &a : nullptr) !=
         EvalStatus::kOk)
       return false;
     *fx = fv;
