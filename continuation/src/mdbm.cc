@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -83,7 +84,7 @@ class KeyTable {
       Rehash(want);
       return;
     }
-    std::fill(entries_.begin(), entries_.end(), Entry{kEmpty, -1, 0});
+    std::memset(static_cast<void*>(entries_.data()), 0xFF, entries_.size() * sizeof(Entry));
     size_ = 0;
   }
 
@@ -99,6 +100,7 @@ class KeyTable {
   }
 
  private:
+  // An empty entry is all one bits (Clear fills the table with memset).
   static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};
 
   static std::size_t Capacity(std::size_t expected) {
@@ -110,7 +112,7 @@ class KeyTable {
     return static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ull) >> shift_);
   }
   void Rehash(std::size_t capacity) {
-    std::vector<Entry> old(capacity, Entry{kEmpty, -1, 0});
+    std::vector<Entry> old(capacity, Entry{kEmpty, -1, ~std::uint32_t{0}});
     old.swap(entries_);
     mask_ = capacity - 1;
     shift_ = 64;
