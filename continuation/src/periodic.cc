@@ -188,7 +188,13 @@ class Engine {
         return false;
       }
       const double scale = std::max(1.0, u->lpNorm<Eigen::Infinity>());
-      if (du.lpNorm<Eigen::Infinity>() <= o_.newton_tol * scale) return true;
+      // Converged in the step; where the linearisation is stiff (large |J|)
+      // a step that small can still leave a residual above residual_tol at
+      // the new iterate: iterate on then (the result is the same wherever
+      // the first test already sufficed).
+      if (du.lpNorm<Eigen::Infinity>() <= o_.newton_tol * scale &&
+          (it == o_.max_newton_iterations || ResidualBelowTol(*u)))
+        return true;
     }
     *why = "Newton did not converge in max_newton_iterations";
     return false;
@@ -265,6 +271,11 @@ class Engine {
 
   // The collocation residual at the corrected u itself (not at Newton's last
   // linearisation point, one step before) against residual_tol.
+  bool ResidualBelowTol(const VectorXd& u) {
+    const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
+    return sys_->ResidualAt(u, params_) <= o_.residual_tol * scale;
+  }
+
   bool ResidualOk(const VectorXd& u, std::string* why) {
     const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
     const double res = sys_->ResidualAt(u, params_);

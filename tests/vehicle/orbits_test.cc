@@ -20,6 +20,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <vector>
 
 namespace vbif::vehicle {
 namespace {
@@ -163,6 +164,29 @@ TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
   ASSERT_GE(last.switching_min.size(), 4);
   EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
   EXPECT_TRUE(last.stable);
+}
+
+// The passage through the near-singular stretch does not hang on the
+// round-off of the start: the same branch from a Hopf point moved at
+// round-off (1e-11 relative, both signs) also ends at 550.
+TEST(CarOrbits, FrontWheelReversalPassageIsRobustToRoundOffOfTheStart) {
+  const OrbitBranchRun& b = Study10().branches[0];
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  struct Variant {
+    double rel, p_min, ds_factor;
+  };
+  const std::vector<Variant> variants = {{1e-11, 486.0, 1.0}, {-1e-11, 486.0, 1.0}};
+  for (const Variant& v : variants) {
+    HopfResult h = b.hopf;
+    h.x *= 1.0 + v.rel;
+    PeriodicOptions o = DefaultOrbitOptions5();
+    o.p_min = v.p_min;
+    o.p_max = 550.0;
+    o.ds *= v.ds_factor;
+    const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+    EXPECT_EQ(r.status, ContinuationStatus::kReachedPMax)
+        << "rel " << v.rel << " p_min " << v.p_min << " ds x" << v.ds_factor << ": " << r.message;
+  }
 }
 
 TEST(CarOrbits, InvalidOptionsThrowNamingTheField) {

@@ -156,10 +156,15 @@ struct PeriodicOptions {
   // Weights of T and p in the arclength inner product.
   double period_weight = 1.0;
   double param_weight = 1.0;
-  // Corrector: Newton until ||dU||_inf <= newton_tol * max(1, ||U||_inf),
-  // at most max_newton_iterations iterations; the corrected orbit is then
-  // accepted if its own collocation residual (evaluated at it, not at the
-  // last linearisation point) is <= residual_tol * max(1, ||u||_inf).
+  // Corrector: Newton until ||dU||_inf <= newton_tol * max(1, ||U||_inf)
+  // and the collocation residual at the new iterate is
+  // <= residual_tol * max(1, ||u||_inf) (on a stiff segment, e.g. where a
+  // tire force is nearly singular, a Newton step below newton_tol can still
+  // leave a residual above residual_tol: Newton then iterates on rather than
+  // the step being rejected), at most max_newton_iterations iterations; the
+  // corrected orbit is then accepted if its own collocation residual
+  // (evaluated at it, not at the last linearisation point) is
+  // <= residual_tol * max(1, ||u||_inf).
   int max_newton_iterations = 10;
   double newton_tol = 1e-12;
   double residual_tol = 1e-7;
