@@ -63,6 +63,39 @@ bool NullVector(const Eigen::MatrixXd& jac, Eigen::VectorXd* t) {
   return t->allFinite();
 }
 
+BoundClip ClipStepToBounds(const ResidualFn& residual, const Eigen::VectorXd& u0, int ia, int ib,
+                           const Codim2CurveOptions& options, const NewtonOptions& newton,
+                           Eigen::VectorXd* u1) {
+  double theta = 2.0;
+  int k_bound = -1;
+  double bound_value = 0.0;
+  const auto check = [&](int k, double lo, double hi) {
+    const double p0 = u0[k], p1 = (*u1)[k];
+    for (double b : {lo, hi}) {
+      if (!std::isfinite(b)) continue;
+      const bool crossed = (b == lo) ? (p1 < b && p0 >= b) : (p1 > b && p0 <= b);
+      if (!crossed) continue;
+      const double th = (b - p0) / (p1 - p0);
+      if (th < theta) {
+        theta = th;
+        k_bound = k;
+        bound_value = b;
+      }
+    }
+  };
+  check(ia, options.pa_min, options.pa_max);
+  check(ib, options.pb_min, options.pb_max);
+  if (k_bound < 0) return BoundClip::kInside;
+  Eigen::VectorXd ub = u0 + theta * (*u1 - u0);
+  ub[k_bound] = bound_value;
+  const Eigen::VectorXd e = Eigen::VectorXd::Unit(u0.size(), k_bound);
+  const NewtonResult nb = SolveBorderedNewton(residual, ub, e, ub, newton);
+  if (!nb.converged()) return BoundClip::kFailed;
+  *u1 = nb.x;
+  (*u1)[k_bound] = bound_value;  // exact up to the corrector's last step
+  return BoundClip::kOnBound;
+}
+
 void CheckParameterPair(const VectorField& vf, int param_a, int param_b) {
   if (param_a < 0 || param_a >= vf.num_params())
     throw std::invalid_argument("param_a out of range");

@@ -6,7 +6,9 @@
 #include <Eigen/SVD>
 #include <string>
 
+#include "vbif/continuation/codim2.h"
 #include "vbif/continuation/hopf.h"
+#include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
 
 namespace vbif::internal {
@@ -52,6 +54,20 @@ bool NestedValid(const Options& o, const char* name, std::string* error) {
   if (error) *error = std::string(name) + "." + sub;
   return false;
 }
+
+// The bounds of a step u0 -> *u1 of a two-parameter curve with p_a = u[ia],
+// p_b = u[ib]. If the step crosses a bound of options (pa_min, ..., pb_max),
+// the curve is re-solved on the first bound crossed (Newton with the bordering
+// row e_k, from the linear interpolation) and *u1 becomes that point, with
+// u[k] set exactly to the bound.
+enum class BoundClip {
+  kInside,   // no bound crossed, *u1 unchanged
+  kOnBound,  // *u1 is the curve's point on the bound: the run's last point
+  kFailed,   // the re-solve failed (*u1 unchanged): treat the step as failed
+};
+BoundClip ClipStepToBounds(const ResidualFn& residual, const Eigen::VectorXd& u0, int ia, int ib,
+                           const Codim2CurveOptions& options, const NewtonOptions& newton,
+                           Eigen::VectorXd* u1);
 
 // Throws std::invalid_argument unless param_a and param_b are two distinct
 // parameter indices of vf.

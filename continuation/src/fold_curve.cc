@@ -628,37 +628,10 @@ FoldCurveResult ContinueFoldCurve(const VectorField& vf, const VectorXd& x0,
     bool final_point = false;
     VectorXd t1;
     if (ok) {
-      double theta = 2.0;
-      int k_bound = -1;
-      double bound_value = 0.0;
-      const auto check = [&](int k, double lo, double hi) {
-        const double p0 = z[k], p1 = z1[k];
-        for (double bnd : {lo, hi}) {
-          if (!std::isfinite(bnd)) continue;
-          const bool crossed = (bnd == lo) ? (p1 < bnd && p0 >= bnd) : (p1 > bnd && p0 <= bnd);
-          if (!crossed) continue;
-          const double th = (bnd - p0) / (p1 - p0);
-          if (th < theta) {
-            theta = th;
-            k_bound = k;
-            bound_value = bnd;
-          }
-        }
-      };
-      check(ia, options.pa_min, options.pa_max);
-      check(ib, options.pb_min, options.pb_max);
-      if (k_bound >= 0) {
-        VectorXd zb = z + theta * (z1 - z);
-        zb[k_bound] = bound_value;
-        const VectorXd e = VectorXd::Unit(nz, k_bound);
-        const NewtonResult nb = SolveBorderedNewton(residual, zb, e, zb, newton);
-        ok = nb.converged();
-        if (ok) {
-          z1 = nb.x;
-          z1[k_bound] = bound_value;
-          final_point = true;
-        }
-      }
+      const internal::BoundClip clip =
+          internal::ClipStepToBounds(residual, z, ia, ib, options, newton, &z1);
+      ok = clip != internal::BoundClip::kFailed;
+      final_point = clip == internal::BoundClip::kOnBound;
     }
     // Tangent at z1 (the borders do not change the curve) and the angle test.
     if (ok) ok = Tangent(sys, z1, &t1);

@@ -341,37 +341,10 @@ HopfCurveResult ContinueHopfCurve(const VectorField& vf, const HopfResult& start
     bool final_point = false;
     if (ok) {
       // Bounds: re-solve on the first bound crossed within the step.
-      double theta = 2.0;
-      int k_bound = -1;
-      double bound_value = 0.0;
-      const auto check = [&](int k, double lo, double hi) {
-        const double p0 = u[k], p1 = u1[k];
-        for (double b : {lo, hi}) {
-          if (!std::isfinite(b)) continue;
-          const bool crossed = (b == lo) ? (p1 < b && p0 >= b) : (p1 > b && p0 <= b);
-          if (!crossed) continue;
-          const double th = (b - p0) / (p1 - p0);
-          if (th < theta) {
-            theta = th;
-            k_bound = k;
-            bound_value = b;
-          }
-        }
-      };
-      check(ia, options.pa_min, options.pa_max);
-      check(ib, options.pb_min, options.pb_max);
-      if (k_bound >= 0) {
-        VectorXd ub = u + theta * (u1 - u);
-        ub[k_bound] = bound_value;
-        const VectorXd e = VectorXd::Unit(nu, k_bound);
-        const NewtonResult nb = SolveBorderedNewton(residual, ub, e, ub, newton);
-        ok = nb.converged();
-        if (ok) {
-          u1 = nb.x;
-          u1[k_bound] = bound_value;  // exact up to the corrector's last step
-          final_point = true;
-        }
-      }
+      const internal::BoundClip clip =
+          internal::ClipStepToBounds(residual, u, ia, ib, options, newton, &u1);
+      ok = clip != internal::BoundClip::kFailed;
+      final_point = clip == internal::BoundClip::kOnBound;
     }
     if (!ok) {
       ds *= 0.5;
