@@ -16,18 +16,17 @@ paper's four decimals. Prints one line per gain.
 """
 import argparse
 import json
+import os
 import subprocess
 import sys
 
 import numpy as np
 from scipy.optimize import lsq_linear
 
-PUBLISHED = {
-    "drifting": [[-3.2418, 2.0429, -7.9585, -0.0197, -1.1311],
-                 [-0.2272, -0.1002, 0.2201, -0.0315, -0.0023]],
-    "donut": [[2.1612, 5.2897, -13.0428, 0.1002, 0.9900],
-              [-0.2204, 0.0926, -0.3553, -0.0235, -0.0023]],
-}
+# The published gains: one table, in compare_paper.py (EQ41: state -> (name, K)).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from compare_paper import EQ41  # noqa: E402
+
 N = 5
 
 
@@ -84,7 +83,7 @@ def main():
         d = json.loads(out.stdout)
         a, b, k = np.array(d["A"]), np.array(d["B"]), np.array(d["K"])
         for label, gain in (("vbif K", k), ("vbif K rounded to 4 decimals", np.round(k, 4)),
-                            ("published eq (41)", np.array(PUBLISHED[state]))):
+                            ("published eq (41)", np.array(EQ41[state][1]))):
             r, q, r_md = fit(a, b, gain)
             print(f"{state:8s} {label:30s} residual {r:.2e}  q = {np.array2string(q, precision=4)}"
                   f"  r = [0.5, {r_md:.4g}]")

@@ -67,20 +67,24 @@ step_tableB1() {
   "$PY" scripts/compare_paper.py tableB1 --dir "$OUT"
 }
 
-# run_study FIG TMP: runs the study examples/studies/FIG.toml into the fresh
-# folder TMP (made by the caller with mktemp -d, renamed into place by
-# replace_dir once everything in it is there: no stale task folders from an
-# older study).
+# run_study FIG [POST]: runs the study examples/studies/FIG.toml into a fresh
+# temporary folder, then POST TMP if given (to add files before the rename),
+# and renames it to $OUT/FIG once everything in it is there (no stale task
+# folders from an older study, no half-written folder on failure).
 run_study() {
-  local fig=$1 tmp=$2
-  printf '[paper]   vbif run examples/studies/%s.toml -> %s\n' "$fig" "$OUT/$fig"
-  if ! "$VBIF" run "examples/studies/$fig.toml" --out "$tmp" >"$tmp.log"; then
+  local fig=$1 dir="$OUT/$1" tmp
+  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
+  chmod 755 "$tmp"
+  printf '[paper]   vbif run examples/studies/%s.toml -> %s\n' "$fig" "$dir"
+  if ! "$VBIF" run "examples/studies/$fig.toml" --out "$tmp" >"$tmp.log" ||
+      { (($# > 1)) && ! "$2" "$tmp"; }; then
     cat "$tmp.log" >&2
     rm -rf "$tmp" "$tmp.log"
     printf '[paper] command failed: vbif run examples/studies/%s.toml\n' "$fig" >&2
     return 1
   fi
   rm -f "$tmp.log"
+  replace_dir "$tmp" "$dir"
 }
 
 # replace_dir TMP DIR: TMP becomes DIR.
@@ -93,15 +97,13 @@ replace_dir() {
 # branches of steady states in v (task folder branches/) and the five steady states
 # at v = 6.3 m/s (task steady_v6.3, saved as steady_v6.3.json beside them), then the
 # plot from these files.
+# The steady states at v = 6.3 m/s, saved beside the branches (before the rename).
+fig3_steady_json() { cp "$1/steady_v6.3/log.txt" "$1/steady_v6.3.json"; }
+
 step_fig3() {
-  local dir="$OUT/fig3" tmp
-  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
-  chmod 755 "$tmp"
-  run_study fig3 "$tmp" || return 1
-  cp "$tmp/steady_v6.3/log.txt" "$tmp/steady_v6.3.json"
-  replace_dir "$tmp" "$dir"
-  "$PY" scripts/plot_branches.py fig3 --in "$dir/branches" --steady "$dir/steady_v6.3.json" \
-    --out "$OUT"
+  run_study fig3 fig3_steady_json
+  "$PY" scripts/plot_branches.py fig3 --in "$OUT/fig3/branches" \
+    --steady "$OUT/fig3/steady_v6.3.json" --out "$OUT"
 }
 
 # Fig 6: the adhesion ellipse (18) at Fz = 5000 N.
@@ -128,24 +130,16 @@ step_fig7() {
 # steering gives the light-red drifting branches), then the 3x3 bifurcation
 # diagram from the task folders.
 step_fig8() {
-  local dir="$OUT/fig8" tmp
-  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
-  chmod 755 "$tmp"
-  run_study fig8 "$tmp" || return 1
-  replace_dir "$tmp" "$dir"
-  "$PY" scripts/plot_branches.py fig8 --in "$dir" --out "$OUT"
+  run_study fig8
+  "$PY" scripts/plot_branches.py fig8 --in "$OUT/fig8" --out "$OUT"
 }
 
 # Fig 9(a): the Hopf curve of the cornering/donut steady state in the (Md, gamma)
 # plane for gamma = 3..20 deg and the fold curves (examples/studies/fig9a.toml:
 # task folders hopf/ and fold/), then the stability diagram from the Hopf curve.
 step_fig9a() {
-  local dir="$OUT/fig9a" tmp
-  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
-  chmod 755 "$tmp"
-  run_study fig9a "$tmp" || return 1
-  replace_dir "$tmp" "$dir"
-  "$PY" scripts/plot_branches.py fig9a --in "$dir/hopf" --out "$OUT"
+  run_study fig9a
+  "$PY" scripts/plot_branches.py fig9a --in "$OUT/fig9a/hopf" --out "$OUT"
 }
 
 # Fig 9(b-g): the periodic orbits from the Hopf point at gamma = 5, 10, 15 deg
@@ -154,12 +148,8 @@ step_fig9a() {
 # H = 541.5 N m; task folders gamma_<G>), then the amplitude of v against Md
 # with zooms near the Hopf point.
 step_fig9bg() {
-  local dir="$OUT/fig9bg" tmp
-  tmp=$(mktemp -d "$dir.tmp.XXXXXX")
-  chmod 755 "$tmp"
-  run_study fig9bg "$tmp" || return 1
-  replace_dir "$tmp" "$dir"
-  "$PY" scripts/plot_orbits.py fig9bg --in "$dir" --out "$OUT"
+  run_study fig9bg
+  "$PY" scripts/plot_orbits.py fig9bg --in "$OUT/fig9bg" --out "$OUT"
 }
 
 # Figs 10-13 (gamma = 10 deg): vbif phase-portrait at the paper's four torques

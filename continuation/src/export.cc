@@ -6,56 +6,44 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "export_internal.h"
+
 namespace vbif {
 namespace {
 
-std::string Num(double x) {
-  if (!std::isfinite(x)) return "nan";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.17g", x);
-  return buf;
-}
+using internal::CsvField;
+using internal::CsvHeader;
+using internal::CsvNumber;
+using internal::JsonNumber;
 
-std::string Header(const VariableInfo& v) {
-  return v.unit.empty() || v.unit == "-" ? v.name : v.name + " [" + v.unit + "]";
-}
-
-// A CSV field: quoted when it holds a comma or a quote.
-std::string Field(const std::string& s) {
-  if (s.find_first_of(",\"\n") == std::string::npos) return s;
-  std::string q = "\"";
-  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-  return q + "\"";
-}
-
-nlohmann::json JsonNumber(double x) { return std::isfinite(x) ? nlohmann::json(x) : nullptr; }
+std::string Header(const VariableInfo& v) { return internal::CsvHeader(v.name, v.unit); }
 
 }  // namespace
 
 std::string BranchCsv(const Branch& branch, const DerivedColumns& derived) {
   std::ostringstream os;
   os << "step,s";
-  for (const auto& p : branch.param_names) os << "," << Field(Header(p));
-  for (const auto& v : branch.state_names) os << "," << Field(Header(v));
-  for (const auto& d : derived.names) os << "," << Field(Header(d));
+  for (const auto& p : branch.param_names) os << "," << CsvField(Header(p));
+  for (const auto& v : branch.state_names) os << "," << CsvField(Header(v));
+  for (const auto& d : derived.names) os << "," << CsvField(Header(d));
   os << ",n_unstable,stable,type,ds,newton_iterations\n";
   for (const BranchPoint& pt : branch.points) {
     if (pt.params.size() != static_cast<Eigen::Index>(branch.param_names.size()) ||
         pt.x.size() != static_cast<Eigen::Index>(branch.state_names.size()))
       throw std::invalid_argument("BranchCsv: a point's sizes do not match the branch's names");
-    os << pt.step << "," << Num(pt.s);
-    for (Eigen::Index i = 0; i < pt.params.size(); ++i) os << "," << Num(pt.params[i]);
-    for (Eigen::Index i = 0; i < pt.x.size(); ++i) os << "," << Num(pt.x[i]);
+    os << pt.step << "," << CsvNumber(pt.s);
+    for (Eigen::Index i = 0; i < pt.params.size(); ++i) os << "," << CsvNumber(pt.params[i]);
+    for (Eigen::Index i = 0; i < pt.x.size(); ++i) os << "," << CsvNumber(pt.x[i]);
     if (derived.compute) {
       const std::vector<double> d = derived.compute(pt);
       if (d.size() != derived.names.size())
         throw std::invalid_argument("BranchCsv: derived columns returned " +
                                     std::to_string(d.size()) + " values for " +
                                     std::to_string(derived.names.size()) + " names");
-      for (double v : d) os << "," << Num(v);
+      for (double v : d) os << "," << CsvNumber(v);
     }
     os << "," << pt.n_unstable << "," << (pt.stable ? 1 : 0) << "," << ToString(pt.type) << ","
-       << Num(pt.ds) << "," << pt.newton_iterations << "\n";
+       << CsvNumber(pt.ds) << "," << pt.newton_iterations << "\n";
   }
   return os.str();
 }

@@ -6,28 +6,15 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "export_internal.h"
+
 namespace vbif {
 namespace {
 
-std::string Num(double x) {
-  if (!std::isfinite(x)) return "nan";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.17g", x);
-  return buf;
-}
-
-std::string Header(const std::string& name, const std::string& unit) {
-  return unit.empty() || unit == "-" ? name : name + " [" + unit + "]";
-}
-
-std::string Field(const std::string& s) {
-  if (s.find_first_of(",\"\n") == std::string::npos) return s;
-  std::string q = "\"";
-  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-  return q + "\"";
-}
-
-nlohmann::json JsonNumber(double x) { return std::isfinite(x) ? nlohmann::json(x) : nullptr; }
+using internal::CsvField;
+using internal::CsvHeader;
+using internal::CsvNumber;
+using internal::JsonNumber;
 
 }  // namespace
 
@@ -36,13 +23,13 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
                ns = branch.switching_names.size();
   std::ostringstream os;
   os << "step,s";
-  for (const auto& p : branch.param_names) os << "," << Field(Header(p.name, p.unit));
-  os << "," << Field(Header("period", time_unit)) << ",amplitude";
+  for (const auto& p : branch.param_names) os << "," << CsvField(CsvHeader(p.name, p.unit));
+  os << "," << CsvField(CsvHeader("period", time_unit)) << ",amplitude";
   for (const auto& v : branch.state_names)
-    os << "," << Field(Header(v.name + "_min", v.unit)) << "," << Field(Header(v.name + "_max", v.unit));
+    os << "," << CsvField(CsvHeader(v.name + "_min", v.unit)) << "," << CsvField(CsvHeader(v.name + "_max", v.unit));
   for (const auto& h : branch.switching_names)
-    os << "," << Field(Header("h_" + h.name + "_min", h.unit)) << ","
-       << Field(Header("h_" + h.name + "_max", h.unit));
+    os << "," << CsvField(CsvHeader("h_" + h.name + "_min", h.unit)) << ","
+       << CsvField(CsvHeader("h_" + h.name + "_max", h.unit));
   for (size_t k = 1; k <= n; ++k) os << ",mu" << k << "_re,mu" << k << "_im,mu" << k << "_abs";
   os << ",trivial_distance,multipliers_reliable,n_unstable,stable,type,ds,newton_iterations\n";
   for (const OrbitPoint& pt : branch.points) {
@@ -50,18 +37,18 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
         pt.x_max.size() != Eigen::Index(n) || pt.multipliers.size() != Eigen::Index(n) ||
         pt.switching_min.size() != Eigen::Index(ns) || pt.switching_max.size() != Eigen::Index(ns))
       throw std::invalid_argument("PeriodicBranchCsv: a point's sizes do not match the branch's names");
-    os << pt.step << "," << Num(pt.s);
-    for (Eigen::Index i = 0; i < pt.params.size(); ++i) os << "," << Num(pt.params[i]);
-    os << "," << Num(pt.period) << "," << Num(pt.amplitude);
-    for (size_t i = 0; i < n; ++i) os << "," << Num(pt.x_min[i]) << "," << Num(pt.x_max[i]);
+    os << pt.step << "," << CsvNumber(pt.s);
+    for (Eigen::Index i = 0; i < pt.params.size(); ++i) os << "," << CsvNumber(pt.params[i]);
+    os << "," << CsvNumber(pt.period) << "," << CsvNumber(pt.amplitude);
+    for (size_t i = 0; i < n; ++i) os << "," << CsvNumber(pt.x_min[i]) << "," << CsvNumber(pt.x_max[i]);
     for (size_t i = 0; i < ns; ++i)
-      os << "," << Num(pt.switching_min[i]) << "," << Num(pt.switching_max[i]);
+      os << "," << CsvNumber(pt.switching_min[i]) << "," << CsvNumber(pt.switching_max[i]);
     for (size_t i = 0; i < n; ++i)
-      os << "," << Num(pt.multipliers[i].real()) << "," << Num(pt.multipliers[i].imag()) << ","
-         << Num(std::abs(pt.multipliers[i]));
-    os << "," << Num(pt.trivial_distance) << "," << (pt.multipliers_reliable ? 1 : 0) << ","
+      os << "," << CsvNumber(pt.multipliers[i].real()) << "," << CsvNumber(pt.multipliers[i].imag()) << ","
+         << CsvNumber(std::abs(pt.multipliers[i]));
+    os << "," << CsvNumber(pt.trivial_distance) << "," << (pt.multipliers_reliable ? 1 : 0) << ","
        << pt.n_unstable << "," << (pt.stable ? 1 : 0) << "," << ToString(pt.type) << ","
-       << Num(pt.ds) << "," << pt.newton_iterations << "\n";
+       << CsvNumber(pt.ds) << "," << pt.newton_iterations << "\n";
   }
   return os.str();
 }
@@ -119,27 +106,27 @@ std::string OrbitProfileCsv(const VectorField& vf, const PeriodicOrbit& orbit,
     throw std::invalid_argument(std::string("orbit.") + e.what());
   }
   std::ostringstream os;
-  os << Field(Header("t", time_unit)) << ",tau";
-  for (const auto& v : vf.states()) os << "," << Field(Header(v.name, v.unit));
-  for (const auto& h : vf.switching_names()) os << "," << Field(Header("h_" + h.name, h.unit));
-  for (const auto& d : extra.names) os << "," << Field(Header(d.name, d.unit));
+  os << CsvField(CsvHeader("t", time_unit)) << ",tau";
+  for (const auto& v : vf.states()) os << "," << CsvField(CsvHeader(v.name, v.unit));
+  for (const auto& h : vf.switching_names()) os << "," << CsvField(CsvHeader("h_" + h.name, h.unit));
+  for (const auto& d : extra.names) os << "," << CsvField(CsvHeader(d.name, d.unit));
   os << "\n";
   Eigen::VectorXd h(vf.num_switching());
   for (int k = 0; k < orbit.num_nodes(); ++k) {
     const double tau = orbit.NodeTime(k);
     const Eigen::VectorXd x = orbit.profile.col(k);
-    os << Num(tau * orbit.period) << "," << Num(tau);
-    for (Eigen::Index i = 0; i < x.size(); ++i) os << "," << Num(x[i]);
+    os << CsvNumber(tau * orbit.period) << "," << CsvNumber(tau);
+    for (Eigen::Index i = 0; i < x.size(); ++i) os << "," << CsvNumber(x[i]);
     if (vf.num_switching() > 0) {
       vf.Switching(x, orbit.params, &h);
-      for (Eigen::Index i = 0; i < h.size(); ++i) os << "," << Num(h[i]);
+      for (Eigen::Index i = 0; i < h.size(); ++i) os << "," << CsvNumber(h[i]);
     }
     if (extra.compute) {
       const std::vector<double> d = extra.compute(x, orbit.params);
       if (d.size() != extra.names.size())
         throw std::invalid_argument("extra: compute returned " + std::to_string(d.size()) +
                                     " values for " + std::to_string(extra.names.size()) + " names");
-      for (double v : d) os << "," << Num(v);
+      for (double v : d) os << "," << CsvNumber(v);
     }
     os << "\n";
   }
