@@ -11,13 +11,17 @@
 // linearisation and condensation plus the eigenvalue solve). On a shared
 // machine the CPU times are the figures to compare.
 //
-//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000]
+//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord]
+//
+// With "chord", the corrector is the chord iteration (PeriodicOptions::chord)
+// instead of Newton.
 #include <chrono>
 #include <cmath>
 #include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <numbers>
+#include <string>
 
 #include "vbif/continuation/hopf.h"
 #include "vbif/continuation/periodic.h"
@@ -30,6 +34,7 @@ int main(int argc, char** argv) {
   using Clock = std::chrono::steady_clock;
   const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
   const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
+  const bool chord = argc > 3 && std::string(argv[3]) == "chord";
   const double gamma = gamma_deg * std::numbers::pi / 180.0;
   const vehicle::SingleTrack5 car;
   const VectorField vf = MakeVectorField(car);
@@ -56,6 +61,7 @@ int main(int argc, char** argv) {
   o.p_min = st.from;
   o.p_max = st.to;
   o.max_steps = max_steps;
+  o.chord = chord;
   t0 = Clock::now();
   const std::clock_t c0 = std::clock();
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
@@ -86,6 +92,9 @@ int main(int argc, char** argv) {
               d.product_floquet, d.unexplained_retries);
   std::printf("  corrector solves: %d Newton, %d location, %d mesh adaptation, %d rejected steps\n",
               d.newton_iterations, d.location_solves, d.adaptation_solves, d.rejected_solves);
+  std::printf("  evaluations: %d residuals, %d Jacobians (each factorised once); %.2f Jacobians/step\n",
+              d.residual_evaluations, d.jacobian_evaluations,
+              d.steps > 0 ? static_cast<double>(d.jacobian_evaluations) / d.steps : NAN);
   std::printf("  continuation %.3f s wall, %.3f s CPU, %.2f ms/step wall, %.2f ms/step CPU; "
               "Floquet within it %.3f s wall\n",
               total, cpu, d.steps > 0 ? 1e3 * total / d.steps : NAN,

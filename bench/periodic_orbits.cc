@@ -2,7 +2,8 @@
 // normal form driving a stable linear chain of three states) continued from
 // the Hopf point with ntst = 80, ncol = 4, PD/LPC/NS detection on. Reports
 // the median wall time per continuation step (corrector, tangent and Floquet
-// multipliers included) over repeated runs.
+// multipliers included) over repeated runs, with the Newton corrector and
+// with the chord iteration (PeriodicOptions::chord).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -55,17 +56,25 @@ int main() {
   o.ds = 0.02;
   o.ds_max = 0.02;  // fixed steps: the time per step is what is measured
   o.max_steps = 100;
-  std::vector<double> per_step;
-  vbif::PeriodicResult r;
-  for (int rep = 0; rep < 5; ++rep) {
-    r = vbif::ContinueOrbitsFromHopf(vf, h, o);
-    per_step.push_back(1e3 * r.diagnostics.wall_time / std::max(1, r.diagnostics.steps));
+  // Newton (the default corrector), then the chord iteration.
+  bool all_steps = true;
+  for (const bool chord : {false, true}) {
+    o.chord = chord;
+    std::vector<double> per_step;
+    vbif::PeriodicResult r;
+    for (int rep = 0; rep < 5; ++rep) {
+      r = vbif::ContinueOrbitsFromHopf(vf, h, o);
+      per_step.push_back(1e3 * r.diagnostics.wall_time / std::max(1, r.diagnostics.steps));
+    }
+    std::sort(per_step.begin(), per_step.end());
+    const vbif::PeriodicDiagnostics& d = r.diagnostics;
+    std::printf(
+        "periodic_orbits (%s): n = 5, ntst = 80, ncol = 4: %d steps to mu = %.4f, %d iterations, "
+        "%d Jacobians, %zu special points, median %.3f ms per step (min %.3f)\n",
+        chord ? "chord" : "Newton", d.steps, r.branch.points.back().param, d.newton_iterations,
+        d.jacobian_evaluations, r.branch.special_points.size(), per_step[per_step.size() / 2],
+        per_step[0]);
+    all_steps = all_steps && d.steps == o.max_steps;
   }
-  std::sort(per_step.begin(), per_step.end());
-  std::printf(
-      "periodic_orbits: n = 5, ntst = 80, ncol = 4: %d steps to mu = %.4f, %d Newton iterations, "
-      "%zu special points, median %.3f ms per step (min %.3f)\n",
-      r.diagnostics.steps, r.branch.points.back().param, r.diagnostics.newton_iterations,
-      r.branch.special_points.size(), per_step[per_step.size() / 2], per_step[0]);
-  return r.diagnostics.steps == o.max_steps ? 0 : 1;
+  return all_steps ? 0 : 1;
 }

@@ -79,33 +79,87 @@ void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
   }
 }
 
-// Gaussian elimination with partial row pivoting of the first npiv columns
-// of m, pivots chosen among rows [0, ncand); rows >= ncand are eliminated but
-// never pivot. Afterwards rows [0, npiv) hold an upper-triangular block in
-// those columns and every other row is zero there. false on an exact zero pivot.
-bool Eliminate(RowMatrix& m, int npiv, int ncand, int rows) {
+// LU factorisation with partial row pivoting of the first npiv columns of
+// the first `rows` rows of m (all of them pivot candidates): as Eliminate,
+// but the multipliers are kept below the diagonal (rows are swapped whole,
+// as in LAPACK's getrf) and the pivot rows in perm[0..npiv), so that
+// ForwardRows can later apply the same elimination to a right-hand side.
+bool FactorRows(RowMatrix& m, int npiv, int rows, int* perm) {
   const int cols = static_cast<int>(m.cols());
   double* a = m.data();
   for (int c = 0; c < npiv; ++c) {
     int p = c;
     double best = std::abs(a[c * cols + c]);
-    for (int r = c + 1; r < ncand; ++r) {
+    for (int r = c + 1; r < rows; ++r) {
       const double v = std::abs(a[r * cols + c]);
       if (v > best) best = v, p = r;
     }
     if (!(best > 0.0)) return false;
-    if (p != c) std::swap_ranges(a + c * cols + c, a + (c + 1) * cols, a + p * cols + c);
+    perm[c] = p;
+    if (p != c) std::swap_ranges(a + c * cols, a + (c + 1) * cols, a + p * cols);
     const double* pr = a + c * cols;
     const double inv = 1.0 / pr[c];
     for (int r = c + 1; r < rows; ++r) {
       double* rr = a + r * cols;
       const double fac = rr[c] * inv;
+      rr[c] = fac;
       if (fac == 0.0) continue;
-      rr[c] = 0.0;
       for (int q = c + 1; q < cols; ++q) rr[q] -= fac * pr[q];
     }
   }
   return true;
+}
+
+// Applies FactorRows' elimination (row swaps and multipliers of m) to the
+// right-hand side y (size rows): afterwards y[0..npiv) are the pivot rows'
+// and y[npiv..rows) the remaining rows' right-hand sides.
+void ForwardRows(const RowMatrix& m, int npiv, int rows, const int* perm, double* y) {
+  const int cols = static_cast<int>(m.cols());
+  const double* a = m.data();
+  // Rows were swapped whole, so the multipliers are in the final row
+  // order: all exchanges first, then the unit lower triangle (the same
+  // operations, in the same order, as eliminating y alongside).
+  for (int c = 0; c < npiv; ++c)
+    if (perm[c] != c) std::swap(y[c], y[perm[c]]);
+  for (int c = 0; c < npiv; ++c) {
+    const double yc = y[c];
+    for (int r = c + 1; r < rows; ++r) {
+      const double fac = a[r * cols + c];
+      if (fac != 0.0) y[r] -= fac * yc;
+    }
+  }
+}
+
+// Eliminates the first npiv columns of the rows [first, first + count) of
+// m against the pivot rows [0, npiv) of the factor u (FactorRows; the
+// columns beyond npiv of both matrices correspond, the pivot rows'
+// right-hand sides in its columns beyond as well): the border rows of a
+// bordered solve, which never pivot. The multipliers are left in the
+// eliminated columns (for BorderRhs).
+void EliminateAgainst(const RowMatrix& u, int npiv, RowMatrix& m, int first, int count) {
+  const int cols = static_cast<int>(m.cols());
+  const double* a = u.data();
+  const int ucols = static_cast<int>(u.cols());
+  for (int c = 0; c < npiv; ++c) {
+    const double* pr = a + c * ucols;
+    const double inv = 1.0 / pr[c];
+    for (int r = first; r < first + count; ++r) {
+      double* rr = m.data() + r * cols;
+      const double fac = rr[c] * inv;
+      if (fac == 0.0) continue;
+      rr[c] = fac;
+      for (int q = c + 1; q < cols; ++q) rr[q] -= fac * pr[q];
+    }
+  }
+}
+
+// What EliminateAgainst does to a border row's right-hand side b, from its
+// stored multipliers fac[0..npiv) and the pivot rows' right-hand sides y
+// (the same operations in the same order).
+double BorderRhs(const double* fac, int npiv, const double* y, double b) {
+  for (int c = 0; c < npiv; ++c)
+    if (fac[c] != 0.0) b -= fac[c] * y[c];
+  return b;
 }
 
 }  // namespace
@@ -186,8 +240,13 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
   work_.assign(ntst_, RowMatrix::Zero(nm + 4, raw_cols + 1));
   res_.assign(ntst_, VectorXd::Zero(nm));
   per_res_ = VectorXd::Zero(n);
-  pivots_.assign(ntst_, RowMatrix::Zero(n, 3 * n + 3));
-  stack_ = RowMatrix::Zero(2 * n + 4, 3 * n + 3);
+  perm_.assign(static_cast<size_t>(ntst_) * npiv, 0);
+  chain_.assign(ntst_, RowMatrix::Zero(2 * n, 3 * n + 3));
+  chain_perm_.assign(static_cast<size_t>(ntst_) * n, 0);
+  stack_ = RowMatrix::Zero(4, 3 * n + 3);
+  stack_rhs_ = VectorXd::Zero(2 * n);
+  chain_border_fac_ = RowMatrix::Zero(ntst_, 4 * n);
+  rhs_work_ = VectorXd::Zero(nm);
   carry_ = MatrixXd::Zero(n, 2 * n + 3);
   carry_border_ = MatrixXd::Zero(4, 2 * n + 3);
   mesh_border_ = MatrixXd::Zero(4, n * (ntst_ + 1));
@@ -229,6 +288,7 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
   pfull_ = params;
   pfull_[pidx_] = u[n * nodes_ + 1];
   const auto col_of = [&](int i) { return i == 0 ? cl : (i == m ? cr : (i - 1) * n); };
+  factored_ = false;
   double rnorm = 0.0;
   for (int j = 0; j < ntst_; ++j) {
     const double h = mesh_[j + 1] - mesh_[j];
@@ -279,6 +339,74 @@ double CollocationSystem::ResidualAt(const Eigen::VectorXd& u, const Eigen::Vect
   return std::isfinite(rnorm) ? rnorm : std::numeric_limits<double>::infinity();
 }
 
+EvalStatus CollocationSystem::UpdateResidual(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
+  const int n = n_, m = ncol_;
+  const Eigen::Map<const MatrixXd> prof(u.data(), n, nodes_);
+  const double period = u[n * nodes_];
+  pfull_ = params;
+  pfull_[pidx_] = u[n * nodes_ + 1];
+  double rnorm = 0.0;
+  for (int j = 0; j < ntst_; ++j) {
+    const double h = mesh_[j + 1] - mesh_[j];
+    VectorXd& r = res_[j];
+    for (int k = 0; k < m; ++k) {
+      x_.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
+      if (vf_.F(x_, pfull_, &f_) != EvalStatus::kOk) {
+        residual_norm_ = std::numeric_limits<double>::infinity();
+        return EvalStatus::kUndefined;
+      }
+      auto rk = r.segment(k * n, n);
+      rk.noalias() = prof.middleCols(j * m, m + 1) * basis_.d.row(k).transpose();
+      rk /= h;
+      rk -= period * f_;
+      rnorm = std::max(rnorm, rk.lpNorm<Eigen::Infinity>());
+    }
+  }
+  per_res_ = prof.col(nodes_ - 1) - prof.col(0);
+  residual_norm_ = std::max(rnorm, per_res_.lpNorm<Eigen::Infinity>());
+  if (!std::isfinite(residual_norm_)) return EvalStatus::kUndefined;
+  return EvalStatus::kOk;
+}
+
+bool CollocationSystem::Factor() {
+  factored_ = false;
+  const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
+  const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
+  // Condensation of every interval's interior unknowns.
+  for (int j = 0; j < ntst_; ++j) {
+    RowMatrix& w = work_[j];
+    w.topLeftCorner(nm, cb) = raw_[j];
+    if (!FactorRows(w, npiv, nm, perm_.data() + j * npiv)) return false;
+  }
+  // The reduced block-bidiagonal system, eliminated sequentially; carry_
+  // columns: v_0 | v_cur | g | rhs (the rhs is Solve's).
+  const RowMatrix& w0 = work_[0];
+  carry_.middleCols(0, n) = w0.block(npiv, cl, n, n);
+  carry_.middleCols(n, n) = w0.block(npiv, cr, n, n);
+  carry_.middleCols(2 * n, 2) = w0.block(npiv, cg, n, 2);
+  for (int k = 1; k < ntst_; ++k) {
+    const RowMatrix& wk = work_[k];
+    // chain_[k] columns: v_k | v_0 | v_{k+1} | g | rhs (Solve's).
+    RowMatrix& s = chain_[k];
+    s.setZero();
+    s.block(0, 0, n, n) = carry_.middleCols(n, n);
+    s.block(0, n, n, n) = carry_.middleCols(0, n);
+    s.block(0, 3 * n, n, 2) = carry_.middleCols(2 * n, 2);
+    s.block(n, 0, n, n) = wk.block(npiv, cl, n, n);
+    s.block(n, 2 * n, n, n) = wk.block(npiv, cr, n, n);
+    s.block(n, 3 * n, n, 2) = wk.block(npiv, cg, n, 2);
+    if (!FactorRows(s, n, 2 * n, chain_perm_.data() + k * n)) return false;
+    carry_.middleCols(0, n) = s.block(n, n, n, n);
+    carry_.middleCols(n, n) = s.block(n, 2 * n, n, n);
+    carry_.middleCols(2 * n, 2) = s.block(n, 3 * n, n, 2);
+  }
+  a_star_ = carry_.middleCols(0, n);
+  b_star_ = carry_.middleCols(n, n);
+  factored_ = true;
+  ++factor_generation_;
+  return true;
+}
+
 bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
                               bool homogeneous, Eigen::VectorXd* du) {
   return Solve(border, border_rhs, homogeneous, du, nullptr, Eigen::Vector2d::Zero(), nullptr);
@@ -287,13 +415,48 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
 bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
                               bool homogeneous, Eigen::VectorXd* du, const Eigen::MatrixXd* border2,
                               const Eigen::Vector2d& border2_rhs, Eigen::VectorXd* du2) {
+  if (!factored_ && !Factor()) return false;
   const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
   const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
   const int nn = n * nodes_;
   const bool two = border2 != nullptr && du2 != nullptr;
   // Border rows: 2, or 4 with the second system's (rows 2, 3); they never
-  // pivot, so the collocation rows' elimination is the same for both.
+  // pivot, so the collocation rows' elimination (Factor) serves both, and
+  // they are eliminated against its pivot rows here.
   const int nb = two ? 4 : 2;
+  // The same border rows as the last solve with this factorisation (a
+  // chord iteration): only the right-hand side goes through the
+  // elimination, with the border rows' stored multipliers.
+  if (border_generation_ == factor_generation_ && border_rows_ == nb && border == border_cache_ &&
+      (!two || *border2 == border2_cache_)) {
+    Eigen::Vector4d rb = Eigen::Vector4d::Zero();
+    rb.head(2) = border_rhs;
+    for (int j = 0; j < ntst_; ++j) {
+      RowMatrix& w = work_[j];
+      if (homogeneous) {
+        w.col(cb).head(nm).setZero();
+      } else {
+        rhs_work_ = -res_[j];
+        ForwardRows(w, npiv, nm, perm_.data() + j * npiv, rhs_work_.data());
+        w.col(cb).head(nm) = rhs_work_;
+      }
+      for (int r = 0; r < nb; ++r)
+        rb[r] += homogeneous ? 0.0 : BorderRhs(&w(nm + r, 0), npiv, rhs_work_.data(), 0.0);
+    }
+    carry_.col(2 * n + 2) = work_[0].block(npiv, cb, n, 1);
+    for (int k = 1; k < ntst_; ++k) {
+      RowMatrix& s = chain_[k];
+      stack_rhs_.head(n) = carry_.col(2 * n + 2);
+      stack_rhs_.tail(n) = work_[k].block(npiv, cb, n, 1);
+      ForwardRows(s, n, 2 * n, chain_perm_.data() + k * n, stack_rhs_.data());
+      s.col(3 * n + 2) = stack_rhs_;
+      carry_.col(2 * n + 2) = stack_rhs_.tail(n);
+      for (int r = 0; r < nb; ++r)
+        rb[r] = BorderRhs(&chain_border_fac_(k, r * n), n, stack_rhs_.data(), rb[r]);
+    }
+    carry_border_.block(0, 2 * n + 2, nb, 1) = rb.head(nb);
+    return FinalSolve(homogeneous, border_rhs, two, border2_rhs, du, du2);
+  }
   // Border coefficients on the mesh values (node j m), on g, and its rhs.
   for (int j = 0; j <= ntst_; ++j) {
     mesh_border_.block(0, j * n, 2, n) = border.middleCols(j * m * n, n);
@@ -306,92 +469,104 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
   rhs_border.head(2) = border_rhs;
   for (int j = 0; j < ntst_; ++j) {
     RowMatrix& w = work_[j];
-    w.topLeftCorner(nm, cb) = raw_[j];
-    if (homogeneous)
+    if (homogeneous) {
       w.col(cb).head(nm).setZero();
-    else
-      w.col(cb).head(nm) = -res_[j];
+    } else {
+      rhs_work_ = -res_[j];
+      ForwardRows(w, npiv, nm, perm_.data() + j * npiv, rhs_work_.data());
+      w.col(cb).head(nm) = rhs_work_;
+    }
     w.bottomRows(4).setZero();
     for (int i = 1; i < m; ++i) {
       w.block(nm, (i - 1) * n, 2, n) = border.middleCols((j * m + i) * n, n);
       if (two) w.block(nm + 2, (i - 1) * n, 2, n) = border2->middleCols((j * m + i) * n, n);
     }
-    if (!Eliminate(w, npiv, nm, nm + nb)) return false;
+    EliminateAgainst(w, npiv, w, nm, nb);
     mesh_border_.block(0, j * n, nb, n) += w.block(nm, cl, nb, n);
     mesh_border_.block(0, (j + 1) * n, nb, n) += w.block(nm, cr, nb, n);
     g_border.topRows(nb) += w.block(nm, cg, nb, 2);
     rhs_border.head(nb) += w.block(nm, cb, nb, 1);
   }
-  // Reduced block-bidiagonal system, eliminated sequentially.
-  // carry_ columns: v_0 | v_cur | g | rhs.
-  {
-    const RowMatrix& w0 = work_[0];
-    carry_.middleCols(0, n) = w0.block(npiv, cl, n, n);
-    carry_.middleCols(n, n) = w0.block(npiv, cr, n, n);
-    carry_.middleCols(2 * n, 3) = w0.block(npiv, cg, n, 3);
-    carry_border_.block(0, 0, nb, n) = mesh_border_.block(0, 0, nb, n);
-    carry_border_.block(0, n, nb, n) = mesh_border_.block(0, n, nb, n);
-    carry_border_.block(0, 2 * n, nb, 2) = g_border.topRows(nb);
-    carry_border_.block(0, 2 * n + 2, nb, 1) = rhs_border.head(nb);
-  }
+  // The reduced system's right-hand side and border rows through the
+  // chain's stored elimination; carry_border_ columns as carry_'s.
+  carry_.col(2 * n + 2) = work_[0].block(npiv, cb, n, 1);
+  carry_border_.block(0, 0, nb, n) = mesh_border_.block(0, 0, nb, n);
+  carry_border_.block(0, n, nb, n) = mesh_border_.block(0, n, nb, n);
+  carry_border_.block(0, 2 * n, nb, 2) = g_border.topRows(nb);
+  carry_border_.block(0, 2 * n + 2, nb, 1) = rhs_border.head(nb);
   for (int k = 1; k < ntst_; ++k) {
-    const RowMatrix& wk = work_[k];
-    // stack_ columns: v_k | v_0 | v_{k+1} | g | rhs.
+    RowMatrix& s = chain_[k];
+    stack_rhs_.head(n) = carry_.col(2 * n + 2);
+    stack_rhs_.tail(n) = work_[k].block(npiv, cb, n, 1);
+    ForwardRows(s, n, 2 * n, chain_perm_.data() + k * n, stack_rhs_.data());
+    s.col(3 * n + 2) = stack_rhs_;
+    carry_.col(2 * n + 2) = stack_rhs_.tail(n);
+    // Border rows, columns v_k | v_0 | v_{k+1} | g | rhs.
     stack_.setZero();
-    stack_.block(0, 0, n, n) = carry_.middleCols(n, n);
-    stack_.block(0, n, n, n) = carry_.middleCols(0, n);
-    stack_.block(0, 3 * n, n, 3) = carry_.middleCols(2 * n, 3);
-    stack_.block(n, 0, n, n) = wk.block(npiv, cl, n, n);
-    stack_.block(n, 2 * n, n, n) = wk.block(npiv, cr, n, n);
-    stack_.block(n, 3 * n, n, 3) = wk.block(npiv, cg, n, 3);
-    stack_.block(2 * n, 0, nb, n) = carry_border_.block(0, n, nb, n);
-    stack_.block(2 * n, n, nb, n) = carry_border_.block(0, 0, nb, n);
-    stack_.block(2 * n, 2 * n, nb, n) = mesh_border_.block(0, (k + 1) * n, nb, n);
-    stack_.block(2 * n, 3 * n, nb, 3) = carry_border_.block(0, 2 * n, nb, 3);
-    if (!Eliminate(stack_, n, 2 * n, 2 * n + nb)) return false;
-    pivots_[k] = stack_.topRows(n);
-    carry_.middleCols(0, n) = stack_.block(n, n, n, n);
-    carry_.middleCols(n, n) = stack_.block(n, 2 * n, n, n);
-    carry_.middleCols(2 * n, 3) = stack_.block(n, 3 * n, n, 3);
-    carry_border_.block(0, 0, nb, n) = stack_.block(2 * n, n, nb, n);
-    carry_border_.block(0, n, nb, n) = stack_.block(2 * n, 2 * n, nb, n);
-    carry_border_.block(0, 2 * n, nb, 3) = stack_.block(2 * n, 3 * n, nb, 3);
+    stack_.block(0, 0, nb, n) = carry_border_.block(0, n, nb, n);
+    stack_.block(0, n, nb, n) = carry_border_.block(0, 0, nb, n);
+    stack_.block(0, 2 * n, nb, n) = mesh_border_.block(0, (k + 1) * n, nb, n);
+    stack_.block(0, 3 * n, nb, 3) = carry_border_.block(0, 2 * n, nb, 3);
+    EliminateAgainst(s, n, stack_, 0, nb);
+    for (int r = 0; r < nb; ++r) chain_border_fac_.row(k).segment(r * n, n) = stack_.row(r).head(n);
+    carry_border_.block(0, 0, nb, n) = stack_.block(0, n, nb, n);
+    carry_border_.block(0, n, nb, n) = stack_.block(0, 2 * n, nb, n);
+    carry_border_.block(0, 2 * n, nb, 3) = stack_.block(0, 3 * n, nb, 3);
   }
-  a_star_ = carry_.middleCols(0, n);
-  b_star_ = carry_.middleCols(n, n);
-  // Final (2n + 2) system in (v_0, v_N, g), with the border rows `first`.
+  border_cache_ = border;
+  if (two) border2_cache_ = *border2;
+  border_rows_ = nb;
+  border_generation_ = factor_generation_;
+  final_factored_[0] = final_factored_[1] = false;
+  return FinalSolve(homogeneous, border_rhs, two, border2_rhs, du, du2);
+}
+
+bool CollocationSystem::FinalSolve(bool homogeneous, const Eigen::Vector2d& border_rhs, bool two,
+                                   const Eigen::Vector2d& border2_rhs, Eigen::VectorXd* du,
+                                   Eigen::VectorXd* du2) {
+  const int n = n_;
+  // Final (2n + 2) system in (v_0, v_N, g), with the border rows `first`
+  // (0, or 2 for the second system); its factorisation is kept for the next
+  // solve with the same border rows.
   const int fs = 2 * n + 2;
   const auto final_solve = [&](int first, bool hom, const Eigen::Vector2d& brhs, VectorXd* z) {
-    MatrixXd fin = MatrixXd::Zero(fs, fs);
+    const int which = first / 2;
+    VectorXd& scale = final_scale_[which];
+    if (!final_factored_[which]) {
+      MatrixXd fin = MatrixXd::Zero(fs, fs);
+      fin.block(0, 0, n, 2 * n + 2) = carry_.leftCols(2 * n + 2);
+      fin.block(n, 0, n, n) = -MatrixXd::Identity(n, n);
+      fin.block(n, n, n, n) = MatrixXd::Identity(n, n);
+      fin.block(2 * n, 0, 2, 2 * n + 2) = carry_border_.block(first, 0, 2, 2 * n + 2);
+      // Row equilibration: the carried rows of a strongly unstable orbit
+      // scale like |mu_max| (A* = -B* M), the periodicity rows like 1, so
+      // that FullPivLU's relative pivot threshold would call a well-posed
+      // system singular at |mu| ~ 1e10. Scaling rows changes no solution.
+      scale.resize(fs);
+      for (int i = 0; i < fs; ++i) {
+        const double sc = fin.row(i).cwiseAbs().maxCoeff();
+        if (!(sc > 0.0) || !std::isfinite(sc)) return false;
+        fin.row(i) /= sc;
+        scale[i] = sc;
+      }
+      final_lu_[which].compute(fin);
+      if (!final_lu_[which].isInvertible()) return false;
+      final_factored_[which] = true;
+    }
     VectorXd frhs(fs);
-    fin.block(0, 0, n, 2 * n + 2) = carry_.leftCols(2 * n + 2);
     if (hom)
       frhs.head(n).setZero();
     else
       frhs.head(n) = carry_.col(2 * n + 2);
-    fin.block(n, 0, n, n) = -MatrixXd::Identity(n, n);
-    fin.block(n, n, n, n) = MatrixXd::Identity(n, n);
     if (hom)
       frhs.segment(n, n).setZero();
     else
       frhs.segment(n, n) = -per_res_;
-    fin.block(2 * n, 0, 2, 2 * n + 2) = carry_border_.block(first, 0, 2, 2 * n + 2);
     // The second system is homogeneous in the collocation rows: its border
     // rows keep their own right-hand side through the elimination.
     frhs.tail(2) = first == 0 ? Eigen::Vector2d(carry_border_.block(0, 2 * n + 2, 2, 1)) : brhs;
-    // Row equilibration: the carried rows of a strongly unstable orbit scale
-    // like |mu_max| (A* = -B* M), the periodicity rows like 1, so that
-    // FullPivLU's relative pivot threshold would call a well-posed system
-    // singular at |mu| ~ 1e10. Scaling rows changes no solution.
-    for (int i = 0; i < fs; ++i) {
-      const double sc = fin.row(i).cwiseAbs().maxCoeff();
-      if (!(sc > 0.0) || !std::isfinite(sc)) return false;
-      fin.row(i) /= sc;
-      frhs[i] /= sc;
-    }
-    Eigen::FullPivLU<MatrixXd> lu(fin);
-    if (!lu.isInvertible()) return false;
-    *z = lu.solve(frhs);
+    for (int i = 0; i < fs; ++i) frhs[i] /= scale[i];
+    *z = final_lu_[which].solve(frhs);
     return z->allFinite();
   };
   VectorXd z;
@@ -410,7 +585,7 @@ void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::V
                                        const Eigen::Vector2d& g, bool homogeneous,
                                        Eigen::VectorXd* du) const {
   const int n = n_, m = ncol_, npiv = n * (m - 1);
-  const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
+  const int cl = npiv, cb = npiv + 2 * n + 2;
   du->resize(size());
   Eigen::Map<MatrixXd> prof(du->data(), n, nodes_);
   prof.col(0) = v0;
@@ -419,7 +594,8 @@ void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::V
   (*du)[n * nodes_ + 1] = g[1];
   VectorXd rhs(n);
   for (int k = ntst_ - 1; k >= 1; --k) {
-    const RowMatrix& p = pivots_[k];
+    // chain_[k] columns: v_k | v_0 | v_{k+1} | g | rhs; its top n rows pivot.
+    const auto p = chain_[k].topRows(n);
     if (homogeneous)
       rhs.setZero();
     else
@@ -438,8 +614,8 @@ void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::V
     else
       ri = w.col(cb).head(npiv);
     ri.noalias() -= w.block(0, cl, npiv, n) * prof.col(j * m);
-    ri.noalias() -= w.block(0, cr, npiv, n) * prof.col((j + 1) * m);
-    ri.noalias() -= w.block(0, cg, npiv, 2) * g;
+    ri.noalias() -= w.block(0, cl + n, npiv, n) * prof.col((j + 1) * m);
+    ri.noalias() -= w.block(0, cl + 2 * n, npiv, 2) * g;
     w.topLeftCorner(npiv, npiv).triangularView<Eigen::Upper>().solveInPlace(ri);
     for (int i = 1; i < m; ++i) prof.col(j * m + i) = ri.segment((i - 1) * n, n);
   }

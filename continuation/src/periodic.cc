@@ -103,6 +103,10 @@ struct State {
   double pd = 0.0, lpc = 0.0, ns = 0.0;
   VectorXd hmin, hmax;
   int newton_iterations = 0;
+  // The chord corrector's first contraction ||dU_2|| / ||dU_1|| (0 when it
+  // converged in one step) and the Jacobians its contraction test asked for.
+  double contraction = 0.0;
+  int refactors = 0;
 };
 
 // The predictor-corrector on one mesh.
@@ -118,6 +122,8 @@ class Engine {
     sys_ = std::make_unique<CollocationSystem>(vf_, pidx_, mesh, ncol);
     border_ = MatrixXd::Zero(2, sys_->size());
     have_tangent_ = false;
+    at_solution_ = Known::kNothing;
+    stale_ = true;
   }
 
   CollocationSystem& sys() { return *sys_; }
@@ -148,17 +154,37 @@ class Engine {
 
   // Newton on collocation + phase (against `ref`) + row 1 of border_
   // (residual row1 . (u - base) - target). On success *u is the solution.
-  // With want_tangent, every iteration also solves (same elimination) the
-  // tangent system at its iterate u_k: the Jacobian at u_k bordered by the
-  // phase row against u_k and row 1, rhs (0, 1); Finish takes the last one
-  // (a Jacobian and phase row <= newton_tol relative from the solution).
+  // With o_.chord, a chord (simplified Newton) iteration: the Jacobian and
+  // its factorisation are those of the last point where the system was
+  // linearised (the last solution, on this mesh), only the residual is
+  // evaluated at each iterate, and the Jacobian is re-evaluated at the
+  // iterate when a step contracts by less than chord_contraction (or
+  // grows). The iteration stops on ||dU|| <= newton_tol max(1, ||U||) with
+  // the residual at the new iterate <= residual_tol max(1, ||U||); with
+  // jacobian_at_solution, the system is then linearised at the solution
+  // itself (for Finish's tangent and multipliers), else only its residual is
+  // evaluated. *its counts the solves.
   bool Newton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-              std::string* why, bool want_tangent = false) {
+              std::string* why, bool jacobian_at_solution = true) {
+    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution)
+                    : FullNewton(u, ref, base, target, its, why, jacobian_at_solution);
+  }
+
+  // Newton with a Jacobian per iteration. With want_tangent, every
+  // iteration also solves (same elimination) the tangent system at its
+  // iterate u_k: the Jacobian at u_k bordered by the phase row against u_k
+  // and row 1, rhs (0, 1); Finish takes the last one and the multipliers of
+  // that Jacobian (<= newton_tol relative from the solution).
+  bool FullNewton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
+                  std::string* why, bool want_tangent) {
     SetPhaseRow(ref);
+    at_solution_ = Known::kNothing;
     have_tangent_ = false;
     if (want_tangent) border2_.resize(2, sys_->size());
     VectorXd du;
     for (int it = 1; it <= o_.max_newton_iterations; ++it) {
+      ++diag_->residual_evaluations;
+      ++diag_->jacobian_evaluations;
       if (sys_->Linearize(*u, params_) != EvalStatus::kOk) {
         *why = "the vector field is undefined on the orbit";
         return false;
@@ -200,25 +226,112 @@ class Engine {
     return false;
   }
 
-  // At a solution u: tangent (bordered by the phase row against Newton's
-  // last iterate and border row 1 as set; solved with Newton's last step when
-  // Newton was asked for it, else here against u itself), multipliers and
-  // test functions. The Jacobian is the one of Newton's last iterate, a step
-  // of <= newton_tol relative from u: its tangent and multipliers differ from
-  // those at u by O(newton_tol).
-  bool Finish(const VectorXd& u, State* s, std::string* why) {
-    if (!ResidualOk(u, why)) return false;
-    VectorXd t;
-    if (have_tangent_) {
-      t = tangent_;  // solved alongside Newton's last step
-    } else {
-      SetPhaseRow(u);
+  // The chord iteration (PeriodicOptions::chord).
+  bool Chord(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
+             std::string* why, bool jacobian_at_solution) {
+    SetPhaseRow(ref);
+    at_solution_ = Known::kNothing;
+    have_tangent_ = false;
+    const auto eval = [&](bool jacobian) {
+      ++diag_->residual_evaluations;
+      if (jacobian) ++diag_->jacobian_evaluations;
+      return (jacobian ? sys_->Linearize(*u, params_) : sys_->UpdateResidual(*u, params_)) ==
+             EvalStatus::kOk;
+    };
+    bool refactor = stale_ || !sys_->factored();
+    if (!eval(refactor)) {
+      stale_ = true;
+      *why = "the vector field is undefined on the orbit";
+      return false;
+    }
+    // The first contraction ||dU_2|| / ||dU_1|| (both with the same
+    // Jacobian; 0 if the first step converged) and the Jacobians the
+    // contraction test asked for: the step control's measures.
+    contraction_ = 0.0;
+    refactors_ = 0;
+    VectorXd du;
+    double last = std::numeric_limits<double>::infinity(), first = 0.0;
+    int jacobians = refactor ? 1 : 0;
+    const int max_its = 4 * o_.max_newton_iterations;
+    for (int it = 1; it <= max_its; ++it) {
+      const Eigen::Vector2d rb(-border_.row(0).dot(*u - ref), -(border_.row(1).dot(*u - base) - target));
       ++diag_->corrector_solves;
-      if (!sys_->Solve(border_, Eigen::Vector2d(0.0, 1.0), true, &t)) {
-        *why = "singular collocation system at the solution";
+      if (!sys_->Solve(border_, rb, false, &du)) {
+        stale_ = true;
+        *why = "singular collocation system";
         return false;
       }
+      *u += du;
+      ++diag_->newton_iterations;
+      *its = it;
+      if (!u->allFinite() || (*u)[nn()] <= 0.0) {
+        stale_ = true;
+        *why = "Newton diverged (non-finite iterate or period <= 0)";
+        return false;
+      }
+      const double scale = std::max(1.0, u->lpNorm<Eigen::Infinity>());
+      const double step = du.lpNorm<Eigen::Infinity>();
+      const bool small = step <= o_.newton_tol * scale;
+      if (it == 1) first = step;
+      if (it == 2 && refactors_ == 0)
+        contraction_ = step > 100.0 * o_.newton_tol * scale ? step / first : 0.0;
+      // Converged in the step; where the linearisation is stiff (large |J|)
+      // a step that small can still leave a residual above residual_tol at
+      // the new iterate: iterate on then.
+      refactor = small ? jacobian_at_solution : step > o_.chord_contraction * last;
+      if (refactor && !small) {
+        ++refactors_;
+        if (++jacobians > o_.max_newton_iterations) break;
+      }
+      last = step;
+      if (!eval(refactor)) {
+        stale_ = true;
+        *why = "the vector field is undefined on the orbit";
+        return false;
+      }
+      if (small && (it == max_its ||
+                    sys_->ResidualNorm() <= o_.residual_tol * std::max(1.0, u->head(nn()).lpNorm<Eigen::Infinity>()))) {
+        stale_ = false;
+        at_solution_ = refactor ? Known::kJacobian : Known::kResidual;
+        return true;
+      }
     }
+    stale_ = true;
+    *why = "Newton did not converge in max_newton_iterations";
+    return false;
+  }
+
+  // At a solution u (Newton's): tangent (bordered by the phase row against
+  // u and border row 1 as set), multipliers and test functions, all from the
+  // Jacobian at u.
+  bool Finish(const VectorXd& u, State* s, std::string* why) {
+    if (have_tangent_) return FinishWith(tangent_, u, s, why);
+    if (at_solution_ != Known::kJacobian) {
+      ++diag_->jacobian_evaluations;
+      if (sys_->Linearize(u, params_) != EvalStatus::kOk) {
+        stale_ = true;
+        *why = "the vector field is undefined on the orbit";
+        return false;
+      }
+      at_solution_ = Known::kJacobian;
+    }
+    if (!ResidualOk(u, why)) return false;
+    VectorXd t;
+    SetPhaseRow(u);
+    ++diag_->corrector_solves;
+    if (!sys_->Solve(border_, Eigen::Vector2d(0.0, 1.0), true, &t)) {
+      stale_ = true;
+      *why = "singular collocation system at the solution";
+      return false;
+    }
+    return FinishWith(t, u, s, why, false);
+  }
+
+  // Finish with the tangent t (unnormalised), the multipliers of the last
+  // factorisation; check_residual: the residual at u first.
+  bool FinishWith(const VectorXd& t, const VectorXd& u, State* s, std::string* why,
+                  bool check_residual = true) {
+    if (check_residual && !ResidualOk(u, why)) return false;
     const double nt = std::sqrt(Inner(t, t));
     if (!(nt > 0.0) || !std::isfinite(nt)) {
       *why = "degenerate tangent";
@@ -276,9 +389,12 @@ class Engine {
     return sys_->ResidualAt(u, params_) <= o_.residual_tol * scale;
   }
 
+  // The collocation residual at the corrected u itself against
+  // residual_tol (from the chord iteration's last evaluation, which was at
+  // u, when known).
   bool ResidualOk(const VectorXd& u, std::string* why) {
     const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
-    const double res = sys_->ResidualAt(u, params_);
+    const double res = at_solution_ != Known::kNothing ? sys_->ResidualNorm() : sys_->ResidualAt(u, params_);
     if (!(res <= o_.residual_tol * scale)) {
       std::ostringstream m;
       m << "collocation residual " << res << " above residual_tol";
@@ -315,6 +431,8 @@ class Engine {
     if (!Newton(&u, pred, a.u, ds, &its, why, full)) return false;
     if (!(full ? Finish(u, b, why) : FinishLight(u, b, why))) return false;
     b->newton_iterations = its;
+    b->contraction = contraction_;
+    b->refactors = refactors_;
     if (check_angle) {
       const double c = std::clamp(Inner(b->t, a.t), -1.0, 1.0);
       if (std::acos(c) > o_.max_angle) {
@@ -391,9 +509,19 @@ class Engine {
   std::unique_ptr<CollocationSystem> sys_;
   MatrixXd border_, border2_;
   VectorXd row_;
-  // The tangent solved with Newton's last step (valid while have_tangent_).
+  // FullNewton's tangent, solved with its last step (valid while have_tangent_).
   VectorXd tangent_;
   bool have_tangent_ = false;
+  // What the system holds of Newton's solution: its residual, or also its
+  // Jacobian (Finish then needs no new linearisation).
+  enum class Known { kNothing, kResidual, kJacobian };
+  Known at_solution_ = Known::kNothing;
+  // The last chord corrector's contraction and refactorisations (State).
+  double contraction_ = 0.0;
+  int refactors_ = 0;
+  // The factorised Jacobian is of a failed iterate: the next corrector
+  // re-evaluates it at its initial guess.
+  bool stale_ = true;
 };
 
 // Adds the corrector solves made during its lifetime to *counter.
@@ -523,6 +651,8 @@ class Runner {
         return false;
       }
       done.newton_iterations = out->newton_iterations;
+      done.contraction = out->contraction;
+      done.refactors = out->refactors;
       *out = done;
     }
     return hi - lo <= tol;
@@ -619,9 +749,9 @@ class Runner {
         Stop(ContinuationStatus::kDiverged, "period above period_max (homoclinic orbit?)", t0);
         return;
       }
-      if (next.newton_iterations < o_.target_iterations)
+      if (Grow(next))
         ds = std::min(o_.ds_max, ds * o_.step_grow);
-      else if (next.newton_iterations > o_.target_iterations)
+      else if (Shrink(next))
         ds = std::max(o_.ds_min, ds * o_.step_shrink);
       cur = next;
       // Lost trivial multiplier: adapt the mesh at once (the usual cause is
@@ -657,6 +787,20 @@ class Runner {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
 
+  // Step control. Newton: by the iterations against target_iterations.
+  // Chord: by the first contraction against target_contraction (it grows
+  // like the step, while the number of chord iterations hardly changes
+  // with it); a corrector that needed a new Jacobian keeps the step, one
+  // that needed two or more shrinks it.
+  bool Grow(const State& s) const {
+    if (o_.chord) return s.refactors == 0 && s.contraction < o_.target_contraction / o_.step_grow;
+    return s.newton_iterations < o_.target_iterations;
+  }
+  bool Shrink(const State& s) const {
+    if (o_.chord) return s.refactors >= 2 || (s.refactors == 0 && s.contraction > o_.target_contraction);
+    return s.newton_iterations > o_.target_iterations;
+  }
+
   void Adapt(State* cur) {
     const SolveCounter count(&res_->diagnostics, &res_->diagnostics.adaptation_solves);
     const PeriodicOrbit o = eng_->sys().Unpack(cur->u, eng_->params());
@@ -672,10 +816,24 @@ class Runner {
     base.t[base.t.size() - 2] = cur->t[cur->t.size() - 2];
     base.t[base.t.size() - 1] = cur->t[cur->t.size() - 1];
     base.t /= std::sqrt(eng_->Inner(base.t, base.t));
+    // Corrected on the new mesh without a tangent and multipliers of its
+    // own (FinishLight: the Jacobian stays the one at the interpolated
+    // orbit, for the next step's chord iterations): the interpolated
+    // tangent and the multipliers and test functions of the same orbit on
+    // the old mesh (they differ by the discretisation error) go with it.
     State corrected;
     std::string why;
-    if (eng_->Step(base, 0.0, &corrected, false, &why)) {
+    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord)) {
+      if (o_.chord) {
+        corrected.t = base.t;
+        corrected.floquet = cur->floquet;
+        corrected.pd = cur->pd;
+        corrected.lpc = cur->lpc;
+        corrected.ns = cur->ns;
+      }
       corrected.newton_iterations = cur->newton_iterations;
+      corrected.contraction = cur->contraction;
+      corrected.refactors = cur->refactors;
       *cur = corrected;
       ++res_->diagnostics.mesh_adaptations;
     } else {
@@ -853,8 +1011,10 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   if (!(param_weight >= 0.0 && std::isfinite(param_weight))) return fail("param_weight must be >= 0");
   if (max_newton_iterations < 1) return fail("max_newton_iterations must be >= 1");
   if (!(newton_tol > 0.0)) return fail("newton_tol must be > 0");
+  if (!(chord_contraction > 0.0 && chord_contraction < 1.0)) return fail("chord_contraction must lie in (0, 1)");
   if (!(residual_tol > 0.0)) return fail("residual_tol must be > 0");
   if (target_iterations < 1) return fail("target_iterations must be >= 1");
+  if (!(target_contraction > 0.0 && target_contraction < 1.0)) return fail("target_contraction must lie in (0, 1)");
   if (!(step_grow >= 1.0)) return fail("step_grow must be >= 1");
   if (!(step_shrink > 0.0 && step_shrink <= 1.0)) return fail("step_shrink must lie in (0, 1]");
   if (!(max_angle > 0.0)) return fail("max_angle must be > 0");

@@ -203,7 +203,7 @@ TEST(CollocationBasis, GaussLegendreAndLagrangeIdentities) {
   EXPECT_THROW(CollocationBasis::Make(8), std::invalid_argument);
 }
 
-TEST(PeriodicOrbits, HopfNormalFormPeriodAmplitudeAndMultipliers) {
+void CheckHopfNormalFormBranch(bool chord) {
   const HopfNormalForm nf;
   const VectorField vf = MakeVectorField(nf);
   const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
@@ -215,6 +215,7 @@ TEST(PeriodicOrbits, HopfNormalFormPeriodAmplitudeAndMultipliers) {
   o.ds_max = 0.05;
   o.p_max = 0.2;
   o.detect_nonsmooth = false;
+  o.chord = chord;
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
   ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
   ASSERT_GE(r.branch.points.size(), 5u);
@@ -248,6 +249,11 @@ TEST(PeriodicOrbits, HopfNormalFormPeriodAmplitudeAndMultipliers) {
   // The start: T = 2 pi / omega at the Hopf point, amplitude ~ ds.
   EXPECT_NEAR(r.branch.points.front().period, 2.0 * kPi / nf.w, 1e-3);
 }
+
+TEST(PeriodicOrbits, HopfNormalFormPeriodAmplitudeAndMultipliers) { CheckHopfNormalFormBranch(false); }
+
+// The chord corrector meets the same closed-form values and tolerances.
+TEST(PeriodicOrbits, HopfNormalFormWithTheChordCorrector) { CheckHopfNormalFormBranch(true); }
 
 TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
   // max_tau x = r = sqrt(mu) reaches the surface x = 0.5 at mu = 0.25.
@@ -401,7 +407,8 @@ TEST(PeriodicOrbits, LorenzOrbitsFromTheSubcriticalHopfPoint) {
 
 class RosslerTest : public ::testing::Test {
  protected:
-  static PeriodicResult Run(int ntst, double ds_max, double ds, double max_angle = 0.3) {
+  static PeriodicResult Run(int ntst, double ds_max, double ds, double max_angle = 0.3,
+                            bool chord = false) {
     const VectorField vf = MakeVectorField(Rossler{});
     VectorXd p(3);
     p << 0.2, 0.2, 2.5;
@@ -412,6 +419,7 @@ class RosslerTest : public ::testing::Test {
     o.ds_max = ds_max;
     o.max_angle = max_angle;
     o.p_max = 3.0;
+    o.chord = chord;
     return ContinuePeriodicOrbits(vf, start, o);
   }
 };
@@ -456,6 +464,33 @@ TEST_F(RosslerTest, PeriodDoublingIndependentOfStepAndMesh) {
   // Mesh independence: O(h^8) mesh-point superconvergence of the periodic
   // solution and its monodromy; 50 -> 100 intervals changes c by < 1e-6 relative.
   EXPECT_LT(std::abs(pc->point.param - pa->point.param), 1e-6 * pa->point.param);
+}
+
+// The chord corrector (one Jacobian per step, PeriodicOptions::chord)
+// solves the same equations: the period doubling it locates is Newton's to
+// the location tolerance (as between step sizes above), and its multipliers
+// come from the Jacobian at the located orbit. It must also actually save
+// Jacobians: at most about one and a half per step here, against Newton's
+// one per iteration (3 to 4 per step, plus the location trials).
+TEST_F(RosslerTest, ChordCorrectorLocatesTheSamePeriodDoublingWithFewerJacobians) {
+  const PeriodicResult newton = Run(50, 0.2, 0.01);
+  const PeriodicResult chord = Run(50, 0.2, 0.01, 0.3, true);
+  ASSERT_EQ(chord.status, ContinuationStatus::kReachedPMax) << chord.message;
+  const OrbitSpecialPoint* pn = FindSpecial(newton, PointType::kPeriodDoubling);
+  const OrbitSpecialPoint* pc = FindSpecial(chord, PointType::kPeriodDoubling);
+  ASSERT_TRUE(pn && pc);
+  EXPECT_EQ(pc->status, SpecialPointStatus::kConverged);
+  EXPECT_NEAR(pc->point.param, pn->point.param, 1e-8);
+  double nearest = 1e9;
+  for (const auto& m : pc->point.multipliers) nearest = std::min(nearest, std::abs(m + 1.0));
+  EXPECT_LT(nearest, 1e-6);
+  EXPECT_LT(pc->point.trivial_distance, 1e-8);
+  const PeriodicDiagnostics& dc = chord.diagnostics;
+  const PeriodicDiagnostics& dn = newton.diagnostics;
+  EXPECT_EQ(dn.jacobian_evaluations, dn.residual_evaluations);  // Newton: one per iteration
+  EXPECT_LT(dc.jacobian_evaluations, dc.residual_evaluations);
+  EXPECT_LT(dc.jacobian_evaluations, dn.jacobian_evaluations / 2)
+      << dc.jacobian_evaluations << " vs " << dn.jacobian_evaluations;
 }
 
 TEST_F(RosslerTest, BranchSwitchingAtPeriodDoubling) {
@@ -519,6 +554,58 @@ TEST_F(RosslerTest, MeshAdaptationKeepsTheSolution) {
   EXPECT_LT(std::abs(pb->point.param - pa->point.param), 1e-6 * pa->point.param);
 }
 
+// One factorisation serves solves with other border rows and right-hand
+// sides (Factor / Solve / UpdateResidual): each gives bit for bit what a
+// fresh system linearised at the same point gives, whether or not the border
+// rows are those of the previous solve (the chord iteration's cached path),
+// and a residual at another point is solved with the old Jacobian.
+TEST(CollocationSystem, FactorisationIsReusedExactlyAcrossSolves) {
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  const PeriodicOrbit o = OrbitFromHopf(h, 0.1, 12, 4);
+  const auto solve = [&](CollocationSystem* sys, const MatrixXd& border, bool hom) {
+    VectorXd du;
+    EXPECT_TRUE(sys->Solve(border, Eigen::Vector2d(0.3, -0.2), hom, &du));
+    return du;
+  };
+  CollocationSystem a(vf, 0, o.mesh, 4), b(vf, 0, o.mesh, 4);
+  const VectorXd u0 = a.Pack(o);
+  VectorXd u1 = u0;
+  u1.head(u1.size() - 2).array() += 1e-3;
+  MatrixXd b1 = MatrixXd::Zero(2, a.size()), b2 = b1;
+  for (int i = 0; i < a.size(); ++i) {
+    b1(0, i) = std::sin(0.7 * i);
+    b1(1, i) = std::cos(0.3 * i);
+    b2(0, i) = std::cos(1.1 * i);
+    b2(1, i) = std::sin(0.2 * i + 1.0);
+  }
+  ASSERT_EQ(a.Linearize(u0, o.params), EvalStatus::kOk);
+  const VectorXd first = solve(&a, b1, false);
+  const VectorXd other = solve(&a, b2, false);  // new border rows
+  const VectorXd again = solve(&a, b2, false);  // the cached border rows
+  const VectorXd hom = solve(&a, b2, true);
+  ASSERT_EQ(b.Linearize(u0, o.params), EvalStatus::kOk);
+  EXPECT_EQ(solve(&b, b2, false), other);
+  EXPECT_EQ(again, other);
+  EXPECT_EQ(solve(&b, b2, true), hom);
+  EXPECT_NE(first, other);
+  // A chord step: the residual at u1 solved with the Jacobian at u0.
+  ASSERT_EQ(a.UpdateResidual(u1, o.params), EvalStatus::kOk);
+  EXPECT_TRUE(a.factored());
+  const VectorXd chord = solve(&a, b2, false);
+  CollocationSystem c(vf, 0, o.mesh, 4);
+  ASSERT_EQ(c.Linearize(u1, o.params), EvalStatus::kOk);
+  const VectorXd newton = solve(&c, b2, false);
+  EXPECT_GT((chord - newton).norm(), 0.0);  // another Jacobian ...
+  EXPECT_LT((chord - newton).norm(), 0.1 * newton.norm());  // ... close to it
+  // A Jacobian at u1 for the old right-hand side: Linearize drops the
+  // factorisation, and the next solve factorises again.
+  ASSERT_EQ(a.Linearize(u1, o.params), EvalStatus::kOk);
+  EXPECT_FALSE(a.factored());
+  EXPECT_EQ(solve(&a, b2, false), newton);
+}
+
 TEST(PeriodicOptions, InvalidInputThrowsNamingTheField) {
   PeriodicOptions o;
   std::string err;
@@ -526,6 +613,14 @@ TEST(PeriodicOptions, InvalidInputThrowsNamingTheField) {
   o.ds_min = 0.0;
   EXPECT_FALSE(o.IsValid(&err));
   EXPECT_NE(err.find("ds_min"), std::string::npos);
+  o = PeriodicOptions();
+  o.chord_contraction = 1.0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("chord_contraction"), std::string::npos);
+  o = PeriodicOptions();
+  o.target_contraction = 0.0;
+  EXPECT_FALSE(o.IsValid(&err));
+  EXPECT_NE(err.find("target_contraction"), std::string::npos);
   const VectorField vf = MakeVectorField(HopfNormalForm{});
   PeriodicOrbit bad;
   bad.mesh = UniformMesh(4);

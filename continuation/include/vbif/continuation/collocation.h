@@ -32,9 +32,16 @@
 // eigenvalues of the pencil (A*, -B*) (QZ, so that a nearly singular B* of a
 // strongly unstable orbit gives a large multiplier, not a failed inversion).
 // Cost: O(ntst (n ncol)^3), no heap allocation per collocation point.
+// The elimination of the collocation and periodicity rows (Factor) is kept
+// with its multipliers and row exchanges, so that further solves with the
+// same Jacobian (other border rows, other right-hand sides: the tangent, a
+// chord iteration's residual) cost O(ntst (n ncol)^2); border rows equal to
+// the previous solve's are not even eliminated again. Every such solve
+// gives bit for bit what a fresh linearisation and solve would.
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/LU>
 #include <string>
 #include <vector>
 
@@ -120,11 +127,28 @@ class CollocationSystem {
   // +inf if f is undefined at a collocation point.
   double ResidualAt(const Eigen::VectorXd& u, const Eigen::VectorXd& params);
 
+  // The residuals at U (f only) as the right-hand side of the next Solve,
+  // keeping the last Linearize's Jacobian and its factorisation: a chord
+  // (simplified Newton) iteration solves with the Jacobian of an earlier
+  // iterate. ResidualNorm() then refers to U. kUndefined if f is undefined
+  // at a collocation point.
+  EvalStatus UpdateResidual(const Eigen::VectorXd& u, const Eigen::VectorXd& params);
+
+  // Factorises the last Linearize's Jacobian (the condensation of every
+  // interval and the elimination of the reduced system, all of which is
+  // independent of the border rows and of the right-hand side); Solve calls
+  // it when needed, so that any number of solves with other border rows or
+  // right-hand sides share one factorisation. false if numerically singular.
+  bool Factor();
+  // Whether the last Linearize's Jacobian is factorised.
+  bool factored() const { return factored_; }
+
   // Solves J dU = rhs, where J is the last Linearize's Jacobian bordered by
   // the two rows `border` (2 x size()), and rhs is minus the last residual
-  // (or zero if homogeneous) with border_rhs in the two border rows. false if
-  // the system is numerically singular. After a successful solve,
-  // Monodromy() and the multipliers refer to this linearisation.
+  // (Linearize's or UpdateResidual's; zero if homogeneous) with border_rhs
+  // in the two border rows. Factorises J first if needed. false if the
+  // system is numerically singular. After a successful solve, Monodromy()
+  // and the multipliers refer to this linearisation.
   bool Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs, bool homogeneous,
              Eigen::VectorXd* du);
   // The same, and with the same elimination of the collocation rows (the
@@ -161,6 +185,8 @@ class CollocationSystem {
   void IntegralRow(const Eigen::VectorXd& v, bool derivative, Eigen::VectorXd* row) const;
 
  private:
+  bool FinalSolve(bool homogeneous, const Eigen::Vector2d& border_rhs, bool two,
+                  const Eigen::Vector2d& border2_rhs, Eigen::VectorXd* du, Eigen::VectorXd* du2);
   void BackSubstitute(const Eigen::VectorXd& v0, const Eigen::VectorXd& vn,
                       const Eigen::Vector2d& g, bool homogeneous, Eigen::VectorXd* du) const;
 
@@ -173,18 +199,37 @@ class CollocationSystem {
   CollocationBasis basis_;
   // Per interval: the raw Jacobian (n ncol rows; columns interior | left |
   // right | T p) and residual, and the work copy after condensation (rows:
-  // n (ncol - 1) pivot rows, n condensed rows, 2 border rows; columns as raw
-  // plus rhs).
+  // n (ncol - 1) pivot rows, n condensed rows, with the multipliers below the
+  // diagonal, then 4 border rows; columns as raw plus the last solve's rhs).
   std::vector<Eigen::MatrixXd> raw_;
   std::vector<RowMatrix> work_;
   std::vector<Eigen::VectorXd> res_;
   Eigen::VectorXd per_res_;  // u_N - u_0
   double residual_norm_ = 0.0;
-  // Reduced elimination: saved pivot rows per mesh point k = 1..ntst-1
-  // (columns v_k | v_0 | v_{k+1} | g | rhs), the stacked work matrix, the
-  // carried equation and border rows, the final system.
-  std::vector<RowMatrix> pivots_;
+  // Row exchanges of each interval's condensation (n (ncol - 1) each).
+  std::vector<int> perm_;
+  // Reduced elimination: per mesh point k = 1..ntst-1 the factorised 2n
+  // rows of the carried equation and interval k (columns v_k | v_0 | v_{k+1}
+  // | g | rhs; the top n rows are the pivot rows, with the last solve's
+  // right-hand side) and their row exchanges, the border rows' work matrix,
+  // the carried equation and border rows, the final system.
+  std::vector<RowMatrix> chain_;
+  std::vector<int> chain_perm_;
   RowMatrix stack_;
+  Eigen::VectorXd stack_rhs_, rhs_work_;
+  bool factored_ = false;
+  // The border rows of the last solve, eliminated with the factorisation
+  // of generation border_generation_ (their multipliers: in work_'s border
+  // rows and, per mesh point k, in row k of chain_border_fac_), and the
+  // final system's factorisations: a solve with the same border rows (a
+  // chord iteration) only passes its right-hand side through.
+  long factor_generation_ = 0, border_generation_ = -1;
+  int border_rows_ = 0;
+  Eigen::MatrixXd border_cache_, border2_cache_;
+  RowMatrix chain_border_fac_;
+  Eigen::FullPivLU<Eigen::MatrixXd> final_lu_[2];
+  Eigen::VectorXd final_scale_[2];
+  bool final_factored_[2] = {false, false};
   Eigen::MatrixXd carry_, carry_border_, mesh_border_;
   Eigen::MatrixXd a_star_, b_star_;
   // Buffers for the field evaluations.

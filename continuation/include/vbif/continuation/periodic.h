@@ -168,9 +168,34 @@ struct PeriodicOptions {
   int max_newton_iterations = 10;
   double newton_tol = 1e-12;
   double residual_tol = 1e-7;
+  // Chord (simplified Newton) corrector: the iterations solve with the
+  // factorised Jacobian of the last point where the system was linearised
+  // on this mesh (usually the previous solution: one factorisation per step
+  // instead of one per iteration), and the Jacobian is re-evaluated at the
+  // iterate when a step is not below chord_contraction times the previous
+  // one. max_newton_iterations then bounds the Jacobian evaluations, and
+  // 4 max_newton_iterations the iterations. The solution is the same (to
+  // newton_tol), and the tangent and multipliers always come from the
+  // Jacobian at the solution. After a mesh adaptation the orbit is
+  // re-corrected on the new mesh but keeps the tangent and multipliers of
+  // the old one (interpolated; they differ by the discretisation error).
+  // false (the default): Newton, a Jacobian per iteration. On smooth
+  // problems the chord iteration takes about 30 % less time per step
+  // (bench_periodic_orbits); on the car's branch at gamma = 10 deg the
+  // Jacobian changes too fast along the stiff stretch before the front
+  // wheel's standstill for a reused one, and the branch takes more steps
+  // (bench_orbits_car ... chord), so Newton stays the default.
+  bool chord = false;
+  double chord_contraction = 0.3;
   // Step control: grow by step_grow after fewer than target_iterations
   // Newton iterations, shrink by step_shrink after more; halve on failure.
   int target_iterations = 4;
+  // With the chord corrector: grow by step_grow when the corrector's first
+  // contraction ||dU_2|| / ||dU_1|| is below target_contraction / step_grow,
+  // shrink by step_shrink when above target_contraction; a corrector that
+  // had to re-evaluate its Jacobian once keeps the step, more than once
+  // shrinks it.
+  double target_contraction = 0.3;
   double step_grow = 1.5;
   double step_shrink = 0.7;
   // Largest angle between successive tangents [rad] (beyond: step halved).
@@ -274,6 +299,10 @@ struct PeriodicDiagnostics {
   int angle_rejections = 0;
   int newton_iterations = 0;
   int corrector_solves = 0;
+  // Evaluations of the collocation residual, and of the Jacobian with it
+  // (each followed by a factorisation when solved with).
+  int residual_evaluations = 0;
+  int jacobian_evaluations = 0;
   int mesh_adaptations = 0;
   // Points whose multipliers came from the product eigensolver.
   int product_floquet = 0;
