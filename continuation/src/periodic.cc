@@ -140,6 +140,10 @@ class Engine {
     border_.row(1).setZero();
     border_(1, nn() + 1) = 1.0;
   }
+  void SetPeriodRow() {
+    border_.row(1).setZero();
+    border_(1, nn()) = 1.0;
+  }
   void SetPhaseRow(const VectorXd& ref) {
     sys_->IntegralRow(ref.head(nn()), true, &row_);
     border_.row(0).head(nn()) = row_.transpose();
@@ -326,10 +330,14 @@ class Engine {
     return true;
   }
 
-  // Corrects u0 at fixed parameter; tangent with dp = 1 oriented by sign.
-  bool Start(const VectorXd& u0, double sign, State* s, std::string* why) {
+  // Corrects u0 at fixed parameter (or, with fix_period, at fixed period);
+  // tangent with dp = 1 (dT = 1) oriented by sign.
+  bool Start(const VectorXd& u0, double sign, State* s, std::string* why, bool fix_period = false) {
     VectorXd u = u0;
-    SetParamRow();
+    if (fix_period)
+      SetPeriodRow();
+    else
+      SetParamRow();
     int its = 0;
     if (!Newton(&u, u0, u0, 0.0, &its, why, true)) return false;
     if (!Finish(u, s, why)) return false;
@@ -661,6 +669,10 @@ class Runner {
     const SolveCounter count(&res_->diagnostics, &res_->diagnostics.adaptation_solves);
     const PeriodicOrbit o = eng_->sys().Unpack(cur->u, eng_->params());
     const PeriodicOrbit t = eng_->sys().Unpack(cur->t, eng_->params());
+    // Equidistribution only: mesh points moved onto the switching crossings
+    // (AdaptMesh with the field, as for the labelled orbits of the car) make
+    // the branch stop at 544.59 N m on the car's front-wheel standstill
+    // passage (gamma = 10 deg), where it gets through without.
     const PeriodicOrbit a = AdaptMesh(o);
     // Tangent profile on the new mesh by the same interpolation.
     PeriodicOrbit ta = a;
@@ -1045,13 +1057,42 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   VectorXd y0(n + n * n);
   y0.head(n) = orbit.profile.col(0);
   Eigen::Map<MatrixXd>(y0.data() + n, n, n).setIdentity();
-  const CvodeResult cr = IntegrateOde(prob, 0.0, y0, 1.0, {}, cvode);
-  if (!cr.ok()) {
-    c.message = "CVODE failed: " + cr.message;
-    return c;
+  // Restarted at every zero of a switching function: across a kink of the
+  // field the BDF history (and its error estimate) would straddle two smooth
+  // pieces; from the restart every step lies in one of them.
+  const int ns = vf.num_switching();
+  if (ns > 0) {
+    prob.num_roots = ns;
+    prob.roots = [&vf, n, params](double, const VectorXd& y, VectorXd* g) {
+      vf.Switching(y.head(n), params, g);
+    };
   }
-  c.closure = (cr.x.head(n) - orbit.profile.col(0)).lpNorm<Eigen::Infinity>();
-  const MatrixXd m = Eigen::Map<const MatrixXd>(cr.x.data() + n, n, n);
+  CvodeOptions co = cvode;
+  co.stop_at_root = true;
+  CvodeIntegrator integrator;
+  CvodeResult cr;
+  double t = 0.0;
+  VectorXd y = y0;
+  long steps_left = co.max_steps;
+  while (true) {
+    co.max_steps = std::max(1L, steps_left);
+    cr = integrator.Integrate(prob, t, y, 1.0, {}, co);
+    if (!cr.ok()) {
+      c.message = "CVODE failed: " + cr.message;
+      return c;
+    }
+    steps_left -= cr.num_steps;
+    y = cr.x;
+    if (cr.status == CvodeStatus::kSuccess || !(cr.t < 1.0)) break;
+    ++c.restarts;
+    if (c.restarts > 10000 || steps_left <= 0) {
+      c.message = "CVODE failed: too many switching restarts";
+      return c;
+    }
+    t = cr.t;
+  }
+  c.closure = (y.head(n) - orbit.profile.col(0)).lpNorm<Eigen::Infinity>();
+  const MatrixXd m = Eigen::Map<const MatrixXd>(y.data() + n, n, n);
   Eigen::EigenSolver<MatrixXd> es(m, false);
   c.integration = ClassifyMultipliers(es.eigenvalues(), 1e-6);
   c.integration.monodromy = m;
@@ -1080,10 +1121,51 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   }
   c.multiplier_difference = worst;
   c.agree = c.matrix_difference <= tol && c.multiplier_difference <= tol;
+  // Eigenvalue condition numbers of CVODE's monodromy (||x|| ||y|| / |y^H x|
+  // from the right eigenvectors V and the rows of V^-1), over the multipliers
+  // above 1e-8 of the largest (the superstable ones differ by O(1e-15) anyway).
+  {
+    Eigen::EigenSolver<MatrixXd> ev(m, true);
+    const Eigen::MatrixXcd v = ev.eigenvectors();
+    Eigen::FullPivLU<Eigen::MatrixXcd> lu(v);
+    const double top = ev.eigenvalues().cwiseAbs().maxCoeff();
+    if (lu.isInvertible()) {
+      const Eigen::MatrixXcd w = lu.inverse();
+      for (int i = 0; i < n; ++i)
+        if (std::abs(ev.eigenvalues()[i]) >= 1e-8 * top)
+          c.multiplier_condition = std::max(c.multiplier_condition, v.col(i).norm() * w.row(i).norm());
+    } else {
+      c.multiplier_condition = std::numeric_limits<double>::infinity();
+    }
+  }
+  const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
+  const double mu_max = c.collocation.multipliers.size() ? std::abs(c.collocation.multipliers[0]) : 0.0;
+  std::ostringstream lim;
+  if (c.closure > 1e-4 * scale) {
+    lim << "CVODE left the orbit (closure " << c.closure << "): over one period the start's error is amplified "
+           "beyond the tolerance (collocation |mu| up to "
+        << mu_max << ", trivial multiplier off by " << c.collocation.trivial_distance
+        << "): a strongly unstable or unresolved orbit, which single shooting cannot check";
+  } else if (!c.agree && c.matrix_difference <= 10.0 * tol &&
+             c.multiplier_difference <= std::max(c.multiplier_condition * c.matrix_difference,
+                                                 std::sqrt(c.matrix_difference))) {
+    lim << "the multipliers are ill-conditioned (condition number " << c.multiplier_condition
+        << "): next to a fold of cycles the multiplier 1 is nearly double (a Jordan block), where a "
+           "matrix difference d moves the multipliers by up to ~sqrt(d)";
+    if (c.matrix_difference > tol)
+      lim << "; the matrix difference itself is of the size of CVODE's closure over the period ("
+          << c.closure << ")";
+  } else if (!c.agree && c.multiplier_condition * c.matrix_difference >= c.multiplier_difference &&
+             c.multiplier_condition > 1e3) {
+    lim << "multipliers ill-conditioned (condition number " << c.multiplier_condition
+        << "): the multiplier difference is within condition number x matrix difference";
+  }
+  c.limitation = lim.str();
   std::ostringstream msg;
   msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
       << ", multiplier difference " << c.multiplier_difference << " (tol " << tol
       << "), CVODE closure " << c.closure;
+  if (!c.limitation.empty()) msg << "; not attainable: " << c.limitation;
   c.message = msg.str();
   return c;
 }
@@ -1261,6 +1343,104 @@ PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst) {
   for (int k = 0; k < a.profile.cols(); ++k) a.profile.col(k) = orbit.Evaluate(a.NodeTime(k));
   a.profile.col(a.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
   return a;
+}
+
+std::vector<double> SwitchingCrossings(const VectorField& vf, const PeriodicOrbit& orbit) {
+  std::vector<double> out;
+  const int ns = vf.num_switching(), nodes = orbit.num_nodes();
+  if (ns == 0 || nodes < 2) return out;
+  VectorXd h(ns);
+  MatrixXd vals(ns, nodes);
+  for (int k = 0; k < nodes; ++k) {
+    vf.Switching(orbit.profile.col(k), orbit.params, &h);
+    vals.col(k) = h;
+  }
+  for (int q = 0; q < ns; ++q)
+    for (int k = 0; k + 1 < nodes; ++k) {
+      if ((vals(q, k) > 0.0) == (vals(q, k + 1) > 0.0)) continue;
+      double a = orbit.NodeTime(k), b = k + 1 == nodes - 1 ? 1.0 : orbit.NodeTime(k + 1);
+      const bool pos_a = vals(q, k) > 0.0;
+      // Bisection on the interval polynomial (the node pair lies in one interval).
+      for (int it = 0; it < 60 && b - a > 1e-15; ++it) {
+        const double m = 0.5 * (a + b);
+        vf.Switching(orbit.Evaluate(m), orbit.params, &h);
+        if ((h[q] > 0.0) == pos_a) a = m;
+        else b = m;
+      }
+      const double t = 0.5 * (a + b);
+      if (t > 0.0 && t < 1.0) out.push_back(t);
+    }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+PeriodicOrbit AdaptMesh(const VectorField& vf, const PeriodicOrbit& orbit, int ntst) {
+  PeriodicOrbit eq = AdaptMesh(orbit, ntst);
+  const std::vector<double> crossings = SwitchingCrossings(vf, orbit);
+  const int nt = eq.ntst();
+  if (crossings.empty() || nt < 2) return eq;
+  VectorXd mesh = eq.mesh;
+  std::vector<bool> fixed(nt + 1, false);
+  fixed[0] = fixed[nt] = true;
+  bool moved = false;
+  for (double t : crossings) {
+    // Nearest interior mesh point of the equidistributed mesh.
+    int j = 1;
+    for (int i = 2; i < nt; ++i)
+      if (std::abs(eq.mesh[i] - t) < std::abs(eq.mesh[j] - t)) j = i;
+    if (fixed[j] || !(t > mesh[j - 1] && t < mesh[j + 1])) continue;
+    // Never an interval below 1e-6 of its neighbour pair (a crossing next to
+    // tau = 0 or to another crossing stays inside its interval instead).
+    const double pair = mesh[j + 1] - mesh[j - 1];
+    if (t - mesh[j - 1] < 1e-6 * pair || mesh[j + 1] - t < 1e-6 * pair) continue;
+    mesh[j] = t;
+    fixed[j] = true;
+    moved = true;
+  }
+  if (!moved) return eq;
+  PeriodicOrbit a = eq;
+  a.mesh = mesh;
+  for (int k = 0; k < a.num_nodes(); ++k) a.profile.col(k) = orbit.Evaluate(a.NodeTime(k));
+  a.profile.col(a.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
+  return a;
+}
+
+double SwitchingMeshDistance(const VectorField& vf, const PeriodicOrbit& orbit) {
+  double worst = 0.0;
+  const int nt = orbit.ntst();
+  for (double t : SwitchingCrossings(vf, orbit)) {
+    const int j = std::clamp(static_cast<int>(std::upper_bound(orbit.mesh.data(), orbit.mesh.data() + nt + 1, t) -
+                                              orbit.mesh.data()) - 1,
+                             0, nt - 1);
+    const double h = orbit.mesh[j + 1] - orbit.mesh[j];
+    const double d = std::min(t - orbit.mesh[j], orbit.mesh[j + 1] - t);
+    worst = std::max(worst, std::max(0.0, d) / h);
+  }
+  return worst;
+}
+
+OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
+                             const PeriodicOptions& options, OrbitConstraint constraint) {
+  ValidateOptions(options);
+  const int pidx = ResolveParam(vf, options);
+  try {
+    orbit.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    Invalid(std::string("orbit.") + e.what());
+  }
+  OrbitCorrection c;
+  PeriodicDiagnostics diag;
+  Engine eng(vf, orbit.params, pidx, orbit.mesh, orbit.ncol, options, &diag);
+  State s;
+  std::string why;
+  if (!eng.Start(eng.sys().Pack(orbit), 1.0, &s, &why, constraint == OrbitConstraint::kPeriod)) {
+    c.message = "correction did not converge: " + why;
+    return c;
+  }
+  c.point = eng.MakePoint(s, true);
+  c.ok = true;
+  c.message = "ok";
+  return c;
 }
 
 }  // namespace vbif

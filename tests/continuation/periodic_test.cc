@@ -276,6 +276,47 @@ TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
   EXPECT_NEAR(r.branch.points.back().param, 0.4, 1e-12);
 }
 
+// The circle r = 0.7 of the normal form crosses x = 0.5 at 2 pi tau =
+// +-acos(0.5 / 0.7): SwitchingCrossings finds both, and AdaptMesh with the
+// field moves a mesh point onto each (a uniform mesh of 40 intervals has
+// neither on a mesh point).
+TEST(PeriodicOrbits, AdaptedMeshHasPointsOnTheSwitchingCrossings) {
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  const double r = 0.7;
+  PeriodicOrbit o;
+  o.ncol = 4;
+  o.mesh = UniformMesh(40);
+  o.period = 2.0 * kPi / (1.3 + 0.5 * r * r);  // T = 2 pi / (w - c mu / a)
+  o.params = VectorXd::Constant(1, r * r);
+  o.profile.resize(2, 40 * 4 + 1);
+  for (int k = 0; k < o.num_nodes(); ++k) {
+    const double th = 2.0 * kPi * o.NodeTime(k);
+    o.profile.col(k) << r * std::cos(th), r * std::sin(th);
+  }
+  const std::vector<double> c = SwitchingCrossings(vf, o);
+  ASSERT_EQ(c.size(), 2u);
+  const double t1 = std::acos(0.5 / r) / (2.0 * kPi);
+  // Degree-4 interpolation of cos over h = 1/40 of the period: error
+  // <= (2 pi / 40)^5 r / 5! ~ 5e-7 in x, over |dx/dtau| ~ 3 at the crossing.
+  EXPECT_NEAR(c[0], t1, 1e-6);
+  EXPECT_NEAR(c[1], 1.0 - t1, 1e-6);
+  EXPECT_GT(SwitchingMeshDistance(vf, o), 0.05);
+  const PeriodicOrbit a = AdaptMesh(vf, o);
+  ASSERT_EQ(a.ntst(), 40);
+  for (int j = 0; j < a.ntst(); ++j) EXPECT_GT(a.mesh[j + 1], a.mesh[j]);
+  // The crossings of the interpolated profile on the new mesh lie on mesh
+  // points up to the bisection's resolution (1e-15) and the interpolation's
+  // (the new profile is the old one's interpolant at the new nodes).
+  EXPECT_LT(SwitchingMeshDistance(vf, a), 1e-6);
+  // Corrected on that mesh, the orbit is the circle again.
+  PeriodicOptions po;
+  po.param_index = 0;
+  const OrbitCorrection fixed_t = CorrectOrbit(vf, a, po, OrbitConstraint::kPeriod);
+  ASSERT_TRUE(fixed_t.ok) << fixed_t.message;
+  EXPECT_NEAR(fixed_t.point.param, r * r, 1e-8);
+  EXPECT_NEAR(fixed_t.point.amplitude, r, 1e-8);
+}
+
 TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   const VectorField vf = MakeVectorField(QuinticNormalForm{});
   // Start on the stable outer orbit at mu = 0 (r^2 = 1), continue down in mu.

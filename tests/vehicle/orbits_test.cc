@@ -113,6 +113,48 @@ TEST(CarOrbits, LabelledOrbitsAgreeWithCvodeMonodromy) {
   EXPECT_TRUE(saw_pd);
 }
 
+// Orbit H (541.5 N m): both tires saturate along it and the front wheel
+// nearly stops while rolling (a stiff segment). With mesh points on the
+// switching crossings of the adhesion ellipses (where f is only C^1) the
+// collocation monodromy converges with the mesh and agrees with CVODE's
+// (restarted at each crossing) to the 1e-6; with the crossings inside
+// intervals it agreed only to 2e-6 .. 3e-4 on 240 .. 480 intervals.
+TEST(CarOrbits, OrbitHAgreesWithCvodeMonodromy) {
+  OrbitStudyOptions o;
+  o.from = 486.0;
+  o.to = 489.0;
+  o.continue_to = 541.6;
+  o.labels = {541.5};
+  o.steady.seeds = 2;
+  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), kGamma10, o);
+  const LabelledOrbit* h = nullptr;
+  for (const LabelledOrbit& lo : r.labelled)
+    if (lo.label == "Md=541.5") h = &lo;
+  ASSERT_NE(h, nullptr);
+  ASSERT_TRUE(h->refined) << h->message;
+  EXPECT_TRUE(h->rear_saturates);
+  EXPECT_TRUE(h->front_saturates);
+  ASSERT_TRUE(h->checked);
+  EXPECT_TRUE(h->check.agree) << h->check.message;
+  // CVODE stopped and restarted at the four crossings of the ellipses.
+  EXPECT_GE(h->check.restarts, 4);
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  EXPECT_LT(SwitchingMeshDistance(vf, h->point.orbit), 1e-6);
+}
+
+// Every labelled orbit either agrees with CVODE or says why the comparison
+// cannot reach the tolerance (the PD and LPC at 488.5177 N m lie 2e-8 N m
+// apart: the multiplier 1 is nearly double, a Jordan block).
+TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
+  const OrbitStudyResult& r = Study10();
+  for (const LabelledOrbit& lo : r.labelled) {
+    ASSERT_TRUE(lo.checked) << lo.label;
+    if (lo.check.agree) continue;
+    EXPECT_FALSE(lo.check.limitation.empty())
+        << lo.label << " at " << lo.point.param << ": " << lo.check.message;
+  }
+}
+
 TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
   const OrbitBranchRun& b = Study10().branches[0];
   const VectorField vf = MakeVectorField(SingleTrack5());

@@ -15,24 +15,50 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// Corrects `start` at its fixed parameter on an adapted mesh of `ntst`
-// intervals (ContinuePeriodicOrbits with max_steps = 0 returns the corrected
-// start with its multipliers).
-bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, const PeriodicOptions& po,
-            OrbitPoint* out, std::string* why) {
+// Re-solves `start` on an adapted mesh of `ntst` intervals with mesh points
+// on its switching crossings (AdaptMesh with the field), then re-adapts on
+// the refined solution until the crossings stay on mesh points (they move
+// with the solution); the constraints are tried in order (a special point
+// on a fold or on the near-vertical segment is singular at fixed Md, not at
+// fixed T). Then, while the trivial multiplier is off by more than
+// `trivial_goal` and ntst <= max_ntst / 2, the same on twice the intervals:
+// the trivial multiplier's distance from 1 is the a-posteriori error of the
+// collocation monodromy that the CVODE check compares.
+bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max_ntst,
+            double trivial_goal, const std::vector<OrbitConstraint>& constraints,
+            const PeriodicOptions& po, OrbitPoint* out, std::string* why) {
   PeriodicOptions o = po;
-  o.max_steps = 0;
   o.p_min = -std::numeric_limits<double>::infinity();
   o.p_max = std::numeric_limits<double>::infinity();
   o.ds = std::abs(o.ds);
-  const PeriodicOrbit a = AdaptMesh(AdaptMesh(start, ntst));
-  const PeriodicResult r = ContinuePeriodicOrbits(vf, a, o);
-  if (r.branch.points.empty()) {
-    *why = r.message;
+  const auto correct = [&](const PeriodicOrbit& a, OrbitPoint* p) {
+    for (OrbitConstraint c : constraints) {
+      const OrbitCorrection r = CorrectOrbit(vf, a, o, c);
+      if (r.ok) {
+        *p = r.point;
+        return true;
+      }
+      *why = r.message;
+    }
     return false;
+  };
+  PeriodicOrbit base = start;
+  bool have = false;
+  for (int nt = ntst;; nt *= 2) {
+    OrbitPoint p;
+    if (!correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) return have;
+    for (int k = 0; k < 3; ++k) {
+      // Re-adapted on the fine solution; the crossings land on mesh points.
+      OrbitPoint q;
+      if (!correct(AdaptMesh(vf, p.orbit), &q)) break;
+      p = q;
+      if (SwitchingMeshDistance(vf, p.orbit) <= 1e-8 && k >= 1) break;
+    }
+    *out = p;
+    have = true;
+    base = p.orbit;
+    if (p.trivial_distance <= trivial_goal || 2 * nt > max_ntst) return true;
   }
-  *out = r.branch.points.front();
-  return true;
 }
 
 }  // namespace
@@ -62,6 +88,7 @@ bool OrbitStudyOptions::IsValid(std::string* error) const {
   for (double l : labels)
     if (!std::isfinite(l)) return fail("labels must be finite");
   if (refine_factor < 1 || refine_factor > 20) return fail("refine_factor must lie in [1, 20]");
+  if (max_refine_ntst < 1) return fail("max_refine_ntst must be >= 1");
   if (!(monodromy_tol > 0.0)) return fail("monodromy_tol must be > 0");
   std::string why;
   PeriodicOptions p = periodic;
@@ -172,7 +199,15 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
     const bool is_value = lo.special_point < 0;
     // A requested value must be corrected at its Md in any case.
     const int nt = options.refine_factor > 1 || is_value ? fine : lo.point.orbit.ntst();
-    if (Refine(vf, lo.point.orbit, nt, po, &refined, &why)) {
+    // Requested values and end points stay at their Md; special points keep their period
+    // first (fixed Md is singular at an LPC and on the steep segment).
+    const bool at_md = is_value || lo.point.type == PointType::kEndPoint;
+    const std::vector<OrbitConstraint> constraints =
+        at_md ? std::vector<OrbitConstraint>{OrbitConstraint::kParameter}
+                 : std::vector<OrbitConstraint>{OrbitConstraint::kPeriod, OrbitConstraint::kParameter};
+    const int max_nt = std::max(nt, std::min(options.max_refine_ntst, nt * 8));
+    if (Refine(vf, lo.point.orbit, nt, max_nt, 0.1 * options.monodromy_tol, constraints, po, &refined,
+               &why)) {
       refined.type = lo.point.type;
       refined.step = lo.point.step;
       refined.s = lo.point.s;

@@ -104,7 +104,9 @@ FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double to
 
 // Independent check: the monodromy by CVODE on the variational equation
 // x' = T f(x, p), Phi' = T J_x(x, p) Phi, Phi(0) = I, over tau in [0, 1]
-// from x(0) = u(0), against the collocation monodromy.
+// from x(0) = u(0), against the collocation monodromy. The integration stops
+// at every zero of a switching function of vf (CVODE root finding) and is
+// restarted from there.
 struct MonodromyCheck {
   FloquetResult collocation, integration;
   // max_ij |M_coll - M_cvode| / max(1, max_ij |M_cvode|).
@@ -114,7 +116,21 @@ struct MonodromyCheck {
   double multiplier_difference = 0.0;
   // ||x(1) - u(0)||_inf of the integrated orbit (how periodic it is for CVODE).
   double closure = 0.0;
+  // CVODE restarts at zeros of the switching functions (the integration is
+  // restarted at every one, so that no step straddles a kink of the field).
+  int restarts = 0;
   bool agree = false;  // both differences <= tol and CVODE succeeded
+  // Largest eigenvalue condition number of CVODE's monodromy (over the
+  // multipliers above 1e-8 of the largest; inf for a defective matrix).
+  double multiplier_condition = 0.0;
+  // Non-empty when the comparison cannot reach tol for a reason of the orbit,
+  // not of either method's resolution: CVODE left a strongly unstable orbit
+  // (closure above 1e-4 max(1, |u|)), or the multipliers are ill-conditioned
+  // (matrix difference d <= 10 tol and a multiplier difference within
+  // max(condition number x d, sqrt(d)): the nearly double multiplier 1 next
+  // to a fold of cycles; or within condition number x d with a condition
+  // number above 1e3). The message then says "not attainable: ..." and why.
+  std::string limitation;
   std::string message;
 };
 
@@ -331,5 +347,51 @@ PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialP
 // points), with the profile interpolated onto it. ntst may differ from the
 // orbit's (0: keep).
 PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst = 0);
+
+// The times tau in (0, 1) where a switching function h_k(u(tau), p) of vf
+// changes sign along the orbit (sign changes between consecutive nodes,
+// refined by bisection on the interval polynomial to ~1e-15), sorted. On
+// these the vector field of a piecewise-smooth model is only finitely smooth
+// (the car's adhesion ellipses: f is C^1, its second derivative jumps), so
+// the collocation polynomials lose their order on the interval that contains
+// one.
+std::vector<double> SwitchingCrossings(const VectorField& vf, const PeriodicOrbit& orbit);
+
+// The same equidistribution, then the mesh point nearest to each switching
+// crossing (SwitchingCrossings) is moved onto it, so that no interval
+// contains a kink of the field in its interior (mesh points 0 and 1 stay;
+// a crossing in the first or last interval moves mesh point 1 or ntst - 1;
+// two crossings never share a mesh point: the later one is then left
+// inside its interval). On the car's orbit H (541.5 N m, gamma = 10 deg)
+// this is what makes the collocation monodromy converge with the mesh:
+// with the kinks inside intervals its trivial multiplier is off by 3e-6 at
+// 240 and 3e-4 at 480 intervals; with mesh points on them, 5e-8 at 480.
+// Without switching functions this is AdaptMesh(orbit, ntst).
+PeriodicOrbit AdaptMesh(const VectorField& vf, const PeriodicOrbit& orbit, int ntst = 0);
+
+// Largest distance from a switching crossing of `orbit` to its nearest mesh
+// point, relative to the width of the interval it lies in (0: every
+// crossing on a mesh point, or none).
+double SwitchingMeshDistance(const VectorField& vf, const PeriodicOrbit& orbit);
+
+// Which of the orbit's period and parameter CorrectOrbit keeps fixed.
+enum class OrbitConstraint {
+  kParameter,  // p = params[param_index] (singular at a fold of cycles)
+  kPeriod,     // T (singular where T is extremal along the branch)
+};
+
+// Corrects `orbit` on its own mesh by Newton (options: tolerances, ncol as
+// in the orbit) with the phase condition against itself and the constraint
+// fixed; the result carries multipliers, stability and switching extrema as
+// on a branch. ok false with a message if Newton fails. Throws like
+// ContinuePeriodicOrbits on invalid options or orbit.
+struct OrbitCorrection {
+  bool ok = false;
+  std::string message;
+  OrbitPoint point;
+};
+OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
+                             const PeriodicOptions& options,
+                             OrbitConstraint constraint = OrbitConstraint::kParameter);
 
 }  // namespace vbif

@@ -48,6 +48,11 @@ struct OrbitStudyOptions {
   // branch's intervals (1: as on the branch) before their multipliers are
   // reported and checked against CVODE.
   int refine_factor = 3;
+  // Then, while the trivial multiplier of a labelled orbit is farther than
+  // 0.1 monodromy_tol from 1, it is re-solved on twice the intervals, up to
+  // min(max_refine_ntst, 8 refine_factor ntst) (the trivial multiplier's
+  // distance from 1 is the a-posteriori error of the collocation monodromy).
+  int max_refine_ntst = 1920;
   // CVODE monodromy check of every labelled orbit (tolerance of agreement).
   bool check_monodromy = true;
   double monodromy_tol = 1e-6;
