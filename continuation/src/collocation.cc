@@ -318,12 +318,23 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
 }
 
 double CollocationSystem::ResidualAt(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
+  return Residuals(u, params, false);
+}
+
+EvalStatus CollocationSystem::UpdateResidual(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
+  residual_norm_ = Residuals(u, params, true);
+  return std::isfinite(residual_norm_) ? EvalStatus::kOk : EvalStatus::kUndefined;
+}
+
+double CollocationSystem::Residuals(const Eigen::VectorXd& u, const Eigen::VectorXd& params,
+                                    bool store) {
   const int n = n_, m = ncol_;
   const Eigen::Map<const MatrixXd> prof(u.data(), n, nodes_);
   const double period = u[n * nodes_];
   pfull_ = params;
   pfull_[pidx_] = u[n * nodes_ + 1];
   double rnorm = (prof.col(nodes_ - 1) - prof.col(0)).lpNorm<Eigen::Infinity>();
+  if (store) per_res_ = prof.col(nodes_ - 1) - prof.col(0);
   VectorXd rk(n);
   for (int j = 0; j < ntst_; ++j) {
     const double h = mesh_[j + 1] - mesh_[j];
@@ -334,38 +345,10 @@ double CollocationSystem::ResidualAt(const Eigen::VectorXd& u, const Eigen::Vect
       rk /= h;
       rk -= period * f_;
       rnorm = std::max(rnorm, rk.lpNorm<Eigen::Infinity>());
+      if (store) res_[j].segment(k * n, n) = rk;
     }
   }
   return std::isfinite(rnorm) ? rnorm : std::numeric_limits<double>::infinity();
-}
-
-EvalStatus CollocationSystem::UpdateResidual(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
-  const int n = n_, m = ncol_;
-  const Eigen::Map<const MatrixXd> prof(u.data(), n, nodes_);
-  const double period = u[n * nodes_];
-  pfull_ = params;
-  pfull_[pidx_] = u[n * nodes_ + 1];
-  double rnorm = 0.0;
-  for (int j = 0; j < ntst_; ++j) {
-    const double h = mesh_[j + 1] - mesh_[j];
-    VectorXd& r = res_[j];
-    for (int k = 0; k < m; ++k) {
-      x_.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
-      if (vf_.F(x_, pfull_, &f_) != EvalStatus::kOk) {
-        residual_norm_ = std::numeric_limits<double>::infinity();
-        return EvalStatus::kUndefined;
-      }
-      auto rk = r.segment(k * n, n);
-      rk.noalias() = prof.middleCols(j * m, m + 1) * basis_.d.row(k).transpose();
-      rk /= h;
-      rk -= period * f_;
-      rnorm = std::max(rnorm, rk.lpNorm<Eigen::Infinity>());
-    }
-  }
-  per_res_ = prof.col(nodes_ - 1) - prof.col(0);
-  residual_norm_ = std::max(rnorm, per_res_.lpNorm<Eigen::Infinity>());
-  if (!std::isfinite(residual_norm_)) return EvalStatus::kUndefined;
-  return EvalStatus::kOk;
 }
 
 bool CollocationSystem::Factor() {

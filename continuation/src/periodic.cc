@@ -959,6 +959,20 @@ class Runner {
   double s_ = 0.0;
 };
 
+// Validates the options and the orbit (`what` names it in the message);
+// returns the continuation parameter's index.
+int ValidateRun(const VectorField& vf, const PeriodicOptions& options, const PeriodicOrbit& orbit,
+                const char* what) {
+  ValidateOptions(options);
+  const int pidx = ResolveParam(vf, options);
+  try {
+    orbit.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    Invalid(std::string(what) + "." + e.what());
+  }
+  return pidx;
+}
+
 void InitBranch(const VectorField& vf, int pidx, PeriodicResult* r) {
   r->branch.param_index = pidx;
   r->branch.state_names = vf.states();
@@ -1367,13 +1381,7 @@ PeriodicResult ContinueOrbitsFromHopf(const VectorField& vf, const HopfResult& h
 PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit& start,
                                       const PeriodicOptions& options,
                                       const OrbitObserver& observer) {
-  ValidateOptions(options);
-  const int pidx = ResolveParam(vf, options);
-  try {
-    start.Validate(vf.dim(), vf.num_params());
-  } catch (const std::invalid_argument& e) {
-    Invalid(std::string("start.") + e.what());
-  }
+  const int pidx = ValidateRun(vf, options, start, "start");
   const double p0 = start.params[pidx];
   if (p0 < options.p_min || p0 > options.p_max) Invalid("start: parameter outside [p_min, p_max]");
   PeriodicResult r;
@@ -1581,13 +1589,7 @@ double SwitchingMeshDistance(const VectorField& vf, const PeriodicOrbit& orbit) 
 
 OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
                              const PeriodicOptions& options, OrbitConstraint constraint) {
-  ValidateOptions(options);
-  const int pidx = ResolveParam(vf, options);
-  try {
-    orbit.Validate(vf.dim(), vf.num_params());
-  } catch (const std::invalid_argument& e) {
-    Invalid(std::string("orbit.") + e.what());
-  }
+  const int pidx = ValidateRun(vf, options, orbit, "orbit");
   OrbitCorrection c;
   PeriodicDiagnostics diag;
   Engine eng(vf, orbit.params, pidx, orbit.mesh, orbit.ncol, options, &diag);

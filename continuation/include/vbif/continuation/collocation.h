@@ -185,6 +185,9 @@ class CollocationSystem {
   void IntegralRow(const Eigen::VectorXd& v, bool derivative, Eigen::VectorXd* row) const;
 
  private:
+  // The residual norm at U (+inf where f is undefined); with store, the
+  // residuals become the right-hand side of the next Solve.
+  double Residuals(const Eigen::VectorXd& u, const Eigen::VectorXd& params, bool store);
   bool FinalSolve(bool homogeneous, const Eigen::Vector2d& border_rhs, bool two,
                   const Eigen::Vector2d& border2_rhs, Eigen::VectorXd* du, Eigen::VectorXd* du2);
   void BackSubstitute(const Eigen::VectorXd& v0, const Eigen::VectorXd& vn,
