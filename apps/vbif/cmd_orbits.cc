@@ -174,6 +174,10 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"matrix_difference", Jnum(lo.check.matrix_difference)},
                               {"multiplier_difference", Jnum(lo.check.multiplier_difference)},
                               {"closure", Jnum(lo.check.closure)},
+                              {"segments", lo.check.segments},
+                              {"restarts", lo.check.restarts},
+                              {"multiplier_condition", Jnum(lo.check.multiplier_condition)},
+                              {"limitation", lo.check.limitation},
                               {"message", lo.check.message}};
     if (lo.point.orbit.profile.cols() > 0) {
       WriteFileAtomic(out + "/" + name + ".csv", OrbitProfileCsv(vf, lo.point.orbit, columns));

@@ -1228,9 +1228,6 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     Eigen::Map<MatrixXd>(dy->data() + n, n, n) = period * jx * phi;
     return EvalStatus::kOk;
   };
-  VectorXd y0(n + n * n);
-  y0.head(n) = orbit.profile.col(0);
-  Eigen::Map<MatrixXd>(y0.data() + n, n, n).setIdentity();
   // Restarted at every zero of a switching function: across a kink of the
   // field the BDF history (and its error estimate) would straddle two smooth
   // pieces; from the restart every step lies in one of them.
@@ -1241,36 +1238,87 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
       vf.Switching(y.head(n), params, g);
     };
   }
-  CvodeOptions co = cvode;
-  co.stop_at_root = true;
   CvodeIntegrator integrator;
-  CvodeResult cr;
-  double t = 0.0;
-  VectorXd y = y0;
-  long steps_left = co.max_steps;
-  while (true) {
-    co.max_steps = std::max(1L, steps_left);
-    cr = integrator.Integrate(prob, t, y, 1.0, {}, co);
-    if (!cr.ok()) {
-      c.message = "CVODE failed: " + cr.message;
-      return c;
+  // One segment [t0, t1] from the orbit's state x0 with Phi = I: *phi its
+  // monodromy, *closure ||x(t1) - u(t1)||_inf; false with c.message set.
+  long steps_left = cvode.max_steps;
+  const auto segment = [&](double t0, double t1, MatrixXd* phi, double* closure) {
+    VectorXd y(n + n * n);
+    y.head(n) = orbit.Evaluate(t0);
+    if (t0 == 0.0) y.head(n) = orbit.profile.col(0);
+    Eigen::Map<MatrixXd>(y.data() + n, n, n).setIdentity();
+    CvodeOptions co = cvode;
+    co.stop_at_root = true;
+    double t = t0;
+    while (true) {
+      co.max_steps = std::max(1L, steps_left);
+      const CvodeResult cr = integrator.Integrate(prob, t, y, t1, {}, co);
+      if (!cr.ok()) {
+        c.message = "CVODE failed: " + cr.message;
+        return false;
+      }
+      steps_left -= cr.num_steps;
+      y = cr.x;
+      if (cr.status == CvodeStatus::kSuccess || !(cr.t < t1)) break;
+      ++c.restarts;
+      if (c.restarts > 10000 || steps_left <= 0) {
+        c.message = "CVODE failed: too many switching restarts";
+        return false;
+      }
+      t = cr.t;
     }
-    steps_left -= cr.num_steps;
-    y = cr.x;
-    if (cr.status == CvodeStatus::kSuccess || !(cr.t < 1.0)) break;
-    ++c.restarts;
-    if (c.restarts > 10000 || steps_left <= 0) {
-      c.message = "CVODE failed: too many switching restarts";
-      return c;
+    const VectorXd end = t1 == 1.0 ? VectorXd(orbit.profile.col(0)) : orbit.Evaluate(t1);
+    *closure = (y.head(n) - end).lpNorm<Eigen::Infinity>();
+    *phi = Eigen::Map<const MatrixXd>(y.data() + n, n, n);
+    return true;
+  };
+  // Single shooting over the period; where CVODE leaves the orbit (a
+  // strongly unstable one amplifies the start's error beyond 1e-8 of the
+  // state's scale), multiple shooting: 8, 64, ... segments starting from the
+  // orbit at mesh points, whose monodromies multiply to M (its multipliers
+  // by the periodic product eigensolver, which keeps the small ones
+  // accurate next to a large one).
+  const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
+  const int nt = orbit.ntst();
+  std::vector<MatrixXd> factors;
+  for (int k = 1;; k = std::min(nt, 8 * k)) {
+    factors.assign(k, MatrixXd());
+    c.closure = 0.0;
+    c.restarts = 0;
+    c.segments = k;
+    steps_left = cvode.max_steps;
+    for (int q = 0; q < k; ++q) {
+      double closure = 0.0;
+      const double t0 = q == 0 ? 0.0 : orbit.mesh[(q * nt) / k];
+      const double t1 = q == k - 1 ? 1.0 : orbit.mesh[((q + 1) * nt) / k];
+      // A failure (CVODE's steps collapsing on a stiff or singular stretch)
+      // is not cured by more segments: reported as it is.
+      if (!segment(t0, t1, &factors[q], &closure)) return c;
+      c.closure = std::max(c.closure, closure);
     }
-    t = cr.t;
+    if (c.closure <= 1e-8 * scale || k == nt) break;
   }
-  c.closure = (y.head(n) - orbit.profile.col(0)).lpNorm<Eigen::Infinity>();
-  const MatrixXd m = Eigen::Map<const MatrixXd>(y.data() + n, n, n);
-  Eigen::EigenSolver<MatrixXd> es(m, false);
-  c.integration = ClassifyMultipliers(es.eigenvalues(), 1e-6);
+  MatrixXd m = factors[0];
+  for (size_t q = 1; q < factors.size(); ++q) m = factors[q] * m;
+  if (factors.size() == 1) {
+    Eigen::EigenSolver<MatrixXd> es(m, false);
+    c.integration = ClassifyMultipliers(es.eigenvalues(), 1e-6);
+    c.integration.ok = es.info() == Eigen::Success;
+  } else {
+    // The periodic QR iteration does not converge on a (nearly) double
+    // multiplier of a Jordan block (next to a fold of cycles), where the
+    // moduli are not spread either: then the eigenvalues of M itself.
+    const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
+    if (pe.converged) {
+      c.integration = ClassifyMultipliers(pe.values, 1e-6);
+      c.integration.ok = true;
+    } else {
+      Eigen::EigenSolver<MatrixXd> es(m, false);
+      c.integration = ClassifyMultipliers(es.eigenvalues(), 1e-6);
+      c.integration.ok = es.info() == Eigen::Success;
+    }
+  }
   c.integration.monodromy = m;
-  c.integration.ok = es.info() == Eigen::Success;
   if (!c.collocation.ok || !c.integration.ok) {
     c.message = "multipliers not available: " + c.collocation.message;
     return c;
@@ -1312,14 +1360,17 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
       c.multiplier_condition = std::numeric_limits<double>::infinity();
     }
   }
-  const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
   const double mu_max = c.collocation.multipliers.size() ? std::abs(c.collocation.multipliers[0]) : 0.0;
   std::ostringstream lim;
   if (c.closure > 1e-4 * scale) {
-    lim << "CVODE left the orbit (closure " << c.closure << "): over one period the start's error is amplified "
-           "beyond the tolerance (collocation |mu| up to "
+    lim << "CVODE left the orbit (closure " << c.closure << " over each of " << c.segments
+        << " segments): the start's error is amplified beyond the tolerance (collocation |mu| up to "
         << mu_max << ", trivial multiplier off by " << c.collocation.trivial_distance
-        << "): a strongly unstable or unresolved orbit, which single shooting cannot check";
+        << "): a strongly unstable or unresolved orbit";
+  } else if (!c.agree && c.collocation.trivial_distance > tol) {
+    lim << "the collocation does not resolve this orbit: its trivial multiplier is off by "
+        << c.collocation.trivial_distance << " (CVODE's by " << c.integration.trivial_distance
+        << "), so its multipliers cannot agree to " << tol;
   } else if (!c.agree && c.matrix_difference <= 10.0 * tol &&
              c.multiplier_difference <= std::max(c.multiplier_condition * c.matrix_difference,
                                                  std::sqrt(c.matrix_difference))) {
@@ -1339,6 +1390,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
       << ", multiplier difference " << c.multiplier_difference << " (tol " << tol
       << "), CVODE closure " << c.closure;
+  if (c.segments > 1) msg << " (multiple shooting, " << c.segments << " segments)";
   if (!c.limitation.empty()) msg << "; not attainable: " << c.limitation;
   c.message = msg.str();
   return c;

@@ -66,6 +66,28 @@ struct HopfNormalForm {
   }
 };
 
+// The planar normal form (a = -1, no switching) driving an unstable third
+// direction z' = lam z + (r^2 - mu): the circle r^2 = mu, z = 0 is the orbit
+// (any error in r^2 grows along z like exp(lam t)); the Jacobian is block
+// triangular, so the multipliers are 1, exp(-2 mu T) and exp(lam T).
+struct UnstableNormalForm {
+  static constexpr int kDim = 3, kNumParams = 1, kNumSwitching = 0;
+  double w = 1.3, c = 0.5, lam = 4.0;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 1>& p, Vec<T, 3>* dx) const {
+    const T r2 = x[0] * x[0] + x[1] * x[1];
+    (*dx)[0] = p[0] * x[0] - w * x[1] + (-x[0] - c * x[1]) * r2;
+    (*dx)[1] = w * x[0] + p[0] * x[1] + (c * x[0] - x[1]) * r2;
+    (*dx)[2] = lam * x[2] + (r2 - p[0]);
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 3>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
+};
+
 // r' = r (mu + r^2 - r^4), theta' = 1 + 0.2 r^2.
 struct QuinticNormalForm {
   static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 0;
@@ -254,6 +276,36 @@ TEST(PeriodicOrbits, HopfNormalFormPeriodAmplitudeAndMultipliers) { CheckHopfNor
 
 // The chord corrector meets the same closed-form values and tolerances.
 TEST(PeriodicOrbits, HopfNormalFormWithTheChordCorrector) { CheckHopfNormalFormBranch(true); }
+
+// A strongly unstable orbit (mu_max = exp(lam T) ~ 1e8): single shooting
+// amplifies the start's error ~1e-15 to ~1e-7 over the period, so the check
+// shoots from 8 (or more) points of the orbit, and the product of the
+// segments' monodromies agrees with the collocation and with the closed
+// form (relative to max(1, |mu|), as the check measures).
+TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsOnAStronglyUnstableOrbit) {
+  const UnstableNormalForm nf;
+  const VectorField vf = MakeVectorField(nf);
+  const HopfResult h = LocateHopf(vf, Eigen::Vector3d(0.0, 0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ntst = 40;
+  o.ds = 0.01;
+  o.ds_max = 0.05;
+  o.p_max = 0.2;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const PeriodicOrbit& orbit = r.branch.points.back().orbit;
+  const double t = orbit.period, big = std::exp(nf.lam * t);
+  ASSERT_GT(big, 1e7);
+  const MonodromyCheck c = CheckMonodromy(vf, orbit, 1e-6);
+  EXPECT_TRUE(c.agree) << c.message;
+  EXPECT_GE(c.segments, 8);
+  EXPECT_LT(c.closure, 1e-8);
+  ASSERT_EQ(c.integration.multipliers.size(), 3);
+  EXPECT_NEAR(std::abs(c.integration.multipliers[0]) / big, 1.0, 1e-6);
+  EXPECT_NEAR(std::abs(c.collocation.multipliers[0]) / big, 1.0, 1e-6);
+}
 
 TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
   // max_tau x = r = sqrt(mu) reaches the surface x = 0.5 at mu = 0.25.

@@ -106,7 +106,11 @@ FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double to
 // x' = T f(x, p), Phi' = T J_x(x, p) Phi, Phi(0) = I, over tau in [0, 1]
 // from x(0) = u(0), against the collocation monodromy. The integration stops
 // at every zero of a switching function of vf (CVODE root finding) and is
-// restarted from there.
+// restarted from there. Where single shooting leaves the orbit (closure
+// above 1e-8 max(1, |u|): a strongly unstable orbit amplifies the start's
+// error), multiple shooting: 8, 64, ... segments (up to one per mesh
+// interval) from the orbit's states at mesh points, M the product of their
+// monodromies and its multipliers from PeriodicProductEigenvalues.
 struct MonodromyCheck {
   FloquetResult collocation, integration;
   // max_ij |M_coll - M_cvode| / max(1, max_ij |M_cvode|).
@@ -114,8 +118,11 @@ struct MonodromyCheck {
   // Largest distance between matched multipliers (greedy nearest matching),
   // relative to max(1, |mu|).
   double multiplier_difference = 0.0;
-  // ||x(1) - u(0)||_inf of the integrated orbit (how periodic it is for CVODE).
+  // ||x(1) - u(0)||_inf of the integrated orbit (how periodic it is for
+  // CVODE); with multiple shooting the largest ||x(t_end) - u(t_end)||_inf
+  // over the segments.
   double closure = 0.0;
+  int segments = 1;  // shooting segments
   // CVODE restarts at zeros of the switching functions (the integration is
   // restarted at every one, so that no step straddles a kink of the field).
   int restarts = 0;
@@ -123,9 +130,10 @@ struct MonodromyCheck {
   // Largest eigenvalue condition number of CVODE's monodromy (over the
   // multipliers above 1e-8 of the largest; inf for a defective matrix).
   double multiplier_condition = 0.0;
-  // Non-empty when the comparison cannot reach tol for a reason of the orbit,
-  // not of either method's resolution: CVODE left a strongly unstable orbit
-  // (closure above 1e-4 max(1, |u|)), or the multipliers are ill-conditioned
+  // Non-empty when the comparison cannot reach tol, and why: CVODE left a
+  // strongly unstable orbit (closure above 1e-4 max(1, |u|) even with
+  // multiple shooting), the collocation does not resolve the orbit (its
+  // trivial multiplier is off by more than tol), or the multipliers are ill-conditioned
   // (matrix difference d <= 10 tol and a multiplier difference within
   // max(condition number x d, sqrt(d)): the nearly double multiplier 1 next
   // to a fold of cycles; or within condition number x d with a condition
