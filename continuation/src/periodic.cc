@@ -1367,10 +1367,6 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
         << " segments): the start's error is amplified beyond the tolerance (collocation |mu| up to "
         << mu_max << ", trivial multiplier off by " << c.collocation.trivial_distance
         << "): a strongly unstable or unresolved orbit";
-  } else if (!c.agree && c.collocation.trivial_distance > tol) {
-    lim << "the collocation does not resolve this orbit: its trivial multiplier is off by "
-        << c.collocation.trivial_distance << " (CVODE's by " << c.integration.trivial_distance
-        << "), so its multipliers cannot agree to " << tol;
   } else if (!c.agree && c.matrix_difference <= 10.0 * tol &&
              c.multiplier_difference <= std::max(c.multiplier_condition * c.matrix_difference,
                                                  std::sqrt(c.matrix_difference))) {
@@ -1384,6 +1380,12 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
              c.multiplier_condition > 1e3) {
     lim << "multipliers ill-conditioned (condition number " << c.multiplier_condition
         << "): the multiplier difference is within condition number x matrix difference";
+  } else if (!c.agree && c.collocation.trivial_distance > tol) {
+    // Checked after the conditioning: at a fold of cycles both methods'
+    // trivial multipliers are off by ~sqrt(error), a Jordan block.
+    lim << "the collocation does not resolve this orbit: its trivial multiplier is off by "
+        << c.collocation.trivial_distance << " (CVODE's by " << c.integration.trivial_distance
+        << "), so its multipliers cannot agree to " << tol;
   }
   c.limitation = lim.str();
   std::ostringstream msg;
