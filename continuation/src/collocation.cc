@@ -390,6 +390,18 @@ bool CollocationSystem::Factor() {
   return true;
 }
 
+void CollocationSystem::IntervalRhs(int j, bool homogeneous) {
+  const int nm = n_ * ncol_, npiv = n_ * (ncol_ - 1), cb = npiv + 2 * n_ + 2;
+  RowMatrix& w = work_[j];
+  if (homogeneous) {
+    w.col(cb).head(nm).setZero();
+    return;
+  }
+  rhs_work_ = -res_[j];
+  ForwardRows(w, npiv, nm, perm_.data() + j * npiv, rhs_work_.data());
+  w.col(cb).head(nm) = rhs_work_;
+}
+
 bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
                               bool homogeneous, Eigen::VectorXd* du) {
   return Solve(border, border_rhs, homogeneous, du, nullptr, Eigen::Vector2d::Zero(), nullptr);
@@ -416,13 +428,7 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
     rb.head(2) = border_rhs;
     for (int j = 0; j < ntst_; ++j) {
       RowMatrix& w = work_[j];
-      if (homogeneous) {
-        w.col(cb).head(nm).setZero();
-      } else {
-        rhs_work_ = -res_[j];
-        ForwardRows(w, npiv, nm, perm_.data() + j * npiv, rhs_work_.data());
-        w.col(cb).head(nm) = rhs_work_;
-      }
+      IntervalRhs(j, homogeneous);
       for (int r = 0; r < nb; ++r)
         rb[r] += homogeneous ? 0.0 : BorderRhs(&w(nm + r, 0), npiv, rhs_work_.data(), 0.0);
     }
@@ -452,13 +458,7 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
   rhs_border.head(2) = border_rhs;
   for (int j = 0; j < ntst_; ++j) {
     RowMatrix& w = work_[j];
-    if (homogeneous) {
-      w.col(cb).head(nm).setZero();
-    } else {
-      rhs_work_ = -res_[j];
-      ForwardRows(w, npiv, nm, perm_.data() + j * npiv, rhs_work_.data());
-      w.col(cb).head(nm) = rhs_work_;
-    }
+    IntervalRhs(j, homogeneous);
     w.bottomRows(4).setZero();
     for (int i = 1; i < m; ++i) {
       w.block(nm, (i - 1) * n, 2, n) = border.middleCols((j * m + i) * n, n);

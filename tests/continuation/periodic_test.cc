@@ -225,17 +225,23 @@ TEST(CollocationBasis, GaussLegendreAndLagrangeIdentities) {
   EXPECT_THROW(CollocationBasis::Make(8), std::invalid_argument);
 }
 
-void CheckHopfNormalFormBranch(bool chord) {
-  const HopfNormalForm nf;
-  const VectorField vf = MakeVectorField(nf);
-  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
-  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+// Orbits of the normal forms from their Hopf point at mu = 0 up to mu = 0.2.
+PeriodicOptions NormalFormOptions() {
   PeriodicOptions o;
   o.param_index = 0;
   o.ntst = 40;
   o.ds = 0.01;
   o.ds_max = 0.05;
   o.p_max = 0.2;
+  return o;
+}
+
+void CheckHopfNormalFormBranch(bool chord) {
+  const HopfNormalForm nf;
+  const VectorField vf = MakeVectorField(nf);
+  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  PeriodicOptions o = NormalFormOptions();
   o.detect_nonsmooth = false;
   o.chord = chord;
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
@@ -287,13 +293,7 @@ TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsOnAStronglyUnstableOrbit) {
   const VectorField vf = MakeVectorField(nf);
   const HopfResult h = LocateHopf(vf, Eigen::Vector3d(0.0, 0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
   ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
-  PeriodicOptions o;
-  o.param_index = 0;
-  o.ntst = 40;
-  o.ds = 0.01;
-  o.ds_max = 0.05;
-  o.p_max = 0.2;
-  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, NormalFormOptions());
   ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
   const PeriodicOrbit& orbit = r.branch.points.back().orbit;
   const double t = orbit.period, big = std::exp(nf.lam * t);

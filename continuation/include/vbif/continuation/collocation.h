@@ -185,6 +185,9 @@ class CollocationSystem {
   void IntegralRow(const Eigen::VectorXd& v, bool derivative, Eigen::VectorXd* row) const;
 
  private:
+  // Interval j's right-hand side (minus its residual, or zero) through its
+  // condensation, into work_[j]'s rhs column (and rhs_work_).
+  void IntervalRhs(int j, bool homogeneous);
   // The residual norm at U (+inf where f is undefined); with store, the
   // residuals become the right-hand side of the next Solve.
   double Residuals(const Eigen::VectorXd& u, const Eigen::VectorXd& params, bool store);
