@@ -402,6 +402,16 @@ void CollocationSystem::IntervalRhs(int j, bool homogeneous) {
   w.col(cb).head(nm) = rhs_work_;
 }
 
+void CollocationSystem::ChainRhs(int k) {
+  const int n = n_, cb = n_ * (ncol_ - 1) + 2 * n_ + 2;
+  RowMatrix& s = chain_[k];
+  stack_rhs_.head(n) = carry_.col(2 * n + 2);
+  stack_rhs_.tail(n) = work_[k].block(n_ * (ncol_ - 1), cb, n, 1);
+  ForwardRows(s, n, 2 * n, chain_perm_.data() + k * n, stack_rhs_.data());
+  s.col(3 * n + 2) = stack_rhs_;
+  carry_.col(2 * n + 2) = stack_rhs_.tail(n);
+}
+
 bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
                               bool homogeneous, Eigen::VectorXd* du) {
   return Solve(border, border_rhs, homogeneous, du, nullptr, Eigen::Vector2d::Zero(), nullptr);
@@ -434,12 +444,7 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
     }
     carry_.col(2 * n + 2) = work_[0].block(npiv, cb, n, 1);
     for (int k = 1; k < ntst_; ++k) {
-      RowMatrix& s = chain_[k];
-      stack_rhs_.head(n) = carry_.col(2 * n + 2);
-      stack_rhs_.tail(n) = work_[k].block(npiv, cb, n, 1);
-      ForwardRows(s, n, 2 * n, chain_perm_.data() + k * n, stack_rhs_.data());
-      s.col(3 * n + 2) = stack_rhs_;
-      carry_.col(2 * n + 2) = stack_rhs_.tail(n);
+      ChainRhs(k);
       for (int r = 0; r < nb; ++r)
         rb[r] = BorderRhs(&chain_border_fac_(k, r * n), n, stack_rhs_.data(), rb[r]);
     }
@@ -479,11 +484,7 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
   carry_border_.block(0, 2 * n + 2, nb, 1) = rhs_border.head(nb);
   for (int k = 1; k < ntst_; ++k) {
     RowMatrix& s = chain_[k];
-    stack_rhs_.head(n) = carry_.col(2 * n + 2);
-    stack_rhs_.tail(n) = work_[k].block(npiv, cb, n, 1);
-    ForwardRows(s, n, 2 * n, chain_perm_.data() + k * n, stack_rhs_.data());
-    s.col(3 * n + 2) = stack_rhs_;
-    carry_.col(2 * n + 2) = stack_rhs_.tail(n);
+    ChainRhs(k);
     // Border rows, columns v_k | v_0 | v_{k+1} | g | rhs.
     stack_.setZero();
     stack_.block(0, 0, nb, n) = carry_border_.block(0, n, nb, n);

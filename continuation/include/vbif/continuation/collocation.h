@@ -188,6 +188,9 @@ class CollocationSystem {
   // Interval j's right-hand side (minus its residual, or zero) through its
   // condensation, into work_[j]'s rhs column (and rhs_work_).
   void IntervalRhs(int j, bool homogeneous);
+  // The carried right-hand side through mesh point k's stored elimination
+  // (pivot rows' part into chain_[k]'s rhs column, the rest carried on).
+  void ChainRhs(int k);
   // The residual norm at U (+inf where f is undefined); with store, the
   // residuals become the right-hand side of the next Solve.
   double Residuals(const Eigen::VectorXd& u, const Eigen::VectorXd& params, bool store);
