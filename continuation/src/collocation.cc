@@ -432,8 +432,11 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
   // The same border rows as the last solve with this factorisation (a
   // chord iteration): only the right-hand side goes through the
   // elimination, with the border rows' stored multipliers.
-  if (border_generation_ == factor_generation_ && border_rows_ == nb && border == border_cache_ &&
-      (!two || *border2 == border2_cache_)) {
+  const auto same = [](const MatrixXd& a, const MatrixXd& b) {
+    return a.rows() == b.rows() && a.cols() == b.cols() && a == b;
+  };
+  if (border_generation_ == factor_generation_ && border_rows_ == nb && same(border, border_cache_) &&
+      (!two || same(*border2, border2_cache_))) {
     Eigen::Vector4d rb = Eigen::Vector4d::Zero();
     rb.head(2) = border_rhs;
     for (int j = 0; j < ntst_; ++j) {
