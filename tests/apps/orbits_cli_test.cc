@@ -79,7 +79,16 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   for (const auto& lo : run["labelled"]) {
     if (lo["label"] != "Md=487.7") continue;
     g = true;
-    EXPECT_TRUE(lo["monodromy_check"]["agree"].get<bool>());
+    const auto& mc = lo["monodromy_check"];
+    EXPECT_TRUE(mc["agree"].get<bool>());
+    // G is mildly unstable at most and smooth along its orbit (both tires
+    // inside their ellipses, wheels turning forward): one shooting segment,
+    // no switching restart, a well-conditioned eigenproblem, no limitation.
+    EXPECT_EQ(mc["segments"].get<int>(), 1);
+    EXPECT_EQ(mc["restarts"].get<int>(), 0);
+    EXPECT_GE(mc["multiplier_condition"].get<double>(), 1.0);
+    EXPECT_LT(mc["multiplier_condition"].get<double>(), 1e3);
+    EXPECT_EQ(mc["limitation"].get<std::string>(), "");
     const std::string prof = Slurp(dir + "/" + lo["profile"].get<std::string>());
     EXPECT_EQ(prof.rfind("t [s],tau,v [m/s]", 0), 0u) << prof.substr(0, 200);
     EXPECT_NE(prof.find("Sx_r"), std::string::npos);
