@@ -4,10 +4,12 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numbers>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace vbif {
 namespace {
@@ -79,43 +81,75 @@ void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
   }
 }
 
+// The rows of the work matrices are padded to a multiple of four doubles
+// (ld), so that an elimination updates whole vectors of four (GCC's vector
+// extensions) from the multiple of four at or below its first column; the
+// entries below that column, which the update must not change, are put
+// back. Where the CPU has AVX2 an AVX2 clone of the kernels is chosen when
+// the library is loaded: the same IEEE operations in the same order, no
+// fused multiply-add, so every clone gives the same bits.
+using V4 = double __attribute__((vector_size(32), aligned(8)));
+
+#if defined(__GNUC__) && defined(__x86_64__) && !defined(__clang__)
+#define VBIF_KERNEL __attribute__((target_clones("avx2", "default")))
+#else
+#define VBIF_KERNEL
+#endif
+
+int Pad4(int cols) { return (cols + 3) & ~3; }
+
+// rr[q] -= fac pr[q] for q in [q0, ld) (q0 and ld multiples of 4), leaving
+// rr[q0..keep) as it was.
+inline void SubtractRow(double* __restrict rr, const double* __restrict pr, double fac, int q0,
+                        int keep, int ld) {
+  // (keep - q0 <= 3; all three are inside the row.)
+  const double s0 = rr[q0], s1 = rr[q0 + 1], s2 = rr[q0 + 2];
+  const V4 f = {fac, fac, fac, fac};
+  for (int q = q0; q < ld; q += 4) {
+    V4 x, y;
+    std::memcpy(&x, rr + q, sizeof x);
+    std::memcpy(&y, pr + q, sizeof y);
+    x -= f * y;
+    std::memcpy(rr + q, &x, sizeof x);
+  }
+  if (keep > q0) rr[q0] = s0;
+  if (keep > q0 + 1) rr[q0 + 1] = s1;
+  if (keep > q0 + 2) rr[q0 + 2] = s2;
+}
+
 // LU factorisation with partial row pivoting of the first npiv columns of
-// the first `rows` rows of m (all of them pivot candidates): as Eliminate,
-// but the multipliers are kept below the diagonal (rows are swapped whole,
-// as in LAPACK's getrf) and the pivot rows in perm[0..npiv), so that
+// the first `rows` rows of the row-major a (row stride ld, all rows pivot
+// candidates): the multipliers are kept below the diagonal (rows are swapped
+// whole, as in LAPACK's getrf) and the pivot rows in perm[0..npiv), so that
 // ForwardRows can later apply the same elimination to a right-hand side.
-bool FactorRows(RowMatrix& m, int npiv, int rows, int* perm) {
-  const int cols = static_cast<int>(m.cols());
-  double* a = m.data();
+VBIF_KERNEL bool FactorRows(double* a, int ld, int npiv, int rows, int* perm) {
   for (int c = 0; c < npiv; ++c) {
     int p = c;
-    double best = std::abs(a[c * cols + c]);
+    double best = std::abs(a[c * ld + c]);
     for (int r = c + 1; r < rows; ++r) {
-      const double v = std::abs(a[r * cols + c]);
+      const double v = std::abs(a[r * ld + c]);
       if (v > best) best = v, p = r;
     }
     if (!(best > 0.0)) return false;
     perm[c] = p;
-    if (p != c) std::swap_ranges(a + c * cols, a + (c + 1) * cols, a + p * cols);
-    const double* pr = a + c * cols;
+    if (p != c) std::swap_ranges(a + c * ld, a + (c + 1) * ld, a + p * ld);
+    const double* pr = a + c * ld;
     const double inv = 1.0 / pr[c];
+    const int q0 = (c + 1) & ~3;
     for (int r = c + 1; r < rows; ++r) {
-      double* rr = a + r * cols;
+      double* rr = a + r * ld;
       const double fac = rr[c] * inv;
+      if (fac != 0.0) SubtractRow(rr, pr, fac, q0, c, ld);
       rr[c] = fac;
-      if (fac == 0.0) continue;
-      for (int q = c + 1; q < cols; ++q) rr[q] -= fac * pr[q];
     }
   }
   return true;
 }
 
-// Applies FactorRows' elimination (row swaps and multipliers of m) to the
+// Applies FactorRows' elimination (row swaps and multipliers of a) to the
 // right-hand side y (size rows): afterwards y[0..npiv) are the pivot rows'
 // and y[npiv..rows) the remaining rows' right-hand sides.
-void ForwardRows(const RowMatrix& m, int npiv, int rows, const int* perm, double* y) {
-  const int cols = static_cast<int>(m.cols());
-  const double* a = m.data();
+void ForwardRows(const double* a, int ld, int npiv, int rows, const int* perm, double* y) {
   // Rows were swapped whole, so the multipliers are in the final row
   // order: all exchanges first, then the unit lower triangle (the same
   // operations, in the same order, as eliminating y alongside).
@@ -124,31 +158,30 @@ void ForwardRows(const RowMatrix& m, int npiv, int rows, const int* perm, double
   for (int c = 0; c < npiv; ++c) {
     const double yc = y[c];
     for (int r = c + 1; r < rows; ++r) {
-      const double fac = a[r * cols + c];
+      const double fac = a[r * ld + c];
       if (fac != 0.0) y[r] -= fac * yc;
     }
   }
 }
 
 // Eliminates the first npiv columns of the rows [first, first + count) of
-// m against the pivot rows [0, npiv) of the factor u (FactorRows; the
-// columns beyond npiv of both matrices correspond, the pivot rows'
+// m against the pivot rows [0, npiv) of the factor u (FactorRows; both with
+// row stride ld, their columns beyond npiv corresponding, the pivot rows'
 // right-hand sides in its columns beyond as well): the border rows of a
 // bordered solve, which never pivot. The multipliers are left in the
 // eliminated columns (for BorderRhs).
-void EliminateAgainst(const RowMatrix& u, int npiv, RowMatrix& m, int first, int count) {
-  const int cols = static_cast<int>(m.cols());
-  const double* a = u.data();
-  const int ucols = static_cast<int>(u.cols());
+VBIF_KERNEL void EliminateAgainst(const double* u, int ld, int npiv, double* m, int first,
+                                  int count) {
   for (int c = 0; c < npiv; ++c) {
-    const double* pr = a + c * ucols;
+    const double* pr = u + c * ld;
     const double inv = 1.0 / pr[c];
+    const int q0 = (c + 1) & ~3;
     for (int r = first; r < first + count; ++r) {
-      double* rr = m.data() + r * cols;
+      double* rr = m + r * ld;
       const double fac = rr[c] * inv;
       if (fac == 0.0) continue;
+      SubtractRow(rr, pr, fac, q0, c, ld);
       rr[c] = fac;
-      for (int q = c + 1; q < cols; ++q) rr[q] -= fac * pr[q];
     }
   }
 }
@@ -160,6 +193,26 @@ double BorderRhs(const double* fac, int npiv, const double* y, double b) {
   for (int c = 0; c < npiv; ++c)
     if (fac[c] != 0.0) b -= fac[c] * y[c];
   return b;
+}
+
+// sum_q a[q] x[q], q < len, in four interleaved partial sums (which the
+// compiler keeps in one vector register: no chain of dependent additions).
+inline double Dot(const double* a, const double* x, int len) {
+  double s[4] = {0.0, 0.0, 0.0, 0.0};
+  int q = 0;
+  for (; q + 4 <= len; q += 4)
+    for (int i = 0; i < 4; ++i) s[i] += a[q + i] * x[q + i];
+  for (; q < len; ++q) s[q % 4] += a[q] * x[q];
+  return (s[0] + s[1]) + (s[2] + s[3]);
+}
+
+// x (size rows) = U^{-1} x for the upper triangle of the first rows x rows
+// of the row-major a (stride ld): back substitution.
+void UpperSolve(const double* a, int ld, int rows, double* x) {
+  for (int r = rows - 1; r >= 0; --r) {
+    const double* ar = a + r * ld;
+    x[r] = (x[r] - Dot(ar + r + 1, x + r + 1, rows - r - 1)) / ar[r];
+  }
 }
 
 }  // namespace
@@ -234,25 +287,29 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
     if (!(mesh[j + 1] > mesh[j])) Invalid("mesh must be strictly increasing");
   nodes_ = ntst_ * ncol_ + 1;
   const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
-  const int raw_cols = npiv + 2 * n + 2;
-  raw_.assign(ntst_, MatrixXd::Zero(nm, raw_cols));
+  // Columns: interior | left | right | T p | rhs, padded.
+  ld_ = Pad4(npiv + 2 * n + 3);
   // Two border rows, and two more for a second, homogeneous system.
-  work_.assign(ntst_, RowMatrix::Zero(nm + 4, raw_cols + 1));
+  work_.assign(ntst_, RowMatrix::Zero(nm + 4, ld_));
   res_.assign(ntst_, VectorXd::Zero(nm));
   per_res_ = VectorXd::Zero(n);
   perm_.assign(static_cast<size_t>(ntst_) * npiv, 0);
-  chain_.assign(ntst_, RowMatrix::Zero(2 * n, 3 * n + 3));
+  // Columns: v_k | v_0 | v_{k+1} | g | rhs, padded.
+  ldc_ = Pad4(3 * n + 3);
+  chain_.assign(ntst_, RowMatrix::Zero(2 * n, ldc_));
   chain_perm_.assign(static_cast<size_t>(ntst_) * n, 0);
-  stack_ = RowMatrix::Zero(4, 3 * n + 3);
+  stack_ = RowMatrix::Zero(4, ldc_);
   stack_rhs_ = VectorXd::Zero(2 * n);
   chain_border_fac_ = RowMatrix::Zero(ntst_, 4 * n);
   rhs_work_ = VectorXd::Zero(nm);
-  carry_ = MatrixXd::Zero(n, 2 * n + 3);
-  carry_border_ = MatrixXd::Zero(4, 2 * n + 3);
-  mesh_border_ = MatrixXd::Zero(4, n * (ntst_ + 1));
+  back_work_ = VectorXd::Zero(3 * n + 2);
+  carry_ = RowMatrix::Zero(n, 2 * n + 3);
+  carry_border_ = RowMatrix::Zero(4, 2 * n + 3);
+  mesh_border_ = RowMatrix::Zero(4, n * (ntst_ + 1));
   a_star_ = MatrixXd::Zero(n, n);
   b_star_ = MatrixXd::Zero(n, n);
   x_ = VectorXd::Zero(n);
+  rk_ = VectorXd::Zero(n);
   f_ = VectorXd::Zero(n);
   jx_ = MatrixXd::Zero(n, n);
   jp_ = MatrixXd::Zero(n, vf.num_params());
@@ -280,40 +337,62 @@ PeriodicOrbit CollocationSystem::Unpack(const Eigen::VectorXd& u,
   return o;
 }
 
+void CollocationSystem::PointValues(const double* nodes, int k, double h, double* x,
+                                    double* dx) const {
+  const int n = n_, m = ncol_;
+  for (int a = 0; a < n; ++a) {
+    double xa = 0.0, da = 0.0;
+    for (int i = 0; i <= m; ++i) {
+      xa += nodes[i * n + a] * basis_.l(k, i);
+      da += nodes[i * n + a] * basis_.d(k, i);
+    }
+    x[a] = xa;
+    dx[a] = da / h;
+  }
+}
+
 EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
-  const int n = n_, m = ncol_, npiv = n * (m - 1);
+  const int n = n_, m = ncol_, npiv = n * (m - 1), ld = ld_;
   const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n;
   const Eigen::Map<const MatrixXd> prof(u.data(), n, nodes_);
   const double period = u[n * nodes_];
   pfull_ = params;
   pfull_[pidx_] = u[n * nodes_ + 1];
   const auto col_of = [&](int i) { return i == 0 ? cl : (i == m ? cr : (i - 1) * n); };
-  factored_ = false;
+  factored_ = linearized_ = false;
   double rnorm = 0.0;
   for (int j = 0; j < ntst_; ++j) {
     const double h = mesh_[j + 1] - mesh_[j];
-    MatrixXd& a = raw_[j];
+    // The Jacobian goes straight into the work matrix (row-major), which
+    // Factor then eliminates in place.
+    double* w = work_[j].data();
     VectorXd& r = res_[j];
+    dh_ = basis_.d / h;
     for (int k = 0; k < m; ++k) {
-      x_.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
+      PointValues(u.data() + j * m * n, k, h, x_.data(), rk_.data());
       if (vf_.Jacobian(x_, pfull_, &f_, &jx_, &jp_) != EvalStatus::kOk) return EvalStatus::kUndefined;
-      for (int i = 0; i <= m; ++i) {
-        auto blk = a.block(k * n, col_of(i), n, n);
-        blk.noalias() = (-period * basis_.l(k, i)) * jx_;
-        blk.diagonal().array() += basis_.d(k, i) / h;
+      for (int a = 0; a < n; ++a) {
+        double* row = w + (k * n + a) * ld;
+        for (int i = 0; i <= m; ++i) {
+          const double s = -period * basis_.l(k, i);
+          double* blk = row + col_of(i);
+          for (int b = 0; b < n; ++b) blk[b] = s * jx_(a, b);
+          blk[a] += dh_(k, i);
+        }
+        row[cg] = -f_[a];
+        row[cg + 1] = -period * jp_(a, pidx_);
       }
-      a.block(k * n, cg, n, 1) = -f_;
-      a.block(k * n, cg + 1, n, 1) = -period * jp_.col(pidx_);
-      auto rk = r.segment(k * n, n);
-      rk.noalias() = prof.middleCols(j * m, m + 1) * basis_.d.row(k).transpose();
-      rk /= h;
-      rk -= period * f_;
-      rnorm = std::max(rnorm, rk.lpNorm<Eigen::Infinity>());
+      for (int a = 0; a < n; ++a) {
+        const double v = rk_[a] - period * f_[a];
+        r[k * n + a] = v;
+        rnorm = std::max(rnorm, std::abs(v));
+      }
     }
   }
   per_res_ = prof.col(nodes_ - 1) - prof.col(0);
   residual_norm_ = std::max(rnorm, per_res_.lpNorm<Eigen::Infinity>());
   if (!std::isfinite(residual_norm_)) return EvalStatus::kUndefined;
+  linearized_ = true;
   return EvalStatus::kOk;
 }
 
@@ -335,55 +414,67 @@ double CollocationSystem::Residuals(const Eigen::VectorXd& u, const Eigen::Vecto
   pfull_[pidx_] = u[n * nodes_ + 1];
   double rnorm = (prof.col(nodes_ - 1) - prof.col(0)).lpNorm<Eigen::Infinity>();
   if (store) per_res_ = prof.col(nodes_ - 1) - prof.col(0);
-  VectorXd rk(n);
   for (int j = 0; j < ntst_; ++j) {
     const double h = mesh_[j + 1] - mesh_[j];
     for (int k = 0; k < m; ++k) {
-      x_.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
+      PointValues(u.data() + j * m * n, k, h, x_.data(), rk_.data());
       if (vf_.F(x_, pfull_, &f_) != EvalStatus::kOk) return std::numeric_limits<double>::infinity();
-      rk.noalias() = prof.middleCols(j * m, m + 1) * basis_.d.row(k).transpose();
-      rk /= h;
-      rk -= period * f_;
-      rnorm = std::max(rnorm, rk.lpNorm<Eigen::Infinity>());
-      if (store) res_[j].segment(k * n, n) = rk;
+      for (int a = 0; a < n; ++a) {
+        const double v = rk_[a] - period * f_[a];
+        if (store) res_[j][k * n + a] = v;
+        rnorm = std::max(rnorm, std::abs(v));
+      }
     }
   }
   return std::isfinite(rnorm) ? rnorm : std::numeric_limits<double>::infinity();
 }
 
 bool CollocationSystem::Factor() {
-  factored_ = false;
-  const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
-  const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
+  if (factored_) return true;
+  // The elimination works in place: once started, the Jacobian is gone.
+  if (!linearized_) return false;
+  linearized_ = false;
+  const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1), ld = ld_, lc = ldc_;
+  const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n;
   // Condensation of every interval's interior unknowns.
-  for (int j = 0; j < ntst_; ++j) {
-    RowMatrix& w = work_[j];
-    w.topLeftCorner(nm, cb) = raw_[j];
-    if (!FactorRows(w, npiv, nm, perm_.data() + j * npiv)) return false;
-  }
+  for (int j = 0; j < ntst_; ++j)
+    if (!FactorRows(work_[j].data(), ld, npiv, nm, perm_.data() + j * npiv)) return false;
   // The reduced block-bidiagonal system, eliminated sequentially; carry_
   // columns: v_0 | v_cur | g | rhs (the rhs is Solve's).
-  const RowMatrix& w0 = work_[0];
-  carry_.middleCols(0, n) = w0.block(npiv, cl, n, n);
-  carry_.middleCols(n, n) = w0.block(npiv, cr, n, n);
-  carry_.middleCols(2 * n, 2) = w0.block(npiv, cg, n, 2);
-  for (int k = 1; k < ntst_; ++k) {
-    const RowMatrix& wk = work_[k];
-    // chain_[k] columns: v_k | v_0 | v_{k+1} | g | rhs (Solve's).
-    RowMatrix& s = chain_[k];
-    s.setZero();
-    s.block(0, 0, n, n) = carry_.middleCols(n, n);
-    s.block(0, n, n, n) = carry_.middleCols(0, n);
-    s.block(0, 3 * n, n, 2) = carry_.middleCols(2 * n, 2);
-    s.block(n, 0, n, n) = wk.block(npiv, cl, n, n);
-    s.block(n, 2 * n, n, n) = wk.block(npiv, cr, n, n);
-    s.block(n, 3 * n, n, 2) = wk.block(npiv, cg, n, 2);
-    if (!FactorRows(s, n, 2 * n, chain_perm_.data() + k * n)) return false;
-    carry_.middleCols(0, n) = s.block(n, n, n, n);
-    carry_.middleCols(n, n) = s.block(n, 2 * n, n, n);
-    carry_.middleCols(2 * n, 2) = s.block(n, 3 * n, n, 2);
+  const int cc = 2 * n + 3;
+  double* carry = carry_.data();
+  for (int a = 0; a < n; ++a) {
+    const double* src = work_[0].data() + (npiv + a) * ld;
+    double* dst = carry + a * cc;
+    std::copy(src + cl, src + cl + n, dst);
+    std::copy(src + cr, src + cr + n, dst + n);
+    std::copy(src + cg, src + cg + 2, dst + 2 * n);
   }
-  a_star_ = carry_.middleCols(0, n);
+  for (int k = 1; k < ntst_; ++k) {
+    // chain_[k] columns: v_k | v_0 | v_{k+1} | g | rhs (Solve's).
+    double* s = chain_[k].data();
+    std::fill(s, s + 2 * n * lc, 0.0);
+    for (int a = 0; a < n; ++a) {
+      const double* c = carry + a * cc;
+      double* top = s + a * lc;
+      std::copy(c + n, c + 2 * n, top);
+      std::copy(c, c + n, top + n);
+      std::copy(c + 2 * n, c + 2 * n + 2, top + 3 * n);
+      const double* src = work_[k].data() + (npiv + a) * ld;
+      double* bot = s + (n + a) * lc;
+      std::copy(src + cl, src + cl + n, bot);
+      std::copy(src + cr, src + cr + n, bot + 2 * n);
+      std::copy(src + cg, src + cg + 2, bot + 3 * n);
+    }
+    if (!FactorRows(s, lc, n, 2 * n, chain_perm_.data() + k * n)) return false;
+    for (int a = 0; a < n; ++a) {
+      const double* bot = s + (n + a) * lc;
+      double* c = carry + a * cc;
+      std::copy(bot + n, bot + 3 * n, c);
+      std::copy(bot + 3 * n, bot + 3 * n + 2, c + 2 * n);
+    }
+  }
+  a_star_ = carry_.leftCols(n);
   b_star_ = carry_.middleCols(n, n);
   factored_ = true;
   ++factor_generation_;
@@ -391,25 +482,33 @@ bool CollocationSystem::Factor() {
 }
 
 void CollocationSystem::IntervalRhs(int j, bool homogeneous) {
-  const int nm = n_ * ncol_, npiv = n_ * (ncol_ - 1), cb = npiv + 2 * n_ + 2;
-  RowMatrix& w = work_[j];
+  const int nm = n_ * ncol_, npiv = n_ * (ncol_ - 1), cb = npiv + 2 * n_ + 2, ld = ld_;
+  double* w = work_[j].data();
   if (homogeneous) {
-    w.col(cb).head(nm).setZero();
+    for (int r = 0; r < nm; ++r) w[r * ld + cb] = 0.0;
     return;
   }
-  rhs_work_ = -res_[j];
-  ForwardRows(w, npiv, nm, perm_.data() + j * npiv, rhs_work_.data());
-  w.col(cb).head(nm) = rhs_work_;
+  double* y = rhs_work_.data();
+  const double* res = res_[j].data();
+  for (int r = 0; r < nm; ++r) y[r] = -res[r];
+  ForwardRows(w, ld, npiv, nm, perm_.data() + j * npiv, y);
+  for (int r = 0; r < nm; ++r) w[r * ld + cb] = y[r];
 }
 
 void CollocationSystem::ChainRhs(int k) {
-  const int n = n_, cb = n_ * (ncol_ - 1) + 2 * n_ + 2;
-  RowMatrix& s = chain_[k];
-  stack_rhs_.head(n) = carry_.col(2 * n + 2);
-  stack_rhs_.tail(n) = work_[k].block(n_ * (ncol_ - 1), cb, n, 1);
-  ForwardRows(s, n, 2 * n, chain_perm_.data() + k * n, stack_rhs_.data());
-  s.col(3 * n + 2) = stack_rhs_;
-  carry_.col(2 * n + 2) = stack_rhs_.tail(n);
+  const int n = n_, npiv = n_ * (ncol_ - 1), cb = npiv + 2 * n_ + 2, ld = ld_, lc = ldc_;
+  const int cc = 2 * n + 3;
+  double* s = chain_[k].data();
+  double* y = stack_rhs_.data();
+  double* carry = carry_.data();
+  const double* w = work_[k].data();
+  for (int a = 0; a < n; ++a) {
+    y[a] = carry[a * cc + 2 * n + 2];
+    y[n + a] = w[(npiv + a) * ld + cb];
+  }
+  ForwardRows(s, lc, n, 2 * n, chain_perm_.data() + k * n, y);
+  for (int r = 0; r < 2 * n; ++r) s[r * lc + 3 * n + 2] = y[r];
+  for (int a = 0; a < n; ++a) carry[a * cc + 2 * n + 2] = y[n + a];
 }
 
 bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector2d& border_rhs,
@@ -421,14 +520,15 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
                               bool homogeneous, Eigen::VectorXd* du, const Eigen::MatrixXd* border2,
                               const Eigen::Vector2d& border2_rhs, Eigen::VectorXd* du2) {
   if (!factored_ && !Factor()) return false;
-  const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
+  const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1), ld = ld_, lc = ldc_;
   const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n, cb = cg + 2;
-  const int nn = n * nodes_;
+  const int nn = n * nodes_, cc = 2 * n + 3, mb = n * (ntst_ + 1);
   const bool two = border2 != nullptr && du2 != nullptr;
   // Border rows: 2, or 4 with the second system's (rows 2, 3); they never
   // pivot, so the collocation rows' elimination (Factor) serves both, and
   // they are eliminated against its pivot rows here.
   const int nb = two ? 4 : 2;
+  const auto border_row = [&](int r) -> const MatrixXd& { return r < 2 ? border : *border2; };
   // The same border rows as the last solve with this factorisation (a
   // chord iteration): only the right-hand side goes through the
   // elimination, with the border rows' stored multipliers.
@@ -437,68 +537,92 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
   };
   if (border_generation_ == factor_generation_ && border_rows_ == nb && same(border, border_cache_) &&
       (!two || same(*border2, border2_cache_))) {
-    Eigen::Vector4d rb = Eigen::Vector4d::Zero();
-    rb.head(2) = border_rhs;
+    double rb[4] = {border_rhs[0], border_rhs[1], 0.0, 0.0};
     for (int j = 0; j < ntst_; ++j) {
-      RowMatrix& w = work_[j];
       IntervalRhs(j, homogeneous);
-      for (int r = 0; r < nb; ++r)
-        rb[r] += homogeneous ? 0.0 : BorderRhs(&w(nm + r, 0), npiv, rhs_work_.data(), 0.0);
+      if (homogeneous) continue;
+      const double* w = work_[j].data();
+      for (int r = 0; r < nb; ++r) rb[r] += BorderRhs(w + (nm + r) * ld, npiv, rhs_work_.data(), 0.0);
     }
-    carry_.col(2 * n + 2) = work_[0].block(npiv, cb, n, 1);
+    for (int a = 0; a < n; ++a) carry_(a, 2 * n + 2) = work_[0](npiv + a, cb);
     for (int k = 1; k < ntst_; ++k) {
       ChainRhs(k);
       for (int r = 0; r < nb; ++r)
         rb[r] = BorderRhs(&chain_border_fac_(k, r * n), n, stack_rhs_.data(), rb[r]);
     }
-    carry_border_.block(0, 2 * n + 2, nb, 1) = rb.head(nb);
+    for (int r = 0; r < nb; ++r) carry_border_(r, 2 * n + 2) = rb[r];
     return FinalSolve(homogeneous, border_rhs, two, border2_rhs, du, du2);
   }
-  // Border coefficients on the mesh values (node j m), on g, and its rhs.
-  for (int j = 0; j <= ntst_; ++j) {
-    mesh_border_.block(0, j * n, 2, n) = border.middleCols(j * m * n, n);
-    if (two) mesh_border_.block(2, j * n, 2, n) = border2->middleCols(j * m * n, n);
+  // Border coefficients on the mesh values (node j m), on g, and its rhs
+  // (mesh_border_ row-major: row r, column j n + i).
+  double* mbd = mesh_border_.data();
+  for (int r = 0; r < nb; ++r) {
+    const MatrixXd& bm = border_row(r);
+    const int br = r % 2;
+    for (int j = 0; j <= ntst_; ++j)
+      for (int i = 0; i < n; ++i) mbd[r * mb + j * n + i] = bm(br, j * m * n + i);
   }
-  Eigen::Matrix<double, 4, 2> g_border = Eigen::Matrix<double, 4, 2>::Zero();
-  g_border.topRows(2) = border.middleCols(nn, 2);
-  if (two) g_border.bottomRows(2) = border2->middleCols(nn, 2);
-  Eigen::Vector4d rhs_border = Eigen::Vector4d::Zero();
-  rhs_border.head(2) = border_rhs;
+  double g_border[4][2] = {}, rhs_border[4] = {border_rhs[0], border_rhs[1], 0.0, 0.0};
+  for (int r = 0; r < nb; ++r)
+    for (int c = 0; c < 2; ++c) g_border[r][c] = border_row(r)(r % 2, nn + c);
   for (int j = 0; j < ntst_; ++j) {
-    RowMatrix& w = work_[j];
+    double* w = work_[j].data();
     IntervalRhs(j, homogeneous);
-    w.bottomRows(4).setZero();
-    for (int i = 1; i < m; ++i) {
-      w.block(nm, (i - 1) * n, 2, n) = border.middleCols((j * m + i) * n, n);
-      if (two) w.block(nm + 2, (i - 1) * n, 2, n) = border2->middleCols((j * m + i) * n, n);
+    for (int r = 0; r < 4; ++r) {
+      double* wr = w + (nm + r) * ld;
+      std::fill(wr, wr + ld, 0.0);
+      if (r >= nb) continue;
+      const MatrixXd& bm = border_row(r);
+      const int br = r % 2;
+      for (int i = 1; i < m; ++i)
+        for (int q = 0; q < n; ++q) wr[(i - 1) * n + q] = bm(br, (j * m + i) * n + q);
     }
-    EliminateAgainst(w, npiv, w, nm, nb);
-    mesh_border_.block(0, j * n, nb, n) += w.block(nm, cl, nb, n);
-    mesh_border_.block(0, (j + 1) * n, nb, n) += w.block(nm, cr, nb, n);
-    g_border.topRows(nb) += w.block(nm, cg, nb, 2);
-    rhs_border.head(nb) += w.block(nm, cb, nb, 1);
+    EliminateAgainst(w, ld, npiv, w, nm, nb);
+    for (int r = 0; r < nb; ++r) {
+      const double* wr = w + (nm + r) * ld;
+      double* mr = mbd + r * mb;
+      for (int q = 0; q < n; ++q) {
+        mr[j * n + q] += wr[cl + q];
+        mr[(j + 1) * n + q] += wr[cr + q];
+      }
+      g_border[r][0] += wr[cg];
+      g_border[r][1] += wr[cg + 1];
+      rhs_border[r] += wr[cb];
+    }
   }
   // The reduced system's right-hand side and border rows through the
   // chain's stored elimination; carry_border_ columns as carry_'s.
-  carry_.col(2 * n + 2) = work_[0].block(npiv, cb, n, 1);
-  carry_border_.block(0, 0, nb, n) = mesh_border_.block(0, 0, nb, n);
-  carry_border_.block(0, n, nb, n) = mesh_border_.block(0, n, nb, n);
-  carry_border_.block(0, 2 * n, nb, 2) = g_border.topRows(nb);
-  carry_border_.block(0, 2 * n + 2, nb, 1) = rhs_border.head(nb);
+  for (int a = 0; a < n; ++a) carry_(a, 2 * n + 2) = work_[0](npiv + a, cb);
+  double* cbd = carry_border_.data();
+  for (int r = 0; r < nb; ++r) {
+    double* cr_ = cbd + r * cc;
+    std::copy(mbd + r * mb, mbd + r * mb + 2 * n, cr_);
+    cr_[2 * n] = g_border[r][0];
+    cr_[2 * n + 1] = g_border[r][1];
+    cr_[2 * n + 2] = rhs_border[r];
+  }
+  double* st = stack_.data();
   for (int k = 1; k < ntst_; ++k) {
-    RowMatrix& s = chain_[k];
+    const double* s = chain_[k].data();
     ChainRhs(k);
     // Border rows, columns v_k | v_0 | v_{k+1} | g | rhs.
-    stack_.setZero();
-    stack_.block(0, 0, nb, n) = carry_border_.block(0, n, nb, n);
-    stack_.block(0, n, nb, n) = carry_border_.block(0, 0, nb, n);
-    stack_.block(0, 2 * n, nb, n) = mesh_border_.block(0, (k + 1) * n, nb, n);
-    stack_.block(0, 3 * n, nb, 3) = carry_border_.block(0, 2 * n, nb, 3);
-    EliminateAgainst(s, n, stack_, 0, nb);
-    for (int r = 0; r < nb; ++r) chain_border_fac_.row(k).segment(r * n, n) = stack_.row(r).head(n);
-    carry_border_.block(0, 0, nb, n) = stack_.block(0, n, nb, n);
-    carry_border_.block(0, n, nb, n) = stack_.block(0, 2 * n, nb, n);
-    carry_border_.block(0, 2 * n, nb, 3) = stack_.block(0, 3 * n, nb, 3);
+    for (int r = 0; r < nb; ++r) {
+      double* sr = st + r * lc;
+      const double* cr_ = cbd + r * cc;
+      std::fill(sr, sr + lc, 0.0);
+      std::copy(cr_ + n, cr_ + 2 * n, sr);
+      std::copy(cr_, cr_ + n, sr + n);
+      std::copy(mbd + r * mb + (k + 1) * n, mbd + r * mb + (k + 2) * n, sr + 2 * n);
+      std::copy(cr_ + 2 * n, cr_ + 2 * n + 3, sr + 3 * n);
+    }
+    EliminateAgainst(s, lc, n, st, 0, nb);
+    for (int r = 0; r < nb; ++r) {
+      const double* sr = st + r * lc;
+      double* cr_ = cbd + r * cc;
+      std::copy(sr, sr + n, &chain_border_fac_(k, r * n));
+      std::copy(sr + n, sr + 3 * n, cr_);
+      std::copy(sr + 3 * n, sr + 3 * n + 3, cr_ + 2 * n);
+    }
   }
   border_cache_ = border;
   if (two) border2_cache_ = *border2;
@@ -571,40 +695,45 @@ bool CollocationSystem::FinalSolve(bool homogeneous, const Eigen::Vector2d& bord
 void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::VectorXd& vn,
                                        const Eigen::Vector2d& g, bool homogeneous,
                                        Eigen::VectorXd* du) const {
-  const int n = n_, m = ncol_, npiv = n * (m - 1);
+  const int n = n_, m = ncol_, npiv = n * (m - 1), ld = ld_, lc = ldc_;
   const int cl = npiv, cb = npiv + 2 * n + 2;
   du->resize(size());
-  Eigen::Map<MatrixXd> prof(du->data(), n, nodes_);
-  prof.col(0) = v0;
-  prof.col(nodes_ - 1) = vn;
-  (*du)[n * nodes_] = g[0];
-  (*du)[n * nodes_ + 1] = g[1];
-  VectorXd rhs(n);
+  double* x = du->data();
+  std::copy(v0.data(), v0.data() + n, x);
+  std::copy(vn.data(), vn.data() + n, x + n * (nodes_ - 1));
+  x[n * nodes_] = g[0];
+  x[n * nodes_ + 1] = g[1];
+  // z: the known values in the order of the columns they multiply.
+  double* z = back_work_.data();
+  std::copy(v0.data(), v0.data() + n, z + n);
+  z[3 * n] = g[0];
+  z[3 * n + 1] = g[1];
   for (int k = ntst_ - 1; k >= 1; --k) {
     // chain_[k] columns: v_k | v_0 | v_{k+1} | g | rhs; its top n rows pivot.
-    const auto p = chain_[k].topRows(n);
-    if (homogeneous)
-      rhs.setZero();
-    else
-      rhs = p.col(3 * n + 2);
-    rhs.noalias() -= p.middleCols(n, n) * v0;
-    rhs.noalias() -= p.middleCols(2 * n, n) * prof.col((k + 1) * m);
-    rhs.noalias() -= p.middleCols(3 * n, 2) * g;
-    prof.col(k * m) = p.leftCols(n).triangularView<Eigen::Upper>().solve(rhs);
+    const double* s = chain_[k].data();
+    double* xk = x + k * m * n;
+    std::copy(x + (k + 1) * m * n, x + (k + 1) * m * n + n, z + 2 * n);
+    for (int a = 0; a < n; ++a) {
+      const double* sr = s + a * lc;
+      xk[a] = (homogeneous ? 0.0 : sr[3 * n + 2]) - Dot(sr + n, z + n, 2 * n + 2);
+    }
+    UpperSolve(s, lc, n, xk);
   }
   if (npiv == 0) return;
-  VectorXd ri(npiv);
   for (int j = 0; j < ntst_; ++j) {
-    const RowMatrix& w = work_[j];
-    if (homogeneous)
-      ri.setZero();
-    else
-      ri = w.col(cb).head(npiv);
-    ri.noalias() -= w.block(0, cl, npiv, n) * prof.col(j * m);
-    ri.noalias() -= w.block(0, cl + n, npiv, n) * prof.col((j + 1) * m);
-    ri.noalias() -= w.block(0, cl + 2 * n, npiv, 2) * g;
-    w.topLeftCorner(npiv, npiv).triangularView<Eigen::Upper>().solveInPlace(ri);
-    for (int i = 1; i < m; ++i) prof.col(j * m + i) = ri.segment((i - 1) * n, n);
+    const double* w = work_[j].data();
+    // Columns left | right | g.
+    std::copy(x + j * m * n, x + j * m * n + n, z);
+    std::copy(x + (j + 1) * m * n, x + (j + 1) * m * n + n, z + n);
+    z[2 * n] = g[0];
+    z[2 * n + 1] = g[1];
+    // The interior nodes j m + 1 .. j m + m - 1 are contiguous in du.
+    double* ri = x + (j * m + 1) * n;
+    for (int a = 0; a < npiv; ++a) {
+      const double* wr = w + a * ld;
+      ri[a] = (homogeneous ? 0.0 : wr[cb]) - Dot(wr + cl, z, 2 * n + 2);
+    }
+    UpperSolve(w, ld, npiv, ri);
   }
 }
 
@@ -645,19 +774,22 @@ Eigen::MatrixXd CollocationSystem::EigenFunction(const Eigen::VectorXd& v0, doub
 void CollocationSystem::IntegralRow(const Eigen::VectorXd& v, bool derivative,
                                     Eigen::VectorXd* out) const {
   const int n = n_, m = ncol_;
-  const Eigen::Map<const MatrixXd> prof(v.data(), n, nodes_);
   out->setZero(n * nodes_);
-  VectorXd& row = *out;
-  VectorXd val(n);
+  double* row = out->data();
+  std::vector<double> tmp(2 * n);
+  double* pv = tmp.data();
+  double* pd = tmp.data() + n;
   for (int j = 0; j < ntst_; ++j) {
     const double h = mesh_[j + 1] - mesh_[j];
     for (int k = 0; k < m; ++k) {
-      if (derivative)
-        val.noalias() = prof.middleCols(j * m, m + 1) * (basis_.d.row(k).transpose() / h);
-      else
-        val.noalias() = prof.middleCols(j * m, m + 1) * basis_.l.row(k).transpose();
+      PointValues(v.data() + j * m * n, k, h, pv, pd);
+      const double* w = derivative ? pd : pv;
       const double wk = h * basis_.weights[k];
-      for (int i = 0; i <= m; ++i) row.segment((j * m + i) * n, n) += (wk * basis_.l(k, i)) * val;
+      for (int i = 0; i <= m; ++i) {
+        const double c = wk * basis_.l(k, i);
+        double* r = row + (j * m + i) * n;
+        for (int a = 0; a < n; ++a) r[a] += c * w[a];
+      }
     }
   }
 }

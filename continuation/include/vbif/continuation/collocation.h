@@ -138,7 +138,9 @@ class CollocationSystem {
   // interval and the elimination of the reduced system, all of which is
   // independent of the border rows and of the right-hand side); Solve calls
   // it when needed, so that any number of solves with other border rows or
-  // right-hand sides share one factorisation. false if numerically singular.
+  // right-hand sides share one factorisation; the elimination works in
+  // place, so a Jacobian is factorised once (again: true at once). false if
+  // numerically singular, and then until the next Linearize.
   bool Factor();
   // Whether the last Linearize's Jacobian is factorised.
   bool factored() const { return factored_; }
@@ -206,12 +208,13 @@ class CollocationSystem {
   int pidx_ = 0, n_ = 0, ntst_ = 0, ncol_ = 0, nodes_ = 0;
   Eigen::VectorXd mesh_;
   CollocationBasis basis_;
-  // Per interval: the raw Jacobian (n ncol rows; columns interior | left |
-  // right | T p) and residual, and the work copy after condensation (rows:
-  // n (ncol - 1) pivot rows, n condensed rows, with the multipliers below the
-  // diagonal, then 4 border rows; columns as raw plus the last solve's rhs).
-  std::vector<Eigen::MatrixXd> raw_;
+  // Per interval the work matrix (row stride ld_, a multiple of 4): the
+  // Jacobian (n ncol rows; columns interior | left | right | T p | the last
+  // solve's rhs, then padding) as Linearize writes it, condensed in place by
+  // Factor (rows: n (ncol - 1) pivot rows, n condensed rows, with the
+  // multipliers below the diagonal), then 4 border rows; and the residual.
   std::vector<RowMatrix> work_;
+  int ld_ = 0, ldc_ = 0;
   std::vector<Eigen::VectorXd> res_;
   Eigen::VectorXd per_res_;  // u_N - u_0
   double residual_norm_ = 0.0;
@@ -219,14 +222,18 @@ class CollocationSystem {
   std::vector<int> perm_;
   // Reduced elimination: per mesh point k = 1..ntst-1 the factorised 2n
   // rows of the carried equation and interval k (columns v_k | v_0 | v_{k+1}
-  // | g | rhs; the top n rows are the pivot rows, with the last solve's
+  // | g | rhs, padded to ldc_; the top n rows are the pivot rows, with the last solve's
   // right-hand side) and their row exchanges, the border rows' work matrix,
   // the carried equation and border rows, the final system.
   std::vector<RowMatrix> chain_;
   std::vector<int> chain_perm_;
   RowMatrix stack_;
+  // (back_work_ is written by the const BackSubstitute: a workspace.)
   Eigen::VectorXd stack_rhs_, rhs_work_;
-  bool factored_ = false;
+  mutable Eigen::VectorXd back_work_;
+  // linearized_: work_ holds the last Linearize's Jacobian (not yet
+  // eliminated); factored_: its elimination.
+  bool linearized_ = false, factored_ = false;
   // The border rows of the last solve, eliminated with the factorisation
   // of generation border_generation_ (their multipliers: in work_'s border
   // rows and, per mesh point k, in row k of chain_border_fac_), and the
@@ -239,11 +246,14 @@ class CollocationSystem {
   Eigen::FullPivLU<Eigen::MatrixXd> final_lu_[2];
   Eigen::VectorXd final_scale_[2];
   bool final_factored_[2] = {false, false};
-  Eigen::MatrixXd carry_, carry_border_, mesh_border_;
+  RowMatrix carry_, carry_border_, mesh_border_;
   Eigen::MatrixXd a_star_, b_star_;
+  // u and u' at the collocation point z_k of the interval whose ncol + 1
+  // node values start at `nodes` (h: its width).
+  void PointValues(const double* nodes, int k, double h, double* x, double* dx) const;
   // Buffers for the field evaluations.
-  Eigen::VectorXd x_, f_, pfull_;
-  Eigen::MatrixXd jx_, jp_;
+  Eigen::VectorXd x_, rk_, f_, pfull_;
+  Eigen::MatrixXd jx_, jp_, dh_;
 };
 
 }  // namespace vbif

@@ -62,7 +62,9 @@ EvalStatus ModelJacobian(const M& model, const Vec<double, M::kDim>& x,
                          Eigen::Matrix<double, M::kDim, M::kDim>* jx,
                          Eigen::Matrix<double, M::kDim, M::kNumParams>* jp) {
   constexpr int n = M::kDim, np = M::kNumParams;
-  using D = Dual<n + np>;
+  // The gradient padded to an even length: Eigen vectorises fixed sizes
+  // that are multiples of its packet (two doubles), and the padding stays 0.
+  using D = Dual<(n + np + 1) / 2 * 2>;
   Vec<D, n> xd;
   Vec<D, np> pd;
   for (int i = 0; i < n; ++i) xd[i] = D::Variable(x[i], i);
@@ -73,7 +75,7 @@ EvalStatus ModelJacobian(const M& model, const Vec<double, M::kDim>& x,
   for (int i = 0; i < n; ++i) {
     if (f) (*f)[i] = fd[i].value();
     if (jx) jx->row(i) = fd[i].grad().template head<n>().transpose();
-    if (jp) jp->row(i) = fd[i].grad().template tail<np>().transpose();
+    if (jp) jp->row(i) = fd[i].grad().template segment<np>(n).transpose();
   }
   return EvalStatus::kOk;
 }
