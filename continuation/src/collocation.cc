@@ -340,15 +340,19 @@ PeriodicOrbit CollocationSystem::Unpack(const Eigen::VectorXd& u,
 void CollocationSystem::PointValues(const double* nodes, int k, double h, double* x,
                                     double* dx) const {
   const int n = n_, m = ncol_;
-  for (int a = 0; a < n; ++a) {
-    double xa = 0.0, da = 0.0;
-    for (int i = 0; i <= m; ++i) {
-      xa += nodes[i * n + a] * basis_.l(k, i);
-      da += nodes[i * n + a] * basis_.d(k, i);
+  std::fill(x, x + n, 0.0);
+  std::fill(dx, dx + n, 0.0);
+  // Node by node (the states' sums are independent: no chain of dependent
+  // additions).
+  for (int i = 0; i <= m; ++i) {
+    const double li = basis_.l(k, i), di = basis_.d(k, i);
+    const double* u = nodes + i * n;
+    for (int a = 0; a < n; ++a) {
+      x[a] += u[a] * li;
+      dx[a] += u[a] * di;
     }
-    x[a] = xa;
-    dx[a] = da / h;
   }
+  for (int a = 0; a < n; ++a) dx[a] /= h;
 }
 
 EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {

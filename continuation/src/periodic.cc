@@ -195,21 +195,12 @@ class Engine {
       }
       const Eigen::Vector2d rb(-border_.row(0).dot(*u - ref), -(border_.row(1).dot(*u - base) - target));
       ++diag_->corrector_solves;
-      bool solved;
-      if (want_tangent) {
-        sys_->IntegralRow(u->head(nn()), true, &row_);
-        border2_.row(0).head(nn()) = row_.transpose();
-        border2_(0, nn()) = border2_(0, nn() + 1) = 0.0;
-        border2_.row(1) = border_.row(1);
-        solved = sys_->Solve(border_, rb, false, &du, &border2_, Eigen::Vector2d(0.0, 1.0), &tangent_);
-      } else {
-        solved = sys_->Solve(border_, rb, false, &du);
-      }
-      if (!solved) {
+      if (!sys_->Solve(border_, rb, false, &du)) {
         *why = "singular collocation system";
         return false;
       }
-      have_tangent_ = want_tangent;
+      // The iterate u_k itself, for the tangent below.
+      if (want_tangent) uk_ = *u;
       *u += du;
       ++diag_->newton_iterations;
       *its = it;
@@ -223,8 +214,23 @@ class Engine {
       // the new iterate: iterate on then (the result is the same wherever
       // the first test already sufficed).
       if (du.lpNorm<Eigen::Infinity>() <= o_.newton_tol * scale &&
-          (it == o_.max_newton_iterations || ResidualBelowTol(*u)))
+          (it == o_.max_newton_iterations || ResidualBelowTol(*u))) {
+        if (want_tangent) {
+          // The tangent at u_k, with the same factorisation (the border rows
+          // never pivot: the same bits as solving both systems together,
+          // but only at the last iteration).
+          sys_->IntegralRow(uk_.head(nn()), true, &row_);
+          border2_.row(0).head(nn()) = row_.transpose();
+          border2_(0, nn()) = border2_(0, nn() + 1) = 0.0;
+          border2_.row(1) = border_.row(1);
+          if (!sys_->Solve(border2_, Eigen::Vector2d(0.0, 1.0), true, &tangent_)) {
+            *why = "singular collocation system";
+            return false;
+          }
+          have_tangent_ = true;
+        }
         return true;
+      }
     }
     *why = "Newton did not converge in max_newton_iterations";
     return false;
@@ -518,7 +524,7 @@ class Engine {
   MatrixXd border_, border2_;
   VectorXd row_;
   // FullNewton's tangent, solved with its last step (valid while have_tangent_).
-  VectorXd tangent_;
+  VectorXd tangent_, uk_;
   bool have_tangent_ = false;
   // What the system holds of Newton's solution: its residual, or also its
   // Jacobian (Finish then needs no new linearisation).
