@@ -287,6 +287,13 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
     if (!(mesh[j + 1] > mesh[j])) Invalid("mesh must be strictly increasing");
   nodes_ = ntst_ * ncol_ + 1;
   const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1);
+  lk_.resize(m * (m + 1));
+  dk_.resize(m * (m + 1));
+  for (int k = 0; k < m; ++k)
+    for (int i = 0; i <= m; ++i) {
+      lk_[k * (m + 1) + i] = basis_.l(k, i);
+      dk_[k * (m + 1) + i] = basis_.d(k, i);
+    }
   // Columns: interior | left | right | T p | rhs, padded.
   ld_ = Pad4(npiv + 2 * n + 3);
   // Two border rows, and two more for a second, homogeneous system.
@@ -340,19 +347,24 @@ PeriodicOrbit CollocationSystem::Unpack(const Eigen::VectorXd& u,
 void CollocationSystem::PointValues(const double* nodes, int k, double h, double* x,
                                     double* dx) const {
   const int n = n_, m = ncol_;
-  std::fill(x, x + n, 0.0);
-  std::fill(dx, dx + n, 0.0);
   // Node by node (the states' sums are independent: no chain of dependent
-  // additions).
-  for (int i = 0; i <= m; ++i) {
-    const double li = basis_.l(k, i), di = basis_.d(k, i);
+  // additions), with the basis values of point k (lk_, dk_: row-major).
+  const double* lk = lk_.data() + k * (m + 1);
+  const double* dk = dk_.data() + k * (m + 1);
+  for (int a = 0; a < n; ++a) {
+    x[a] = nodes[a] * lk[0];
+    dx[a] = nodes[a] * dk[0];
+  }
+  for (int i = 1; i <= m; ++i) {
+    const double li = lk[i], di = dk[i];
     const double* u = nodes + i * n;
     for (int a = 0; a < n; ++a) {
       x[a] += u[a] * li;
       dx[a] += u[a] * di;
     }
   }
-  for (int a = 0; a < n; ++a) dx[a] /= h;
+  const double inv_h = 1.0 / h;
+  for (int a = 0; a < n; ++a) dx[a] *= inv_h;
 }
 
 EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {

@@ -253,6 +253,8 @@ class CollocationSystem {
   void PointValues(const double* nodes, int k, double h, double* x, double* dx) const;
   // Buffers for the field evaluations.
   Eigen::VectorXd x_, rk_, f_, pfull_;
+  // The basis values l(k, i), d(k, i), row-major.
+  std::vector<double> lk_, dk_;
   Eigen::MatrixXd jx_, jp_, dh_;
 };
 
