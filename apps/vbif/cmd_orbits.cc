@@ -177,6 +177,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"segments", lo.check.segments},
                               {"restarts", lo.check.restarts},
                               {"multiplier_condition", Jnum(lo.check.multiplier_condition)},
+                              {"cluster_difference", Jnum(lo.check.cluster_difference)},
+                              {"largest_cluster", lo.check.largest_cluster},
                               {"limitation", lo.check.limitation},
                               {"message", lo.check.message}};
     if (lo.point.orbit.profile.cols() > 0) {

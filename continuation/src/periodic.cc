@@ -1215,6 +1215,58 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
   return r;
 }
 
+namespace {
+
+// The largest difference between the means of matched clusters of the two
+// sets of multipliers, relative to max(1, |mean|). A cluster: multipliers
+// of both sets linked by distances below 10 sqrt(d) max(1, |mu|) (d: the
+// relative matrix difference; a defective multiplier splits by ~sqrt(d)).
+// The mean of a cluster is as well-conditioned as the matrix (O(d); Kato,
+// Perturbation Theory for Linear Operators, II-§1.2), its members are not.
+// inf if a cluster holds unequal numbers from the two sets; *largest: the
+// largest cluster's size per set.
+double ClusterDifference(const VectorXcd& a, const VectorXcd& b, double d, int* largest) {
+  const int n = static_cast<int>(a.size());
+  *largest = 0;
+  if (b.size() != n || n == 0) return std::numeric_limits<double>::infinity();
+  std::vector<Complex> mu(2 * n);
+  for (int i = 0; i < n; ++i) mu[i] = a[i], mu[n + i] = b[i];
+  for (const Complex& z : mu)
+    if (!std::isfinite(z.real()) || !std::isfinite(z.imag())) return std::numeric_limits<double>::infinity();
+  const double r = 10.0 * std::sqrt(std::max(d, 1e-16));
+  // Single linkage by union-find.
+  std::vector<int> parent(2 * n);
+  for (int i = 0; i < 2 * n; ++i) parent[i] = i;
+  const auto find = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  for (int i = 0; i < 2 * n; ++i)
+    for (int j = i + 1; j < 2 * n; ++j)
+      if (std::abs(mu[i] - mu[j]) <= r * std::max({1.0, std::abs(mu[i]), std::abs(mu[j])}))
+        parent[find(i)] = find(j);
+  double worst = 0.0;
+  for (int root = 0; root < 2 * n; ++root) {
+    if (find(root) != root) continue;
+    Complex sa = 0.0, sb = 0.0;
+    int na = 0, nb = 0;
+    for (int i = 0; i < 2 * n; ++i) {
+      if (find(i) != root) continue;
+      if (i < n)
+        sa += mu[i], ++na;
+      else
+        sb += mu[i], ++nb;
+    }
+    if (na != nb) return std::numeric_limits<double>::infinity();
+    *largest = std::max(*largest, na);
+    const Complex ma = sa / static_cast<double>(na), mb = sb / static_cast<double>(nb);
+    worst = std::max(worst, std::abs(ma - mb) / std::max(1.0, std::abs(mb)));
+  }
+  return worst;
+}
+
+}  // namespace
+
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
                               const CvodeOptions& cvode) {
   if (!(tol > 0.0)) Invalid("tol must be > 0");
@@ -1349,6 +1401,8 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   }
   c.multiplier_difference = worst;
   c.agree = c.matrix_difference <= tol && c.multiplier_difference <= tol;
+  c.cluster_difference = ClusterDifference(c.collocation.multipliers, c.integration.multipliers,
+                                           c.matrix_difference, &c.largest_cluster);
   // Eigenvalue condition numbers of CVODE's monodromy (||x|| ||y|| / |y^H x|
   // from the right eigenvectors V and the rows of V^-1), over the multipliers
   // above 1e-8 of the largest (the superstable ones differ by O(1e-15) anyway).
@@ -1379,6 +1433,9 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     lim << "the multipliers are ill-conditioned (condition number " << c.multiplier_condition
         << "): next to a fold of cycles the multiplier 1 is nearly double (a Jordan block), where a "
            "matrix difference d moves the multipliers by up to ~sqrt(d)";
+    if (c.largest_cluster > 1)
+      lim << "; the means of the clusters of nearly equal multipliers, which d moves by O(d), "
+          << (c.cluster_difference <= tol ? "agree" : "differ") << " to " << c.cluster_difference;
     if (c.matrix_difference > tol)
       lim << "; the matrix difference itself is of the size of CVODE's closure over the period ("
           << c.closure << ")";
@@ -1386,6 +1443,9 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
              c.multiplier_condition > 1e3) {
     lim << "multipliers ill-conditioned (condition number " << c.multiplier_condition
         << "): the multiplier difference is within condition number x matrix difference";
+    if (c.largest_cluster > 1)
+      lim << "; the means of the clusters of nearly equal multipliers "
+          << (c.cluster_difference <= tol ? "agree" : "differ") << " to " << c.cluster_difference;
   } else if (!c.agree && c.collocation.trivial_distance > tol) {
     // Checked after the conditioning: at a fold of cycles both methods'
     // trivial multipliers are off by ~sqrt(error), a Jordan block.

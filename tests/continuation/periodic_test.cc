@@ -423,6 +423,49 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   EXPECT_EQ(r.branch.points.back().n_unstable, 1);
 }
 
+// At the fold of cycles the multiplier 1 is double and defective (a Jordan
+// block): a matrix difference d splits it by ~sqrt(d), so the CVODE check
+// compares the mean of that cluster, which moves by O(d) only. The
+// located LPC orbit's multipliers are 1 (trivial) and exp(2 r^2 (1 - 2 r^2)
+// T), exactly 1 at r^2 = 1/2: one cluster of two. Measured: the matrices
+// differ by 4e-9, the individual multipliers by 2.6e-5 (~sqrt(4e-9)), the
+// cluster means by 2e-9; the bounds below are the check's tolerance 1e-6
+// (the mean is 1 to O(d) as well), and the individual difference being ten
+// times the clusters' is the sqrt(d) against d that the cluster removes.
+TEST(PeriodicOrbits, MonodromyCheckComparesTheDoubleMultiplierAtAFoldAsACluster) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  PeriodicOrbit start;
+  start.mesh = UniformMesh(40);
+  start.ncol = 4;
+  start.params = VectorXd::Constant(1, 0.0);
+  start.period = 2.0 * kPi / 1.2;
+  start.profile.resize(2, 161);
+  for (int k = 0; k < 161; ++k) {
+    const double th = 2.0 * kPi * start.NodeTime(k);
+    start.profile.col(k) << std::cos(th), std::sin(th);
+  }
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ds = -0.02;
+  o.ds_max = 0.05;
+  o.p_min = -1.0;
+  o.p_max = 0.1;
+  o.max_steps = 60;
+  const PeriodicResult r =
+      ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
+  const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
+  ASSERT_NE(lpc, nullptr) << r.message;
+  const MonodromyCheck c = CheckMonodromy(vf, lpc->point.orbit, 1e-6);
+  ASSERT_TRUE(c.integration.ok) << c.message;
+  EXPECT_LT(c.matrix_difference, 1e-6) << c.message;
+  EXPECT_EQ(c.largest_cluster, 2) << c.message;
+  EXPECT_LT(c.cluster_difference, 1e-6) << c.message;
+  EXPECT_GT(c.multiplier_difference, 10.0 * c.cluster_difference) << c.message;
+  // Both means are 1: the trivial multiplier and the one crossing +1.
+  const std::complex<double> mean = 0.5 * (c.integration.multipliers[0] + c.integration.multipliers[1]);
+  EXPECT_NEAR(mean.real(), 1.0, 1e-6);
+}
+
 TEST(PeriodicOrbits, NeimarkSackerOfTwoOscillators) {
   const VectorField vf = MakeVectorField(TwoOscillators{});
   PeriodicOrbit start;

@@ -127,6 +127,15 @@ struct MonodromyCheck {
   // restarted at every one, so that no step straddles a kink of the field).
   int restarts = 0;
   bool agree = false;  // both differences <= tol and CVODE succeeded
+  // The same over clusters of nearly equal multipliers (linked within
+  // 10 sqrt(matrix_difference) max(1, |mu|)): the largest difference of the
+  // clusters' means, relative to max(1, |mean|) (inf if a cluster holds
+  // unequal numbers of the two sets), and the largest cluster's size. Where
+  // a multiplier is defective (the nearly double 1 next to a fold of cycles)
+  // the members of its cluster move by ~sqrt(d) with a perturbation d of the
+  // matrix, the mean by O(d): this is the comparison that can reach tol.
+  double cluster_difference = 0.0;
+  int largest_cluster = 0;
   // Largest eigenvalue condition number of CVODE's monodromy (over the
   // multipliers above 1e-8 of the largest; inf for a defective matrix).
   double multiplier_condition = 0.0;
@@ -137,7 +146,8 @@ struct MonodromyCheck {
   // (matrix difference d <= 10 tol and a multiplier difference within
   // max(condition number x d, sqrt(d)): the nearly double multiplier 1 next
   // to a fold of cycles; or within condition number x d with a condition
-  // number above 1e3). The message then says "not attainable: ..." and why.
+  // number above 1e3; the message then adds how the cluster means compare).
+  // The message then says "not attainable: ..." and why.
   std::string limitation;
   std::string message;
 };
