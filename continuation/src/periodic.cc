@@ -167,11 +167,15 @@ class Engine {
   // the residual at the new iterate <= residual_tol max(1, ||U||); with
   // jacobian_at_solution, the system is then linearised at the solution
   // itself (for Finish's tangent and multipliers), else only its residual is
-  // evaluated. *its counts the solves.
+  // evaluated. *its counts the solves. monotone: fail as soon as a Newton
+  // step (one from a Jacobian at the previous iterate) is longer than the
+  // one before (Deuflhard's natural monotonicity test, in its simplest
+  // form), where a failure is cheap to recover from (a mesh adaptation
+  // keeps the old mesh).
   bool Newton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-              std::string* why, bool jacobian_at_solution = true) {
-    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution)
-                    : FullNewton(u, ref, base, target, its, why, jacobian_at_solution);
+              std::string* why, bool jacobian_at_solution = true, bool monotone = false) {
+    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution, monotone)
+                    : FullNewton(u, ref, base, target, its, why, jacobian_at_solution, monotone);
   }
 
   // Newton with a Jacobian per iteration. With want_tangent, every
@@ -180,12 +184,13 @@ class Engine {
   // and row 1, rhs (0, 1); Finish takes the last one and the multipliers of
   // that Jacobian (<= newton_tol relative from the solution).
   bool FullNewton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-                  std::string* why, bool want_tangent) {
+                  std::string* why, bool want_tangent, bool monotone) {
     SetPhaseRow(ref);
     at_solution_ = Known::kNothing;
     have_tangent_ = false;
     if (want_tangent) border2_.resize(2, sys_->size());
     VectorXd du;
+    double last = std::numeric_limits<double>::infinity();
     for (int it = 1; it <= o_.max_newton_iterations; ++it) {
       ++diag_->residual_evaluations;
       ++diag_->jacobian_evaluations;
@@ -222,9 +227,14 @@ class Engine {
       // a step that small can still leave a residual above residual_tol at
       // the new iterate: iterate on then (the result is the same wherever
       // the first test already sufficed).
-      if (du.lpNorm<Eigen::Infinity>() <= o_.newton_tol * scale &&
-          (it == o_.max_newton_iterations || ResidualBelowTol(*u)))
+      const double step = du.lpNorm<Eigen::Infinity>();
+      if (step <= o_.newton_tol * scale && (it == o_.max_newton_iterations || ResidualBelowTol(*u)))
         return true;
+      if (monotone && step > last) {
+        *why = "Newton step grew (monotonicity test)";
+        return false;
+      }
+      last = step;
     }
     *why = "Newton did not converge in max_newton_iterations";
     return false;
@@ -232,7 +242,7 @@ class Engine {
 
   // The chord iteration (PeriodicOptions::chord).
   bool Chord(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-             std::string* why, bool jacobian_at_solution) {
+             std::string* why, bool jacobian_at_solution, bool monotone) {
     SetPhaseRow(ref);
     at_solution_ = Known::kNothing;
     have_tangent_ = false;
@@ -256,6 +266,10 @@ class Engine {
     VectorXd du;
     double last = std::numeric_limits<double>::infinity(), first = 0.0;
     int jacobians = refactor ? 1 : 0;
+    // Whether this iteration's Jacobian is at the previous iterate, and the
+    // step of the last such iteration (the monotonicity test).
+    bool fresh = refactor;
+    double last_fresh = std::numeric_limits<double>::infinity();
     const int max_its = 4 * o_.max_newton_iterations;
     for (int it = 1; it <= max_its; ++it) {
       const Eigen::Vector2d rb(-border_.row(0).dot(*u - ref), -(border_.row(1).dot(*u - base) - target));
@@ -282,7 +296,16 @@ class Engine {
       // Converged in the step; where the linearisation is stiff (large |J|)
       // a step that small can still leave a residual above residual_tol at
       // the new iterate: iterate on then.
+      if (monotone && fresh && !small) {
+        if (step > last_fresh) {
+          stale_ = true;
+          *why = "Newton step grew (monotonicity test)";
+          return false;
+        }
+        last_fresh = step;
+      }
       refactor = small ? jacobian_at_solution : step > o_.chord_contraction * last;
+      fresh = refactor;
       if (refactor && !small) {
         ++refactors_;
         if (++jacobians > o_.max_newton_iterations) break;
@@ -427,12 +450,12 @@ class Engine {
   // iterations, not the solution. full = false: FinishLight instead of
   // Finish (no tangent, no multipliers).
   bool Step(const State& a, double ds, State* b, bool check_angle, std::string* why,
-            const VectorXd* guess = nullptr, bool full = true) {
+            const VectorXd* guess = nullptr, bool full = true, bool monotone = false) {
     const VectorXd pred = a.u + ds * a.t;
     VectorXd u = guess ? *guess : pred;
     SetArclengthRow(a.t);
     int its = 0;
-    if (!Newton(&u, pred, a.u, ds, &its, why, full)) return false;
+    if (!Newton(&u, pred, a.u, ds, &its, why, full, monotone)) return false;
     if (!(full ? Finish(u, b, why) : FinishLight(u, b, why))) return false;
     b->newton_iterations = its;
     b->contraction = contraction_;
@@ -728,8 +751,9 @@ class Runner {
         }
       }
       std::vector<Found> found;
-      const bool unexplained = Events(cur, next, sigma_end, &found);
-      if (unexplained && retries < o_.max_unexplained_retries && 0.5 * ds >= o_.ds_min) {
+      const bool can_retry = retries < o_.max_unexplained_retries && 0.5 * ds >= o_.ds_min;
+      const bool unexplained = Events(cur, next, sigma_end, can_retry, &found);
+      if (unexplained && can_retry) {
         // A PD/LPC/NS whose stability change does not fit (or between
         // orbits with unreliable multipliers): retry the step smaller, as for
         // equilibria; a genuine point is then bracketed more tightly.
@@ -835,7 +859,10 @@ class Runner {
     // the old mesh (they differ by the discretisation error) go with it.
     State corrected;
     std::string why;
-    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord)) {
+    // The monotonicity test: a correction that diverges (the new mesh does
+    // not carry the orbit, e.g. on the car's front-wheel standstill passage)
+    // fails in a few iterations instead of max_newton_iterations.
+    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, true)) {
       if (o_.chord) {
         corrected.t = base.t;
         corrected.floquet = cur->floquet;
@@ -858,20 +885,47 @@ class Runner {
     double sigma;
     OrbitSpecialPoint sp;
     bool unexplained = false;
+    bool located = true;  // false: a candidate dropped without location
   };
 
   // Special points between a and b (sorted by arclength) into *found;
   // true if one of them is unexplained while a and b have reliable
-  // multipliers (see Run: the step is then retried smaller).
-  bool Events(const State& a, const State& b, double sigma_b, std::vector<Found>* out) {
+  // multipliers (see Run: the step is then retried smaller when can_retry).
+  // Only what is kept is located: a PD/LPC/NS whose n_unstable change
+  // between a and b does not fit makes the step a retry (can_retry; the
+  // step and its points are then discarded) before anything is located
+  // (an NS is located first: a neutral saddle there is no candidate at
+  // all), and one next to an unreliable orbit is dropped with its bracket,
+  // not located (an NS only if a or b has a complex pair nearest
+  // mu_i mu_j = 1).
+  bool Events(const State& a, const State& b, double sigma_b, bool can_retry,
+              std::vector<Found>* out) {
     std::vector<Found>& found = *out;
     found.clear();
     bool any_unexplained = false;
     const bool reliable = a.floquet.trivial_distance <= o_.trivial_tol &&
                           b.floquet.trivial_distance <= o_.trivial_tol;
+    const int delta = b.floquet.n_unstable - a.floquet.n_unstable;
+    // Unexplained whatever the location gives (before the located orbit's
+    // own trivial multiplier is known).
+    const auto mismatch = [&](const TestSpec& ts) {
+      return ts.expected_delta > 0 && (std::abs(delta) != ts.expected_delta || !reliable);
+    };
+    for (const TestSpec& ts : tests_)
+      if (can_retry && reliable && ts.type != PointType::kNeimarkSacker && mismatch(ts) &&
+          ts.value(a) * ts.value(b) < 0.0)
+        return true;
     for (const TestSpec& ts : tests_) {
       const double ga = ts.value(a), gb = ts.value(b);
       if (!(ga * gb < 0.0)) continue;
+      if (!reliable && mismatch(ts)) {
+        // An NS only where a or b has its pair nearest mu_i mu_j = 1 complex.
+        if (ts.type != PointType::kNeimarkSacker ||
+            NsPairIsComplex(a.floquet.multipliers, a.floquet.trivial_index) ||
+            NsPairIsComplex(b.floquet.multipliers, b.floquet.trivial_index))
+          found.push_back(Unlocated(ts, a, b, sigma_b));
+        continue;
+      }
       State at;
       double sg = sigma_b, lo = 0, hi = sigma_b;
       int its = 0;
@@ -927,10 +981,38 @@ class Runner {
         if (reliable) any_unexplained = true;
       }
       found.push_back({sg, std::move(sp), unexplained});
+      if (any_unexplained && can_retry) return true;  // the step is retried
     }
     std::sort(found.begin(), found.end(),
               [](const Found& x, const Found& y) { return x.sigma < y.sigma; });
     return any_unexplained;
+  }
+
+  // A PD/LPC/NS candidate next to an unreliable orbit, not located: its
+  // bracket (a, b) and why it is dropped.
+  Found Unlocated(const TestSpec& ts, const State& a, const State& b, double sigma_b) {
+    Found f;
+    f.sigma = sigma_b;
+    f.unexplained = true;
+    f.located = false;
+    f.sp.type = ts.type;
+    f.sp.test_name = ts.name;
+    f.sp.status = SpecialPointStatus::kGuess;
+    f.sp.param_lo = std::min(eng_->Param(a), eng_->Param(b));
+    f.sp.param_hi = std::max(eng_->Param(a), eng_->Param(b));
+    f.sp.n_unstable_before = a.floquet.n_unstable;
+    f.sp.n_unstable_after = b.floquet.n_unstable;
+    f.sp.delta_unstable = f.sp.n_unstable_after - f.sp.n_unstable_before;
+    std::ostringstream m;
+    m << "n_unstable changes by " << f.sp.delta_unstable << " (expected +-" << ts.expected_delta
+      << "), trivial multiplier off by up to "
+      << std::max(a.floquet.trivial_distance, b.floquet.trivial_distance)
+      << " (above trivial_tol; not located)";
+    f.sp.message = m.str();
+    const int n = eng_->nn();
+    f.sp.point.period = b.u[n];  // for the message
+    f.sp.point.param = eng_->Param(b);
+    return f;
   }
 
   // Records the found points; unexplained ones (after the retries) are not
@@ -939,8 +1021,13 @@ class Runner {
     for (Found& f : *found_list) {
       if (f.unexplained) {
         std::ostringstream m;
-        m << ToString(f.sp.type) << " candidate at " << f.sp.point.param << " (period "
-          << f.sp.point.period << ") not reported: " << f.sp.message;
+        if (f.located)
+          m << ToString(f.sp.type) << " candidate at " << f.sp.point.param << " (period "
+            << f.sp.point.period << ")";
+        else
+          m << ToString(f.sp.type) << " candidate between " << f.sp.param_lo << " and "
+            << f.sp.param_hi << " (period at the step's end " << f.sp.point.period << ")";
+        m << " not reported: " << f.sp.message;
         res_->diagnostics.unexplained.push_back(m.str());
         continue;
       }

@@ -241,6 +241,9 @@ struct PeriodicOptions {
   // orbits with reliable multipliers is retried with halved steps this many
   // times, then dropped; one next to an unreliable orbit is dropped at once
   // (PeriodicDiagnostics::unexplained says where and why in both cases).
+  // Neither is located before the last retry (an NS is: whether its pair is
+  // complex decides), and one next to an unreliable orbit never is (its
+  // bracket is what unexplained gives then).
   int max_unexplained_retries = 3;
   // Detection of special points.
   bool detect_pd = true;
