@@ -11,10 +11,11 @@
 // linearisation and condensation plus the eigenvalue solve). On a shared
 // machine the CPU times are the figures to compare.
 //
-//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord]
+//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [estimate]
 //
 // With "chord", the corrector is the chord iteration (PeriodicOptions::chord)
-// instead of Newton.
+// instead of Newton; with "estimate", Newton also stops by its error
+// estimate (PeriodicOptions::newton_estimate).
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -34,7 +35,11 @@ int main(int argc, char** argv) {
   using Clock = std::chrono::steady_clock;
   const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
   const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
-  const bool chord = argc > 3 && std::string(argv[3]) == "chord";
+  bool chord = false, estimate = false;
+  for (int i = 3; i < argc; ++i) {
+    chord = chord || std::string(argv[i]) == "chord";
+    estimate = estimate || std::string(argv[i]) == "estimate";
+  }
   const double gamma = gamma_deg * std::numbers::pi / 180.0;
   const vehicle::SingleTrack5 car;
   const VectorField vf = MakeVectorField(car);
@@ -62,6 +67,7 @@ int main(int argc, char** argv) {
   o.p_max = st.to;
   o.max_steps = max_steps;
   o.chord = chord;
+  o.newton_estimate = estimate;
   t0 = Clock::now();
   const std::clock_t c0 = std::clock();
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);

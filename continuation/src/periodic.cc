@@ -103,10 +103,18 @@ struct State {
   double pd = 0.0, lpc = 0.0, ns = 0.0;
   VectorXd hmin, hmax;
   int newton_iterations = 0;
+  // Converged by the error estimate (NewtonMode::estimate).
+  bool estimated = false;
   // The chord corrector's first contraction ||dU_2|| / ||dU_1|| (0 when it
   // converged in one step) and the Jacobians its contraction test asked for.
   double contraction = 0.0;
   int refactors = 0;
+};
+
+// Variants of the corrector (Engine::Newton).
+struct NewtonMode {
+  bool monotone = false;
+  bool estimate = false;
 };
 
 // The predictor-corrector on one mesh.
@@ -167,16 +175,22 @@ class Engine {
   // the residual at the new iterate <= residual_tol max(1, ||U||); with
   // jacobian_at_solution, the system is then linearised at the solution
   // itself (for Finish's tangent and multipliers), else only its residual is
-  // evaluated. *its counts the solves. monotone: fail as soon as a Newton
-  // step (one from a Jacobian at the previous iterate) is longer than the
-  // one before (Deuflhard's natural monotonicity test, in its simplest
+  // evaluated. *its counts the solves. mode.monotone: fail as soon as a
+  // Newton step (one from a Jacobian at the previous iterate) is longer than
+  // the one before (Deuflhard's natural monotonicity test, in its simplest
   // form), where a failure is cheap to recover from (a mesh adaptation
-  // keeps the old mesh).
+  // keeps the old mesh). mode.estimate (Newton with want_tangent only):
+  // also converged by the error estimate of PeriodicOptions::newton_estimate
+  // (State::estimated says which way it converged).
   bool Newton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-              std::string* why, bool jacobian_at_solution = true, bool monotone = false) {
-    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution, monotone)
-                    : FullNewton(u, ref, base, target, its, why, jacobian_at_solution, monotone);
+              std::string* why, bool jacobian_at_solution = true, NewtonMode mode = {}) {
+    estimated_ = false;
+    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution, mode.monotone)
+                    : FullNewton(u, ref, base, target, its, why, jacobian_at_solution, mode);
   }
+  // How far (in newton_tol) the Jacobian of an estimated convergence may
+  // lie from the solution (PeriodicOptions::newton_estimate).
+  static constexpr double kEstimateReach = 1e3;
 
   // Newton with a Jacobian per iteration. With want_tangent, every
   // iteration also solves (same elimination) the tangent system at its
@@ -184,7 +198,7 @@ class Engine {
   // and row 1, rhs (0, 1); Finish takes the last one and the multipliers of
   // that Jacobian (<= newton_tol relative from the solution).
   bool FullNewton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-                  std::string* why, bool want_tangent, bool monotone) {
+                  std::string* why, bool want_tangent, NewtonMode mode) {
     SetPhaseRow(ref);
     at_solution_ = Known::kNothing;
     have_tangent_ = false;
@@ -230,7 +244,15 @@ class Engine {
       const double step = du.lpNorm<Eigen::Infinity>();
       if (step <= o_.newton_tol * scale && (it == o_.max_newton_iterations || ResidualBelowTol(*u)))
         return true;
-      if (monotone && step > last) {
+      // The estimate: contracting (theta = ||dU_k|| / ||dU_{k-1}|| <= 0.1)
+      // and theta ||dU_k|| below newton_tol.
+      if (mode.estimate && want_tangent && it >= 2 && step <= 0.1 * last &&
+          step * (step / last) <= o_.newton_tol * scale &&
+          step <= kEstimateReach * o_.newton_tol * scale && ResidualBelowTol(*u)) {
+        estimated_ = true;
+        return true;
+      }
+      if (mode.monotone && step > last) {
         *why = "Newton step grew (monotonicity test)";
         return false;
       }
@@ -450,14 +472,15 @@ class Engine {
   // iterations, not the solution. full = false: FinishLight instead of
   // Finish (no tangent, no multipliers).
   bool Step(const State& a, double ds, State* b, bool check_angle, std::string* why,
-            const VectorXd* guess = nullptr, bool full = true, bool monotone = false) {
+            const VectorXd* guess = nullptr, bool full = true, NewtonMode mode = {}) {
     const VectorXd pred = a.u + ds * a.t;
     VectorXd u = guess ? *guess : pred;
     SetArclengthRow(a.t);
     int its = 0;
-    if (!Newton(&u, pred, a.u, ds, &its, why, full, monotone)) return false;
+    if (!Newton(&u, pred, a.u, ds, &its, why, full, mode)) return false;
     if (!(full ? Finish(u, b, why) : FinishLight(u, b, why))) return false;
     b->newton_iterations = its;
+    b->estimated = estimated_;
     b->contraction = contraction_;
     b->refactors = refactors_;
     if (check_angle) {
@@ -547,6 +570,8 @@ class Engine {
   // Jacobian (Finish then needs no new linearisation).
   enum class Known { kNothing, kResidual, kJacobian };
   Known at_solution_ = Known::kNothing;
+  // The last Newton converged by the error estimate (NewtonMode::estimate; State::estimated).
+  bool estimated_ = false;
   // The last chord corrector's contraction and refactorisations (State).
   double contraction_ = 0.0;
   int refactors_ = 0;
@@ -708,7 +733,7 @@ class Runner {
       State next;
       std::string why;
       const int solves0 = res_->diagnostics.corrector_solves;
-      if (!eng_->Step(cur, ds, &next, true, &why)) {
+      if (!eng_->Step(cur, ds, &next, true, &why, nullptr, true, {.estimate = o_.newton_estimate})) {
         res_->diagnostics.rejected_solves += res_->diagnostics.corrector_solves - solves0;
         ++res_->diagnostics.corrector_failures;
         ds *= 0.5;
@@ -819,18 +844,20 @@ class Runner {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
 
-  // Step control. Newton: by the iterations against target_iterations.
+  // Step control. Newton: by the iterations against target_iterations (one
+  // stopped by the error estimate counts the iteration it saved, so that
+  // the estimate leaves the step sizes as they were).
   // Chord: by the first contraction against target_contraction (it grows
   // like the step, while the number of chord iterations hardly changes
   // with it); a corrector that needed a new Jacobian keeps the step, one
   // that needed two or more shrinks it.
   bool Grow(const State& s) const {
     if (o_.chord) return s.refactors == 0 && s.contraction < o_.target_contraction / o_.step_grow;
-    return s.newton_iterations < o_.target_iterations;
+    return s.newton_iterations + (s.estimated ? 1 : 0) < o_.target_iterations;
   }
   bool Shrink(const State& s) const {
     if (o_.chord) return s.refactors >= 2 || (s.refactors == 0 && s.contraction > o_.target_contraction);
-    return s.newton_iterations > o_.target_iterations;
+    return s.newton_iterations + (s.estimated ? 1 : 0) > o_.target_iterations;
   }
 
   void Adapt(State* cur) {
@@ -862,7 +889,7 @@ class Runner {
     // The monotonicity test: a correction that diverges (the new mesh does
     // not carry the orbit, e.g. on the car's front-wheel standstill passage)
     // fails in a few iterations instead of max_newton_iterations.
-    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, true)) {
+    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, {.monotone = true})) {
       if (o_.chord) {
         corrected.t = base.t;
         corrected.floquet = cur->floquet;

@@ -501,7 +501,7 @@ TEST(PeriodicOrbits, LorenzOrbitsFromTheSubcriticalHopfPoint) {
 class RosslerTest : public ::testing::Test {
  protected:
   static PeriodicResult Run(int ntst, double ds_max, double ds, double max_angle = 0.3,
-                            bool chord = false) {
+                            bool chord = false, bool estimate = false) {
     const VectorField vf = MakeVectorField(Rossler{});
     VectorXd p(3);
     p << 0.2, 0.2, 2.5;
@@ -513,6 +513,7 @@ class RosslerTest : public ::testing::Test {
     o.max_angle = max_angle;
     o.p_max = 3.0;
     o.chord = chord;
+    o.newton_estimate = estimate;
     return ContinuePeriodicOrbits(vf, start, o);
   }
 };
@@ -584,6 +585,25 @@ TEST_F(RosslerTest, ChordCorrectorLocatesTheSamePeriodDoublingWithFewerJacobians
   EXPECT_LT(dc.jacobian_evaluations, dc.residual_evaluations);
   EXPECT_LT(dc.jacobian_evaluations, dn.jacobian_evaluations / 2)
       << dc.jacobian_evaluations << " vs " << dn.jacobian_evaluations;
+}
+
+// Newton stopped by the error estimate of its quadratic convergence
+// (PeriodicOptions::newton_estimate) saves the iteration that only confirms
+// it: the same steps (the step control counts the saved iteration), the same
+// period doubling to the location tolerance (located points always converge
+// in the step), and fewer Jacobians.
+TEST_F(RosslerTest, NewtonErrorEstimateLocatesTheSamePeriodDoublingWithFewerJacobians) {
+  const PeriodicResult plain = Run(50, 0.2, 0.01);
+  const PeriodicResult est = Run(50, 0.2, 0.01, 0.3, false, true);
+  ASSERT_EQ(est.status, ContinuationStatus::kReachedPMax) << est.message;
+  const OrbitSpecialPoint* pp = FindSpecial(plain, PointType::kPeriodDoubling);
+  const OrbitSpecialPoint* pe = FindSpecial(est, PointType::kPeriodDoubling);
+  ASSERT_TRUE(pp && pe);
+  EXPECT_EQ(pe->status, SpecialPointStatus::kConverged);
+  EXPECT_NEAR(pe->point.param, pp->point.param, 1e-8);
+  EXPECT_EQ(est.diagnostics.steps, plain.diagnostics.steps);
+  EXPECT_LT(est.diagnostics.jacobian_evaluations, plain.diagnostics.jacobian_evaluations)
+      << est.diagnostics.jacobian_evaluations << " vs " << plain.diagnostics.jacobian_evaluations;
 }
 
 TEST_F(RosslerTest, BranchSwitchingAtPeriodDoubling) {

@@ -192,6 +192,24 @@ struct PeriodicOptions {
   int max_newton_iterations = 10;
   double newton_tol = 1e-12;
   double residual_tol = 1e-7;
+  // Newton (not chord) on the continuation steps also stops when the error
+  // estimate of its quadratic convergence, ||dU_k||^2 / ||dU_{k-1}||
+  // (Deuflhard, Newton Methods for Nonlinear Problems, 2004, Sec. 2.1), is
+  // <= newton_tol * max(1, ||U||_inf), with ||dU_k|| <= ||dU_{k-1}|| / 10 and
+  // ||dU_k|| <= 1e3 newton_tol * max(1, ||U||_inf), and the residual test as
+  // above: this saves the last iteration, which would only have confirmed
+  // the convergence (its step at roundoff level), and the tangent and
+  // multipliers then come from the Jacobian one step (<= 1e3 newton_tol
+  // relative) from the solution instead of <= newton_tol. The step control
+  // counts the saved iteration. Located points, starts and mesh adaptations
+  // always converge in the step. Off by default: bench_orbits_car (gamma =
+  // 10 deg) takes 22 % fewer corrector solves with it (1614 against 2061)
+  // and finds the same special points, but the tangents it starts from
+  // differ at ~1e-10, and the car's front-wheel standstill passage (544.6
+  // N m) gets stuck for some such perturbations: as it does without the
+  // estimate for some starts perturbed at 1e-11 (1 of 8 there, 2 of 8 with
+  // it), including one of the two in the vehicle tests.
+  bool newton_estimate = false;
   // Chord (simplified Newton) corrector: the iterations solve with the
   // factorised Jacobian of the last point where the system was linearised
   // on this mesh (usually the previous solution: one factorisation per step
