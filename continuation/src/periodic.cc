@@ -1051,9 +1051,13 @@ class Runner {
         if (f.located)
           m << ToString(f.sp.type) << " candidate at " << f.sp.point.param << " (period "
             << f.sp.point.period << ")";
-        else
+        else {
+          const auto prec = m.precision(10);  // a bracket, however short
           m << ToString(f.sp.type) << " candidate between " << f.sp.param_lo << " and "
-            << f.sp.param_hi << " (period at the step's end " << f.sp.point.period << ")";
+            << f.sp.param_hi;
+          m.precision(prec);
+          m << " (period at the step's end " << f.sp.point.period << ")";
+        }
         m << " not reported: " << f.sp.message;
         res_->diagnostics.unexplained.push_back(m.str());
         continue;
