@@ -103,10 +103,18 @@ struct State {
   double pd = 0.0, lpc = 0.0, ns = 0.0;
   VectorXd hmin, hmax;
   int newton_iterations = 0;
+  // Converged by the error estimate (NewtonMode::estimate).
+  bool estimated = false;
   // The chord corrector's first contraction ||dU_2|| / ||dU_1|| (0 when it
   // converged in one step) and the Jacobians its contraction test asked for.
   double contraction = 0.0;
   int refactors = 0;
+};
+
+// Variants of the corrector (Engine::Newton).
+struct NewtonMode {
+  bool monotone = false;
+  bool estimate = false;
 };
 
 // The predictor-corrector on one mesh.
@@ -167,25 +175,36 @@ class Engine {
   // the residual at the new iterate <= residual_tol max(1, ||U||); with
   // jacobian_at_solution, the system is then linearised at the solution
   // itself (for Finish's tangent and multipliers), else only its residual is
-  // evaluated. *its counts the solves.
+  // evaluated. *its counts the solves. mode.monotone: fail as soon as a
+  // Newton step (one from a Jacobian at the previous iterate) is longer than
+  // the one before (Deuflhard's natural monotonicity test, in its simplest
+  // form), where a failure is cheap to recover from (a mesh adaptation
+  // keeps the old mesh). mode.estimate (Newton with want_tangent only):
+  // also converged by the error estimate of PeriodicOptions::newton_estimate
+  // (State::estimated says which way it converged).
   bool Newton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-              std::string* why, bool jacobian_at_solution = true) {
-    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution)
-                    : FullNewton(u, ref, base, target, its, why, jacobian_at_solution);
+              std::string* why, bool jacobian_at_solution = true, NewtonMode mode = {}) {
+    estimated_ = false;
+    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution, mode.monotone)
+                    : FullNewton(u, ref, base, target, its, why, jacobian_at_solution, mode);
   }
+  // How far (in newton_tol) the Jacobian of an estimated convergence may
+  // lie from the solution (PeriodicOptions::newton_estimate).
+  static constexpr double kEstimateReach = 1e3;
 
-  // Newton with a Jacobian per iteration. With want_tangent, every
+  // Newton with a Jacobian per iteration. With want_tangent, the last
   // iteration also solves (same elimination) the tangent system at its
   // iterate u_k: the Jacobian at u_k bordered by the phase row against u_k
-  // and row 1, rhs (0, 1); Finish takes the last one and the multipliers of
-  // that Jacobian (<= newton_tol relative from the solution).
+  // and row 1, rhs (0, 1); Finish takes it and the multipliers of that
+  // Jacobian (<= newton_tol relative from the solution).
   bool FullNewton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-                  std::string* why, bool want_tangent) {
+                  std::string* why, bool want_tangent, NewtonMode mode) {
     SetPhaseRow(ref);
     at_solution_ = Known::kNothing;
     have_tangent_ = false;
     if (want_tangent) border2_.resize(2, sys_->size());
     VectorXd du;
+    double last = std::numeric_limits<double>::infinity();
     for (int it = 1; it <= o_.max_newton_iterations; ++it) {
       ++diag_->residual_evaluations;
       ++diag_->jacobian_evaluations;
@@ -213,24 +232,38 @@ class Engine {
       // a step that small can still leave a residual above residual_tol at
       // the new iterate: iterate on then (the result is the same wherever
       // the first test already sufficed).
-      if (du.lpNorm<Eigen::Infinity>() <= o_.newton_tol * scale &&
-          (it == o_.max_newton_iterations || ResidualBelowTol(*u))) {
-        if (want_tangent) {
-          // The tangent at u_k, with the same factorisation (the border rows
-          // never pivot: the same bits as solving both systems together,
-          // but only at the last iteration).
-          sys_->IntegralRow(uk_.head(nn()), true, &row_);
-          border2_.row(0).head(nn()) = row_.transpose();
-          border2_(0, nn()) = border2_(0, nn() + 1) = 0.0;
-          border2_.row(1) = border_.row(1);
-          if (!sys_->Solve(border2_, Eigen::Vector2d(0.0, 1.0), true, &tangent_)) {
-            *why = "singular collocation system";
-            return false;
-          }
-          have_tangent_ = true;
+      // The tangent at u_k, with the same factorisation (the border rows
+      // never pivot: the same bits as solving both systems together, but
+      // only at the last iteration).
+      const auto tangent = [&] {
+        if (!want_tangent) return true;
+        sys_->IntegralRow(uk_.head(nn()), true, &row_);
+        border2_.row(0).head(nn()) = row_.transpose();
+        border2_(0, nn()) = border2_(0, nn() + 1) = 0.0;
+        border2_.row(1) = border_.row(1);
+        if (!sys_->Solve(border2_, Eigen::Vector2d(0.0, 1.0), true, &tangent_)) {
+          *why = "singular collocation system";
+          return false;
         }
+        have_tangent_ = true;
         return true;
+      };
+      const double step = du.lpNorm<Eigen::Infinity>();
+      if (step <= o_.newton_tol * scale && (it == o_.max_newton_iterations || ResidualBelowTol(*u)))
+        return tangent();
+      // The estimate: contracting (theta = ||dU_k|| / ||dU_{k-1}|| <= 0.1)
+      // and theta ||dU_k|| below newton_tol.
+      if (mode.estimate && want_tangent && it >= 2 && step <= 0.1 * last &&
+          step * (step / last) <= o_.newton_tol * scale &&
+          step <= kEstimateReach * o_.newton_tol * scale && ResidualBelowTol(*u)) {
+        estimated_ = true;
+        return tangent();
       }
+      if (mode.monotone && step > last) {
+        *why = "Newton step grew (monotonicity test)";
+        return false;
+      }
+      last = step;
     }
     *why = "Newton did not converge in max_newton_iterations";
     return false;
@@ -238,7 +271,7 @@ class Engine {
 
   // The chord iteration (PeriodicOptions::chord).
   bool Chord(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-             std::string* why, bool jacobian_at_solution) {
+             std::string* why, bool jacobian_at_solution, bool monotone) {
     SetPhaseRow(ref);
     at_solution_ = Known::kNothing;
     have_tangent_ = false;
@@ -262,6 +295,10 @@ class Engine {
     VectorXd du;
     double last = std::numeric_limits<double>::infinity(), first = 0.0;
     int jacobians = refactor ? 1 : 0;
+    // Whether this iteration's Jacobian is at the previous iterate, and the
+    // step of the last such iteration (the monotonicity test).
+    bool fresh = refactor;
+    double last_fresh = std::numeric_limits<double>::infinity();
     const int max_its = 4 * o_.max_newton_iterations;
     for (int it = 1; it <= max_its; ++it) {
       const Eigen::Vector2d rb(-border_.row(0).dot(*u - ref), -(border_.row(1).dot(*u - base) - target));
@@ -288,7 +325,16 @@ class Engine {
       // Converged in the step; where the linearisation is stiff (large |J|)
       // a step that small can still leave a residual above residual_tol at
       // the new iterate: iterate on then.
+      if (monotone && fresh && !small) {
+        if (step > last_fresh) {
+          stale_ = true;
+          *why = "Newton step grew (monotonicity test)";
+          return false;
+        }
+        last_fresh = step;
+      }
       refactor = small ? jacobian_at_solution : step > o_.chord_contraction * last;
+      fresh = refactor;
       if (refactor && !small) {
         ++refactors_;
         if (++jacobians > o_.max_newton_iterations) break;
@@ -433,14 +479,15 @@ class Engine {
   // iterations, not the solution. full = false: FinishLight instead of
   // Finish (no tangent, no multipliers).
   bool Step(const State& a, double ds, State* b, bool check_angle, std::string* why,
-            const VectorXd* guess = nullptr, bool full = true) {
+            const VectorXd* guess = nullptr, bool full = true, NewtonMode mode = {}) {
     const VectorXd pred = a.u + ds * a.t;
     VectorXd u = guess ? *guess : pred;
     SetArclengthRow(a.t);
     int its = 0;
-    if (!Newton(&u, pred, a.u, ds, &its, why, full)) return false;
+    if (!Newton(&u, pred, a.u, ds, &its, why, full, mode)) return false;
     if (!(full ? Finish(u, b, why) : FinishLight(u, b, why))) return false;
     b->newton_iterations = its;
+    b->estimated = estimated_;
     b->contraction = contraction_;
     b->refactors = refactors_;
     if (check_angle) {
@@ -530,6 +577,8 @@ class Engine {
   // Jacobian (Finish then needs no new linearisation).
   enum class Known { kNothing, kResidual, kJacobian };
   Known at_solution_ = Known::kNothing;
+  // The last Newton converged by the error estimate (NewtonMode::estimate; State::estimated).
+  bool estimated_ = false;
   // The last chord corrector's contraction and refactorisations (State).
   double contraction_ = 0.0;
   int refactors_ = 0;
@@ -691,7 +740,7 @@ class Runner {
       State next;
       std::string why;
       const int solves0 = res_->diagnostics.corrector_solves;
-      if (!eng_->Step(cur, ds, &next, true, &why)) {
+      if (!eng_->Step(cur, ds, &next, true, &why, nullptr, true, {.estimate = o_.newton_estimate})) {
         res_->diagnostics.rejected_solves += res_->diagnostics.corrector_solves - solves0;
         ++res_->diagnostics.corrector_failures;
         ds *= 0.5;
@@ -734,8 +783,9 @@ class Runner {
         }
       }
       std::vector<Found> found;
-      const bool unexplained = Events(cur, next, sigma_end, &found);
-      if (unexplained && retries < o_.max_unexplained_retries && 0.5 * ds >= o_.ds_min) {
+      const bool can_retry = retries < o_.max_unexplained_retries && 0.5 * ds >= o_.ds_min;
+      const bool unexplained = Events(cur, next, sigma_end, can_retry, &found);
+      if (unexplained && can_retry) {
         // A PD/LPC/NS whose stability change does not fit (or between
         // orbits with unreliable multipliers): retry the step smaller, as for
         // equilibria; a genuine point is then bracketed more tightly.
@@ -801,18 +851,20 @@ class Runner {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
 
-  // Step control. Newton: by the iterations against target_iterations.
+  // Step control. Newton: by the iterations against target_iterations (one
+  // stopped by the error estimate counts the iteration it saved, so that
+  // the estimate leaves the step sizes as they were).
   // Chord: by the first contraction against target_contraction (it grows
   // like the step, while the number of chord iterations hardly changes
   // with it); a corrector that needed a new Jacobian keeps the step, one
   // that needed two or more shrinks it.
   bool Grow(const State& s) const {
     if (o_.chord) return s.refactors == 0 && s.contraction < o_.target_contraction / o_.step_grow;
-    return s.newton_iterations < o_.target_iterations;
+    return s.newton_iterations + (s.estimated ? 1 : 0) < o_.target_iterations;
   }
   bool Shrink(const State& s) const {
     if (o_.chord) return s.refactors >= 2 || (s.refactors == 0 && s.contraction > o_.target_contraction);
-    return s.newton_iterations > o_.target_iterations;
+    return s.newton_iterations + (s.estimated ? 1 : 0) > o_.target_iterations;
   }
 
   void Adapt(State* cur) {
@@ -841,7 +893,10 @@ class Runner {
     // the old mesh (they differ by the discretisation error) go with it.
     State corrected;
     std::string why;
-    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord)) {
+    // The monotonicity test: a correction that diverges (the new mesh does
+    // not carry the orbit, e.g. on the car's front-wheel standstill passage)
+    // fails in a few iterations instead of max_newton_iterations.
+    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, {.monotone = true})) {
       if (o_.chord) {
         corrected.t = base.t;
         corrected.floquet = cur->floquet;
@@ -864,20 +919,47 @@ class Runner {
     double sigma;
     OrbitSpecialPoint sp;
     bool unexplained = false;
+    bool located = true;  // false: a candidate dropped without location
   };
 
   // Special points between a and b (sorted by arclength) into *found;
   // true if one of them is unexplained while a and b have reliable
-  // multipliers (see Run: the step is then retried smaller).
-  bool Events(const State& a, const State& b, double sigma_b, std::vector<Found>* out) {
+  // multipliers (see Run: the step is then retried smaller when can_retry).
+  // Only what is kept is located: a PD/LPC/NS whose n_unstable change
+  // between a and b does not fit makes the step a retry (can_retry; the
+  // step and its points are then discarded) before anything is located
+  // (an NS is located first: a neutral saddle there is no candidate at
+  // all), and one next to an unreliable orbit is dropped with its bracket,
+  // not located (an NS only if a or b has a complex pair nearest
+  // mu_i mu_j = 1).
+  bool Events(const State& a, const State& b, double sigma_b, bool can_retry,
+              std::vector<Found>* out) {
     std::vector<Found>& found = *out;
     found.clear();
     bool any_unexplained = false;
     const bool reliable = a.floquet.trivial_distance <= o_.trivial_tol &&
                           b.floquet.trivial_distance <= o_.trivial_tol;
+    const int delta = b.floquet.n_unstable - a.floquet.n_unstable;
+    // Unexplained whatever the location gives (before the located orbit's
+    // own trivial multiplier is known).
+    const auto mismatch = [&](const TestSpec& ts) {
+      return ts.expected_delta > 0 && (std::abs(delta) != ts.expected_delta || !reliable);
+    };
+    for (const TestSpec& ts : tests_)
+      if (can_retry && reliable && ts.type != PointType::kNeimarkSacker && mismatch(ts) &&
+          ts.value(a) * ts.value(b) < 0.0)
+        return true;
     for (const TestSpec& ts : tests_) {
       const double ga = ts.value(a), gb = ts.value(b);
       if (!(ga * gb < 0.0)) continue;
+      if (!reliable && mismatch(ts)) {
+        // An NS only where a or b has its pair nearest mu_i mu_j = 1 complex.
+        if (ts.type != PointType::kNeimarkSacker ||
+            NsPairIsComplex(a.floquet.multipliers, a.floquet.trivial_index) ||
+            NsPairIsComplex(b.floquet.multipliers, b.floquet.trivial_index))
+          found.push_back(Unlocated(ts, a, b, sigma_b));
+        continue;
+      }
       State at;
       double sg = sigma_b, lo = 0, hi = sigma_b;
       int its = 0;
@@ -933,10 +1015,38 @@ class Runner {
         if (reliable) any_unexplained = true;
       }
       found.push_back({sg, std::move(sp), unexplained});
+      if (any_unexplained && can_retry) return true;  // the step is retried
     }
     std::sort(found.begin(), found.end(),
               [](const Found& x, const Found& y) { return x.sigma < y.sigma; });
     return any_unexplained;
+  }
+
+  // A PD/LPC/NS candidate next to an unreliable orbit, not located: its
+  // bracket (a, b) and why it is dropped.
+  Found Unlocated(const TestSpec& ts, const State& a, const State& b, double sigma_b) {
+    Found f;
+    f.sigma = sigma_b;
+    f.unexplained = true;
+    f.located = false;
+    f.sp.type = ts.type;
+    f.sp.test_name = ts.name;
+    f.sp.status = SpecialPointStatus::kGuess;
+    f.sp.param_lo = std::min(eng_->Param(a), eng_->Param(b));
+    f.sp.param_hi = std::max(eng_->Param(a), eng_->Param(b));
+    f.sp.n_unstable_before = a.floquet.n_unstable;
+    f.sp.n_unstable_after = b.floquet.n_unstable;
+    f.sp.delta_unstable = f.sp.n_unstable_after - f.sp.n_unstable_before;
+    std::ostringstream m;
+    m << "n_unstable changes by " << f.sp.delta_unstable << " (expected +-" << ts.expected_delta
+      << "), trivial multiplier off by up to "
+      << std::max(a.floquet.trivial_distance, b.floquet.trivial_distance)
+      << " (above trivial_tol; not located)";
+    f.sp.message = m.str();
+    const int n = eng_->nn();
+    f.sp.point.period = b.u[n];  // for the message
+    f.sp.point.param = eng_->Param(b);
+    return f;
   }
 
   // Records the found points; unexplained ones (after the retries) are not
@@ -945,8 +1055,17 @@ class Runner {
     for (Found& f : *found_list) {
       if (f.unexplained) {
         std::ostringstream m;
-        m << ToString(f.sp.type) << " candidate at " << f.sp.point.param << " (period "
-          << f.sp.point.period << ") not reported: " << f.sp.message;
+        if (f.located)
+          m << ToString(f.sp.type) << " candidate at " << f.sp.point.param << " (period "
+            << f.sp.point.period << ")";
+        else {
+          const auto prec = m.precision(10);  // a bracket, however short
+          m << ToString(f.sp.type) << " candidate between " << f.sp.param_lo << " and "
+            << f.sp.param_hi;
+          m.precision(prec);
+          m << " (period at the step's end " << f.sp.point.period << ")";
+        }
+        m << " not reported: " << f.sp.message;
         res_->diagnostics.unexplained.push_back(m.str());
         continue;
       }
