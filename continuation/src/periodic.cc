@@ -896,7 +896,13 @@ class Runner {
     // The monotonicity test: a correction that diverges (the new mesh does
     // not carry the orbit, e.g. on the car's front-wheel standstill passage)
     // fails in a few iterations instead of max_newton_iterations.
-    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, {.monotone = true})) {
+    // (NewtonMode::monotone would fail the re-correction at the first
+    // growing Newton step, saving ~290 solves at gamma = 10 deg, but it also
+    // rejects re-corrections that grow once and then converge: from the
+    // Hopf point with p_min = 486 that moved the branch onto a path that
+    // stops at 544.58 N m on the front wheel's standstill passage. Off
+    // until that passage is robust.)
+    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, {.monotone = false})) {
       if (o_.chord) {
         corrected.t = base.t;
         corrected.floquet = cur->floquet;

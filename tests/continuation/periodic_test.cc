@@ -375,9 +375,11 @@ TEST(PeriodicOrbits, AdaptedMeshHasPointsOnTheSwitchingCrossings) {
   EXPECT_NEAR(fixed_t.point.amplitude, r, 1e-8);
 }
 
-TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
-  const VectorField vf = MakeVectorField(QuinticNormalForm{});
-  // Start on the stable outer orbit at mu = 0 (r^2 = 1), continue down in mu.
+// The quintic normal form's orbits from the stable outer orbit at mu = 0
+// (r^2 = 1) down in mu through the fold of cycles, stopped on the inner
+// branch before it reaches the (subcritical) Hopf point at mu = 0, where
+// the amplitude vanishes.
+PeriodicResult QuinticThroughTheFold(const VectorField& vf) {
   PeriodicOrbit start;
   start.mesh = UniformMesh(40);
   start.ncol = 4;
@@ -395,10 +397,12 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   o.p_min = -1.0;
   o.p_max = 0.1;
   o.max_steps = 60;
-  // Stop on the inner branch before it reaches the (subcritical) Hopf point
-  // at mu = 0, where the amplitude vanishes.
-  const PeriodicResult r =
-      ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
+  return ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
+}
+
+TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  const PeriodicResult r = QuinticThroughTheFold(vf);
   EXPECT_EQ(r.status, ContinuationStatus::kObserverStopped) << r.message;
   const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
   ASSERT_NE(lpc, nullptr) << r.message;
@@ -434,25 +438,7 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
 // times the clusters' is the sqrt(d) against d that the cluster removes.
 TEST(PeriodicOrbits, MonodromyCheckComparesTheDoubleMultiplierAtAFoldAsACluster) {
   const VectorField vf = MakeVectorField(QuinticNormalForm{});
-  PeriodicOrbit start;
-  start.mesh = UniformMesh(40);
-  start.ncol = 4;
-  start.params = VectorXd::Constant(1, 0.0);
-  start.period = 2.0 * kPi / 1.2;
-  start.profile.resize(2, 161);
-  for (int k = 0; k < 161; ++k) {
-    const double th = 2.0 * kPi * start.NodeTime(k);
-    start.profile.col(k) << std::cos(th), std::sin(th);
-  }
-  PeriodicOptions o;
-  o.param_index = 0;
-  o.ds = -0.02;
-  o.ds_max = 0.05;
-  o.p_min = -1.0;
-  o.p_max = 0.1;
-  o.max_steps = 60;
-  const PeriodicResult r =
-      ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
+  const PeriodicResult r = QuinticThroughTheFold(vf);
   const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
   ASSERT_NE(lpc, nullptr) << r.message;
   const MonodromyCheck c = CheckMonodromy(vf, lpc->point.orbit, 1e-6);
