@@ -212,13 +212,15 @@ struct PeriodicOptions {
   // multipliers then come from the Jacobian one step (<= 1e3 newton_tol
   // relative) from the solution instead of <= newton_tol. The step control
   // counts the saved iteration. Located points, starts and mesh adaptations
-  // always converge in the step. Off by default: bench_orbits_car (gamma =
-  // 10 deg) takes 22 % fewer corrector solves with it (1614 against 2061)
-  // and finds the same special points, but the tangents it starts from
-  // differ at ~1e-10, and the car's front-wheel standstill passage (544.6
-  // N m) gets stuck for some such perturbations: as it does without the
-  // estimate for some starts perturbed at 1e-11 (1 of 8 there, 2 of 8 with
-  // it), including one of the two in the vehicle tests.
+  // always converge in the step. Off by default: the tangents it starts
+  // from differ at ~1e-10, which changes the path, and the car's
+  // front-wheel standstill passage (544.6 N m) gets stuck for some such
+  // perturbations, as it does without the estimate for some starts
+  // perturbed at 1e-11 (1 of 8 there, 2 of 8 with it), including one of
+  // the two in the vehicle tests; and on bench_orbits_car (gamma = 10 deg)
+  // it saved 22 % of the corrector solves when it was written (1614 against
+  // 2061) but none with today's path (2013 against 1977: more location
+  // solves), with the same special points.
   bool newton_estimate = false;
   // Chord (simplified Newton) corrector: the iterations solve with the
   // factorised Jacobian of the last point where the system was linearised
