@@ -545,6 +545,21 @@ class RosslerTest : public ::testing::Test {
     o.newton_estimate = estimate;
     return ContinuePeriodicOrbits(vf, start, o);
   }
+  // The period doubling of `other`, converged and within the location
+  // tolerance's reach (1e-8) of the reference run's (null on failure).
+  static const OrbitSpecialPoint* SamePeriodDoubling(const PeriodicResult& ref,
+                                                     const PeriodicResult& other) {
+    EXPECT_EQ(other.status, ContinuationStatus::kReachedPMax) << other.message;
+    const OrbitSpecialPoint* pr = FindSpecial(ref, PointType::kPeriodDoubling);
+    const OrbitSpecialPoint* po = FindSpecial(other, PointType::kPeriodDoubling);
+    if (!pr || !po) {
+      ADD_FAILURE() << "no period doubling";
+      return nullptr;
+    }
+    EXPECT_EQ(po->status, SpecialPointStatus::kConverged);
+    EXPECT_NEAR(po->point.param, pr->point.param, 1e-8);
+    return po;
+  }
 };
 
 TEST_F(RosslerTest, FirstPeriodDoublingLocatedAndVerifiedByCvode) {
@@ -598,12 +613,8 @@ TEST_F(RosslerTest, PeriodDoublingIndependentOfStepAndMesh) {
 TEST_F(RosslerTest, ChordCorrectorLocatesTheSamePeriodDoublingWithFewerJacobians) {
   const PeriodicResult newton = Run(50, 0.2, 0.01);
   const PeriodicResult chord = Run(50, 0.2, 0.01, 0.3, true);
-  ASSERT_EQ(chord.status, ContinuationStatus::kReachedPMax) << chord.message;
-  const OrbitSpecialPoint* pn = FindSpecial(newton, PointType::kPeriodDoubling);
-  const OrbitSpecialPoint* pc = FindSpecial(chord, PointType::kPeriodDoubling);
-  ASSERT_TRUE(pn && pc);
-  EXPECT_EQ(pc->status, SpecialPointStatus::kConverged);
-  EXPECT_NEAR(pc->point.param, pn->point.param, 1e-8);
+  const OrbitSpecialPoint* pc = SamePeriodDoubling(newton, chord);
+  ASSERT_NE(pc, nullptr);
   double nearest = 1e9;
   for (const auto& m : pc->point.multipliers) nearest = std::min(nearest, std::abs(m + 1.0));
   EXPECT_LT(nearest, 1e-6);
@@ -624,12 +635,7 @@ TEST_F(RosslerTest, ChordCorrectorLocatesTheSamePeriodDoublingWithFewerJacobians
 TEST_F(RosslerTest, NewtonErrorEstimateLocatesTheSamePeriodDoublingWithFewerJacobians) {
   const PeriodicResult plain = Run(50, 0.2, 0.01);
   const PeriodicResult est = Run(50, 0.2, 0.01, 0.3, false, true);
-  ASSERT_EQ(est.status, ContinuationStatus::kReachedPMax) << est.message;
-  const OrbitSpecialPoint* pp = FindSpecial(plain, PointType::kPeriodDoubling);
-  const OrbitSpecialPoint* pe = FindSpecial(est, PointType::kPeriodDoubling);
-  ASSERT_TRUE(pp && pe);
-  EXPECT_EQ(pe->status, SpecialPointStatus::kConverged);
-  EXPECT_NEAR(pe->point.param, pp->point.param, 1e-8);
+  ASSERT_NE(SamePeriodDoubling(plain, est), nullptr);
   EXPECT_EQ(est.diagnostics.steps, plain.diagnostics.steps);
   EXPECT_LT(est.diagnostics.jacobian_evaluations, plain.diagnostics.jacobian_evaluations)
       << est.diagnostics.jacobian_evaluations << " vs " << plain.diagnostics.jacobian_evaluations;
