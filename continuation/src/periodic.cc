@@ -113,7 +113,6 @@ struct State {
 
 // Variants of the corrector (Engine::Newton).
 struct NewtonMode {
-  bool monotone = false;
   bool estimate = false;
 };
 
@@ -175,17 +174,13 @@ class Engine {
   // the residual at the new iterate <= residual_tol max(1, ||U||); with
   // jacobian_at_solution, the system is then linearised at the solution
   // itself (for Finish's tangent and multipliers), else only its residual is
-  // evaluated. *its counts the solves. mode.monotone: fail as soon as a
-  // Newton step (one from a Jacobian at the previous iterate) is longer than
-  // the one before (Deuflhard's natural monotonicity test, in its simplest
-  // form), where a failure is cheap to recover from (a mesh adaptation
-  // keeps the old mesh). mode.estimate (Newton with want_tangent only):
+  // evaluated. *its counts the solves. mode.estimate (Newton with want_tangent only):
   // also converged by the error estimate of PeriodicOptions::newton_estimate
   // (State::estimated says which way it converged).
   bool Newton(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
               std::string* why, bool jacobian_at_solution = true, NewtonMode mode = {}) {
     estimated_ = false;
-    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution, mode.monotone)
+    return o_.chord ? Chord(u, ref, base, target, its, why, jacobian_at_solution)
                     : FullNewton(u, ref, base, target, its, why, jacobian_at_solution, mode);
   }
   // How far (in newton_tol) the Jacobian of an estimated convergence may
@@ -259,10 +254,6 @@ class Engine {
         estimated_ = true;
         return tangent();
       }
-      if (mode.monotone && step > last) {
-        *why = "Newton step grew (monotonicity test)";
-        return false;
-      }
       last = step;
     }
     *why = "Newton did not converge in max_newton_iterations";
@@ -271,7 +262,7 @@ class Engine {
 
   // The chord iteration (PeriodicOptions::chord).
   bool Chord(VectorXd* u, const VectorXd& ref, const VectorXd& base, double target, int* its,
-             std::string* why, bool jacobian_at_solution, bool monotone) {
+             std::string* why, bool jacobian_at_solution) {
     SetPhaseRow(ref);
     at_solution_ = Known::kNothing;
     have_tangent_ = false;
@@ -295,10 +286,6 @@ class Engine {
     VectorXd du;
     double last = std::numeric_limits<double>::infinity(), first = 0.0;
     int jacobians = refactor ? 1 : 0;
-    // Whether this iteration's Jacobian is at the previous iterate, and the
-    // step of the last such iteration (the monotonicity test).
-    bool fresh = refactor;
-    double last_fresh = std::numeric_limits<double>::infinity();
     const int max_its = 4 * o_.max_newton_iterations;
     for (int it = 1; it <= max_its; ++it) {
       const Eigen::Vector2d rb(-border_.row(0).dot(*u - ref), -(border_.row(1).dot(*u - base) - target));
@@ -325,16 +312,7 @@ class Engine {
       // Converged in the step; where the linearisation is stiff (large |J|)
       // a step that small can still leave a residual above residual_tol at
       // the new iterate: iterate on then.
-      if (monotone && fresh && !small) {
-        if (step > last_fresh) {
-          stale_ = true;
-          *why = "Newton step grew (monotonicity test)";
-          return false;
-        }
-        last_fresh = step;
-      }
       refactor = small ? jacobian_at_solution : step > o_.chord_contraction * last;
-      fresh = refactor;
       if (refactor && !small) {
         ++refactors_;
         if (++jacobians > o_.max_newton_iterations) break;
@@ -893,16 +871,12 @@ class Runner {
     // the old mesh (they differ by the discretisation error) go with it.
     State corrected;
     std::string why;
-    // The monotonicity test: a correction that diverges (the new mesh does
-    // not carry the orbit, e.g. on the car's front-wheel standstill passage)
-    // fails in a few iterations instead of max_newton_iterations.
-    // (NewtonMode::monotone would fail the re-correction at the first
-    // growing Newton step, saving ~290 solves at gamma = 10 deg, but it also
-    // rejects re-corrections that grow once and then converge: from the
-    // Hopf point with p_min = 486 that moved the branch onto a path that
-    // stops at 544.58 N m on the front wheel's standstill passage. Off
-    // until that passage is robust.)
-    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, {.monotone = false})) {
+    // (Failing the re-correction at its first growing Newton step, a
+    // monotonicity test, would save ~290 solves at gamma = 10 deg, but it
+    // also rejects re-corrections that grow once and then converge: from
+    // the Hopf point with p_min = 486 that moved the branch onto a path that
+    // stops at 544.58 N m on the front wheel's standstill passage.)
+    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord)) {
       if (o_.chord) {
         corrected.t = base.t;
         corrected.floquet = cur->floquet;
