@@ -792,9 +792,10 @@ void CollocationSystem::IntegralRow(const Eigen::VectorXd& v, bool derivative,
   const int n = n_, m = ncol_;
   out->setZero(n * nodes_);
   double* row = out->data();
-  std::vector<double> tmp(2 * n);
-  double* pv = tmp.data();
-  double* pd = tmp.data() + n;
+  // u and u' at the point (the workspace BackSubstitute also uses).
+  back_work_.resize(std::max<Eigen::Index>(back_work_.size(), 2 * n));
+  double* pv = back_work_.data();
+  double* pd = back_work_.data() + n;
   for (int j = 0; j < ntst_; ++j) {
     const double h = mesh_[j + 1] - mesh_[j];
     for (int k = 0; k < m; ++k) {

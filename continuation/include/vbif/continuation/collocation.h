@@ -228,7 +228,8 @@ class CollocationSystem {
   std::vector<RowMatrix> chain_;
   std::vector<int> chain_perm_;
   RowMatrix stack_;
-  // (back_work_ is written by the const BackSubstitute: a workspace.)
+  // (back_work_ is written by the const BackSubstitute and IntegralRow: a
+  // workspace, no allocation per call.)
   Eigen::VectorXd stack_rhs_, rhs_work_;
   mutable Eigen::VectorXd back_work_;
   // linearized_: work_ holds the last Linearize's Jacobian (not yet
