@@ -11,11 +11,12 @@
 // linearisation and condensation plus the eigenvalue solve). On a shared
 // machine the CPU times are the figures to compare.
 //
-//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [estimate]
+//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [estimate] [gauss]
 //
 // With "chord", the corrector is the chord iteration (PeriodicOptions::chord)
 // instead of Newton; with "estimate", Newton also stops by its error
-// estimate (PeriodicOptions::newton_estimate).
+// estimate (PeriodicOptions::newton_estimate); with "gauss", the collocation
+// points are Gauss-Legendre instead of the car's default Radau IIA.
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -35,10 +36,11 @@ int main(int argc, char** argv) {
   using Clock = std::chrono::steady_clock;
   const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
   const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
-  bool chord = false, estimate = false;
+  bool chord = false, estimate = false, gauss = false;
   for (int i = 3; i < argc; ++i) {
     chord = chord || std::string(argv[i]) == "chord";
     estimate = estimate || std::string(argv[i]) == "estimate";
+    gauss = gauss || std::string(argv[i]) == "gauss";
   }
   const double gamma = gamma_deg * std::numbers::pi / 180.0;
   const vehicle::SingleTrack5 car;
@@ -68,6 +70,7 @@ int main(int argc, char** argv) {
   o.max_steps = max_steps;
   o.chord = chord;
   o.newton_estimate = estimate;
+  if (gauss) o.points = CollocationPoints::kGauss;
   t0 = Clock::now();
   const std::clock_t c0 = std::clock();
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
@@ -85,8 +88,8 @@ int main(int argc, char** argv) {
   }
   const double floquet_s = std::chrono::duration<double>(Clock::now() - t0).count();
   const double floquet_cpu = static_cast<double>(std::clock() - c1) / CLOCKS_PER_SEC;
-  std::printf("car orbits, gamma = %g deg: Hopf Md = %.6f, steady-state study %.2f s\n", gamma_deg,
-              h.param_value, steady_s);
+  std::printf("car orbits, gamma = %g deg, %s points: Hopf Md = %.6f, steady-state study %.2f s\n",
+              gamma_deg, ToString(o.points), h.param_value, steady_s);
   std::printf("  status %s (%s), last Md = %.6f\n", ToString(r.status), r.message.c_str(),
               r.branch.points.empty() ? NAN : r.branch.points.back().param);
   for (const OrbitSpecialPoint& sp : r.branch.special_points)

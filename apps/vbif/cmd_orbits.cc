@@ -53,7 +53,7 @@ nlohmann::json Mults(const Eigen::VectorXcd& mu) {
 
 int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   po::options_description opts("options");
-  std::string model, gamma_deg, vary, from, to, out, continue_to, labels, ds, ds_max;
+  std::string model, gamma_deg, vary, from, to, out, continue_to, labels, ds, ds_max, collocation;
   int ntst = 80, ncol = 4, max_steps = 3000, adapt_every = 3, seeds = 5, refine = 3;
   bool no_check = false;
   opts.add_options()
@@ -66,6 +66,9 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       ("out", po::value(&out)->required(), "run folder (created if missing)")
       ("ntst", po::value(&ntst)->default_value(80), "collocation intervals (>= 10)")
       ("ncol", po::value(&ncol)->default_value(4), "collocation points per interval (1..7)")
+      ("collocation", po::value(&collocation)->default_value("radau"),
+       "collocation points: radau (Radau IIA, L-stable: the car's orbits are stiff where a tire "
+       "sticks on a nearly stopped wheel) or gauss (Gauss-Legendre, AUTO's)")
       ("adapt-every", po::value(&adapt_every)->default_value(3), "mesh adaptation every so many steps (0: never)")
       ("ds", po::value(&ds), "initial step (default 0.05)")
       ("ds-max", po::value(&ds_max), "largest step (default 1)")
@@ -94,12 +97,15 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   if (ntst < 10 || ntst > 2000) throw UsageError("--ntst: must be in 10..2000");
   if (ncol < 1 || ncol > 7) throw UsageError("--ncol: must be in 1..7");
   if (adapt_every < 0) throw UsageError("--adapt-every: must be >= 0");
+  if (collocation != "radau" && collocation != "gauss")
+    throw UsageError("--collocation: radau or gauss (got '" + collocation + "')");
   if (max_steps < 1) throw UsageError("--max-steps: must be positive");
   if (seeds < 2 || seeds > 1000) throw UsageError("--seeds: must be in 2..1000");
   if (refine < 1 || refine > 20) throw UsageError("--refine: must be in 1..20");
   so.steady.seeds = seeds;
   so.periodic.ntst = ntst;
   so.periodic.ncol = ncol;
+  so.periodic.points = collocation == "gauss" ? CollocationPoints::kGauss : CollocationPoints::kRadau;
   so.periodic.adapt_every = adapt_every;
   so.periodic.max_steps = max_steps;
   if (vm.count("ds")) so.periodic.ds = ParseFinite(ds, "--ds");
@@ -195,7 +201,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                    {"continue_to", std::isnan(so.continue_to) ? so.to : so.continue_to},
                    {"labels", so.labels}};
   const PeriodicOptions& p = so.periodic;
-  run["options"] = {{"ntst", p.ntst}, {"ncol", p.ncol}, {"ds", p.ds}, {"ds_min", p.ds_min},
+  run["options"] = {{"ntst", p.ntst}, {"ncol", p.ncol}, {"collocation", ToString(p.points)}, {"ds", p.ds}, {"ds_min", p.ds_min},
                     {"ds_max", p.ds_max}, {"max_steps", p.max_steps}, {"adapt_every", p.adapt_every},
                     {"tol_stability", p.tol_stability}, {"trivial_tol", p.trivial_tol},
                     {"product_floquet_above", p.product_floquet_above}, {"refine", refine},

@@ -53,6 +53,48 @@ void GaussLegendre(int m, VectorXd* x, VectorXd* w) {
   }
 }
 
+// Radau IIA points and weights on [0, 1]: the zeros of
+// P_m(2z - 1) - P_{m-1}(2z - 1) (Legendre polynomials), the last one z = 1
+// (Hairer & Wanner II, Sec. IV.5), found as the sign changes on a fine grid
+// refined by bisection to the last bit (they are simple and at least
+// ~0.02 apart for m <= 7); the weights integrate 1, z, ..., z^(m-1) exactly.
+void RadauIIA(int m, VectorXd* z, VectorXd* w) {
+  const auto f = [m](double x) {
+    const double t = 2.0 * x - 1.0;
+    double p0 = 1.0, p1 = t;
+    for (int j = 2; j <= m; ++j) {
+      const double p2 = ((2.0 * j - 1.0) * t * p1 - (j - 1.0) * p0) / j;
+      p0 = p1;
+      p1 = p2;
+    }
+    return p1 - p0;  // P_m - P_{m-1} (m = 1: t - 1)
+  };
+  z->resize(m);
+  int found = 0;
+  const int grid = 4096;
+  for (int g = 0; g < grid - 1 && found < m - 1; ++g) {
+    double a = static_cast<double>(g) / grid, c = static_cast<double>(g + 1) / grid;
+    const bool pa = f(a) > 0.0;
+    if (pa == (f(c) > 0.0)) continue;
+    while (true) {
+      const double mid = 0.5 * (a + c);
+      if (mid <= a || mid >= c) break;
+      if ((f(mid) > 0.0) == pa) a = mid;
+      else c = mid;
+    }
+    (*z)[found++] = 0.5 * (a + c);
+  }
+  if (found != m - 1) Invalid("RadauIIA: point search failed");
+  (*z)[m - 1] = 1.0;
+  MatrixXd v(m, m);
+  VectorXd rhs(m);
+  for (int k = 0; k < m; ++k) {
+    rhs[k] = 1.0 / (k + 1);
+    for (int i = 0; i < m; ++i) v(k, i) = std::pow((*z)[i], k);
+  }
+  *w = v.fullPivLu().solve(rhs);
+}
+
 // Lagrange basis on the nodes i / m (i = 0..m): L_i(z) and L_i'(z).
 void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
   l->resize(m + 1);
@@ -217,14 +259,20 @@ void UpperSolve(const double* a, int ld, int rows, double* x) {
 
 }  // namespace
 
-CollocationBasis CollocationBasis::Make(int ncol) {
+const char* ToString(CollocationPoints p) {
+  return p == CollocationPoints::kRadau ? "radau" : "gauss";
+}
+
+CollocationBasis CollocationBasis::Make(int ncol, CollocationPoints kind) {
   if (ncol < 1 || ncol > 7) Invalid("ncol must lie in [1, 7]");
   CollocationBasis b;
   b.ncol = ncol;
+  b.kind = kind;
   VectorXd x, w;
   GaussLegendre(ncol, &x, &w);
   b.points = (x.array() + 1.0) / 2.0;
   b.weights = w / 2.0;
+  if (kind == CollocationPoints::kRadau) RadauIIA(ncol, &b.points, &b.weights);
   b.l.resize(ncol, ncol + 1);
   b.d.resize(ncol, ncol + 1);
   VectorXd l, d;
@@ -276,10 +324,11 @@ void PeriodicOrbit::Validate(int n, int num_params) const {
 }
 
 CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
-                                     const Eigen::VectorXd& mesh, int ncol)
+                                     const Eigen::VectorXd& mesh, int ncol,
+                                     CollocationPoints points)
     : vf_(vf), pidx_(param_index), n_(vf.dim()), mesh_(mesh) {
   if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
-  basis_ = CollocationBasis::Make(ncol);
+  basis_ = CollocationBasis::Make(ncol, points);
   ncol_ = ncol;
   ntst_ = static_cast<int>(mesh.size()) - 1;
   if (ntst_ < 1 || mesh[0] != 0.0 || mesh[ntst_] != 1.0) Invalid("mesh must run from 0 to 1");
@@ -323,7 +372,8 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
 }
 
 Eigen::VectorXd CollocationSystem::Pack(const PeriodicOrbit& orbit) const {
-  if (orbit.profile.rows() != n_ || orbit.profile.cols() != nodes_ || orbit.ncol != ncol_)
+  if (orbit.profile.rows() != n_ || orbit.profile.cols() != nodes_ || orbit.ncol != ncol_ ||
+      orbit.points != basis_.kind)
     Invalid("orbit: profile does not match the collocation mesh");
   VectorXd u(size());
   u.head(n_ * nodes_) = Eigen::Map<const VectorXd>(orbit.profile.data(), n_ * nodes_);
@@ -337,6 +387,7 @@ PeriodicOrbit CollocationSystem::Unpack(const Eigen::VectorXd& u,
   PeriodicOrbit o;
   o.mesh = mesh_;
   o.ncol = ncol_;
+  o.points = basis_.kind;
   o.profile = Eigen::Map<const MatrixXd>(u.data(), n_, nodes_);
   o.period = u[n_ * nodes_];
   o.params = params;

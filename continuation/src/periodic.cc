@@ -119,14 +119,15 @@ struct NewtonMode {
 // The predictor-corrector on one mesh.
 class Engine {
  public:
-  Engine(const VectorField& vf, const VectorXd& params, int pidx, const VectorXd& mesh, int ncol,
+  Engine(const VectorField& vf, const VectorXd& params, int pidx, const PeriodicOrbit& orbit,
          const PeriodicOptions& o, PeriodicDiagnostics* diag)
       : vf_(vf), params_(params), pidx_(pidx), o_(o), diag_(diag) {
-    Rebuild(mesh, ncol);
+    Rebuild(orbit);
   }
 
-  void Rebuild(const VectorXd& mesh, int ncol) {
-    sys_ = std::make_unique<CollocationSystem>(vf_, pidx_, mesh, ncol);
+  // A new collocation system on `orbit`'s mesh and collocation points.
+  void Rebuild(const PeriodicOrbit& orbit) {
+    sys_ = std::make_unique<CollocationSystem>(vf_, pidx_, orbit.mesh, orbit.ncol, orbit.points);
     border_ = MatrixXd::Zero(2, sys_->size());
     have_tangent_ = false;
     at_solution_ = Known::kNothing;
@@ -857,7 +858,7 @@ class Runner {
     // Tangent profile on the new mesh by the same interpolation.
     PeriodicOrbit ta = a;
     for (int k = 0; k < a.num_nodes(); ++k) ta.profile.col(k) = t.Evaluate(a.NodeTime(k));
-    eng_->Rebuild(a.mesh, a.ncol);
+    eng_->Rebuild(a);
     State base;
     base.u = eng_->sys().Pack(a);
     base.t = eng_->sys().Pack(ta);
@@ -891,7 +892,7 @@ class Runner {
       ++res_->diagnostics.mesh_adaptations;
     } else {
       // Keep the old mesh.
-      eng_->Rebuild(o.mesh, o.ncol);
+      eng_->Rebuild(o);
     }
   }
 
@@ -1093,7 +1094,7 @@ PeriodicResult RunFromSeed(const VectorField& vf, const PeriodicOrbit& seed,
   PeriodicResult r;
   InitBranch(vf, pidx, &r);
   const auto t0 = std::chrono::steady_clock::now();
-  Engine eng(vf, seed.params, pidx, seed.mesh, seed.ncol, o, &r.diagnostics);
+  Engine eng(vf, seed.params, pidx, seed, o, &r.diagnostics);
   State a;
   a.u = eng.sys().Pack(seed);
   a.t = VectorXd::Zero(a.u.size());
@@ -1277,7 +1278,7 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
     Invalid(std::string("orbit.") + e.what());
   }
   if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
-  CollocationSystem sys(vf, param_index, orbit.mesh, orbit.ncol);
+  CollocationSystem sys(vf, param_index, orbit.mesh, orbit.ncol, orbit.points);
   const VectorXd u = sys.Pack(orbit);
   FloquetResult r;
   if (sys.Linearize(u, orbit.params) != EvalStatus::kOk) {
@@ -1563,7 +1564,8 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   return c;
 }
 
-PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, int ncol) {
+PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, int ncol,
+                            CollocationPoints points) {
   if (hopf.status != HopfStatus::kConverged || !(hopf.omega > 0.0) ||
       hopf.eigenvector.size() != hopf.x.size())
     Invalid("hopf must be a converged HopfResult with omega > 0 and its eigenvector");
@@ -1573,6 +1575,7 @@ PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, 
   PeriodicOrbit o;
   o.mesh = UniformMesh(ntst);
   o.ncol = ncol;
+  o.points = points;
   o.period = 2.0 * std::numbers::pi / hopf.omega;
   o.params = hopf.params;
   o.profile.resize(hopf.x.size(), ntst * ncol + 1);
@@ -1591,8 +1594,8 @@ PeriodicResult ContinueOrbitsFromHopf(const VectorField& vf, const HopfResult& h
   const int pidx = ResolveParam(vf, options);
   if (hopf.x.size() != vf.dim() || hopf.params.size() != vf.num_params())
     Invalid("hopf: sizes do not match the vector field");
-  const PeriodicOrbit seed = OrbitFromHopf(hopf, 0.0, options.ntst, options.ncol);
-  const PeriodicOrbit dir = OrbitFromHopf(hopf, 1.0, options.ntst, options.ncol);
+  const PeriodicOrbit seed = OrbitFromHopf(hopf, 0.0, options.ntst, options.ncol, options.points);
+  const PeriodicOrbit dir = OrbitFromHopf(hopf, 1.0, options.ntst, options.ncol, options.points);
   MatrixXd direction = dir.profile - seed.profile;
   return RunFromSeed(vf, seed, direction, pidx, options, observer);
 }
@@ -1606,7 +1609,7 @@ PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit
   PeriodicResult r;
   InitBranch(vf, pidx, &r);
   const auto t0 = std::chrono::steady_clock::now();
-  Engine eng(vf, start.params, pidx, start.mesh, start.ncol, options, &r.diagnostics);
+  Engine eng(vf, start.params, pidx, start, options, &r.diagnostics);
   State s;
   std::string why;
   if (!eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why)) {
@@ -1635,7 +1638,7 @@ PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialP
   }
   const int n = vf.dim();
   // Floquet eigenfunction of -1: null vector of A* + mu B* at mu = -1.
-  CollocationSystem sys(vf, pidx, o.mesh, o.ncol);
+  CollocationSystem sys(vf, pidx, o.mesh, o.ncol, o.points);
   const VectorXd u = sys.Pack(o);
   PeriodicResult fail;
   InitBranch(vf, pidx, &fail);
@@ -1662,6 +1665,7 @@ PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialP
   const int nt = o.ntst(), m = o.ncol, nodes = o.num_nodes();
   PeriodicOrbit d;
   d.ncol = m;
+  d.points = o.points;
   d.period = 2.0 * o.period;
   d.params = o.params;
   d.mesh.resize(2 * nt + 1);
@@ -1715,6 +1719,7 @@ PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst) {
   for (int j = 0; j < nt; ++j) cum[j + 1] = cum[j] + rho[j] * (orbit.mesh[j + 1] - orbit.mesh[j]);
   PeriodicOrbit a;
   a.ncol = m;
+  a.points = orbit.points;
   a.period = orbit.period;
   a.params = orbit.params;
   a.mesh.resize(ntst + 1);
@@ -1811,7 +1816,7 @@ OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
   const int pidx = ValidateRun(vf, options, orbit, "orbit");
   OrbitCorrection c;
   PeriodicDiagnostics diag;
-  Engine eng(vf, orbit.params, pidx, orbit.mesh, orbit.ncol, options, &diag);
+  Engine eng(vf, orbit.params, pidx, orbit, options, &diag);
   State s;
   std::string why;
   if (!eng.Start(eng.sys().Pack(orbit), 1.0, &s, &why, constraint == OrbitConstraint::kPeriod)) {

@@ -225,6 +225,71 @@ TEST(CollocationBasis, GaussLegendreAndLagrangeIdentities) {
   EXPECT_THROW(CollocationBasis::Make(8), std::invalid_argument);
 }
 
+// The stability function R(z) of one interval's collocation on y' = lambda y
+// (z = h lambda): the degree-m polynomial with p(0) = 1 and p' = z p at the
+// collocation points, from the basis tables the collocation system uses
+// (node values u_i at i / m, u_0 = 1); R(z) = p(1) = u_m.
+double StabilityFunction(const CollocationBasis& b, double z) {
+  const int m = b.ncol;
+  MatrixXd a(m, m);
+  VectorXd rhs(m);
+  for (int k = 0; k < m; ++k) {
+    for (int i = 1; i <= m; ++i) a(k, i - 1) = b.d(k, i) - z * b.l(k, i);
+    rhs[k] = -(b.d(k, 0) - z * b.l(k, 0));
+  }
+  return a.fullPivLu().solve(rhs)[m - 1];
+}
+
+TEST(CollocationBasis, RadauIIAPointsWeightsAndStiffDecay) {
+  // Closed forms (Hairer & Wanner II, Table IV.5.5): m = 2: c = (1/3, 1),
+  // b = (3/4, 1/4); m = 3: c = ((4 -+ sqrt 6) / 10, 1), b = ((16 -+ sqrt 6) / 36, 1/9).
+  const CollocationBasis r2 = CollocationBasis::Make(2, CollocationPoints::kRadau);
+  EXPECT_NEAR(r2.points[0], 1.0 / 3.0, 1e-15);
+  EXPECT_EQ(r2.points[1], 1.0);
+  EXPECT_NEAR(r2.weights[0], 0.75, 1e-15);
+  EXPECT_NEAR(r2.weights[1], 0.25, 1e-15);
+  const CollocationBasis r3 = CollocationBasis::Make(3, CollocationPoints::kRadau);
+  const double s6 = std::sqrt(6.0);
+  EXPECT_NEAR(r3.points[0], (4.0 - s6) / 10.0, 1e-15);
+  EXPECT_NEAR(r3.points[1], (4.0 + s6) / 10.0, 1e-15);
+  EXPECT_NEAR(r3.weights[0], (16.0 - s6) / 36.0, 1e-15);
+  EXPECT_NEAR(r3.weights[1], (16.0 + s6) / 36.0, 1e-15);
+  EXPECT_NEAR(r3.weights[2], 1.0 / 9.0, 1e-15);
+  for (int m = 1; m <= 7; ++m) {
+    const CollocationBasis g = CollocationBasis::Make(m);
+    const CollocationBasis b = CollocationBasis::Make(m, CollocationPoints::kRadau);
+    EXPECT_EQ(b.kind, CollocationPoints::kRadau);
+    EXPECT_EQ(b.points[m - 1], 1.0);
+    // Radau quadrature with m points is exact for degree <= 2m - 2, not
+    // 2m - 1 (its error there falls with m, to 2.4e-8 at m = 7: far above
+    // rounding).
+    for (int k = 0; k <= 2 * m - 1; ++k) {
+      double q = 0.0;
+      for (int i = 0; i < m; ++i) q += b.weights[i] * std::pow(b.points[i], k);
+      if (k <= 2 * m - 2) EXPECT_NEAR(q, 1.0 / (k + 1), 1e-14) << "m = " << m << ", k = " << k;
+      else EXPECT_GT(std::abs(q - 1.0 / (k + 1)), 1e-10) << "m = " << m;
+    }
+    for (int i = 0; i < m; ++i) {
+      EXPECT_NEAR(b.l.row(i).sum(), 1.0, 1e-13);
+      EXPECT_NEAR(b.d.row(i).sum(), 0.0, 1e-11);
+    }
+    // Both approximate exp(z) to order 2m (Gauss) and 2m - 1 (Radau): at
+    // z = -0.1 the error is below 0.1^(2m-1) / (2m-1)! (the leading terms'
+    // constants are smaller), plus 1e-14 for the rounding of the m x m solve.
+    double fact = 1.0;
+    for (int k = 2; k <= 2 * m - 1; ++k) fact *= k;
+    const double bound = std::pow(0.1, 2 * m - 1) / fact + 1e-14;
+    EXPECT_NEAR(StabilityFunction(g, -0.1), std::exp(-0.1), bound) << "m = " << m;
+    EXPECT_NEAR(StabilityFunction(b, -0.1), std::exp(-0.1), bound) << "m = " << m;
+    // A stiff decaying component (h lambda = -1e10): Gauss keeps it,
+    // R = (-1)^m (1 + O(1/z)) (A- but not L-stable; the O(1/z) term is
+    // 1.1e-6 at z = -1e8 for m = 7, so ~1e-8 here); Radau IIA damps it,
+    // R = O(1/z) (L-stable).
+    EXPECT_NEAR(StabilityFunction(g, -1e10), m % 2 ? -1.0 : 1.0, 1e-6) << "m = " << m;
+    EXPECT_LT(std::abs(StabilityFunction(b, -1e10)), 1e-8) << "m = " << m;
+  }
+}
+
 // Orbits of the normal forms from their Hopf point at mu = 0 up to mu = 0.2.
 PeriodicOptions NormalFormOptions() {
   PeriodicOptions o;

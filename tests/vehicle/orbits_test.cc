@@ -231,6 +231,51 @@ TEST(CarOrbits, FrontWheelReversalPassageIsRobustToRoundOffOfTheStart) {
   }
 }
 
+// Fig 9(b) (gamma = 5 deg): from the supercritical Hopf point a PD, then at
+// 463.5209 N m the branch climbs at fixed Md through the orbits on which the
+// car nearly stops (the front tire sticks while its wheel turns back, a stiff
+// stretch: collocation.h), where all four switching functions graze, and on
+// to large stable orbits on which both tires saturate and both wheels turn
+// back. On Gauss points the sticking force chattered from node to node there
+// and the branch stopped at 463.5209 (the reason the car's orbits use Radau
+// IIA points).
+TEST(CarOrbits, Gamma5BranchClimbsThroughTheStandstillToLargeStableOrbits) {
+  OrbitStudyOptions so;
+  so.from = 460.0;
+  so.to = 463.0;
+  so.steady.seeds = 2;
+  so.periodic.max_steps = 10;
+  const OrbitStudyResult st = ContinueOrbits5(SingleTrack5(), 5.0 * M_PI / 180.0, so);
+  ASSERT_EQ(st.branches.size(), 1u);
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  PeriodicOptions o = DefaultOrbitOptions5();
+  ASSERT_EQ(o.points, CollocationPoints::kRadau);
+  o.p_min = 460.0;
+  o.p_max = 470.0;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, st.branches[0].hopf, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const OrbitSpecialPoint* pd = nullptr;
+  int grazings = 0;
+  for (const OrbitSpecialPoint& sp : r.branch.special_points) {
+    if (sp.type == PointType::kPeriodDoubling && !pd) pd = &sp;
+    // All four grazings on the segment, within 1e-7 N m of each other.
+    if (sp.type == PointType::kNonsmooth && std::abs(sp.point.param - 463.5209) < 1e-4) ++grazings;
+  }
+  ASSERT_NE(pd, nullptr);
+  EXPECT_EQ(pd->n_unstable_before, 0);
+  EXPECT_EQ(pd->n_unstable_after, 1);
+  EXPECT_LT(pd->point.param, 463.5);
+  EXPECT_EQ(grazings, 4);
+  const OrbitPoint& last = r.branch.points.back();
+  EXPECT_EQ(last.param, 470.0);
+  EXPECT_TRUE(last.stable);
+  ASSERT_EQ(last.switching_max.size(), 4);
+  EXPECT_GT(last.switching_max[SingleTrack5::kAdhesionRear], 0.0);
+  EXPECT_GT(last.switching_max[SingleTrack5::kAdhesionFront], 0.0);
+  EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedRear], 0.0);
+  EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
+}
+
 TEST(CarOrbits, InvalidOptionsThrowNamingTheField) {
   OrbitStudyOptions o;
   o.from = 500.0;

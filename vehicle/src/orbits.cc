@@ -68,6 +68,12 @@ PeriodicOptions DefaultOrbitOptions5() {
   o.param_index = SingleTrack5::kMd;
   o.ntst = 80;
   o.ncol = 4;
+  // Radau IIA, not Gauss: the front tire sticking on its nearly stopped
+  // wheel (gamma = 5 deg at 463.52 N m, 10 deg beyond 543.96 N m) is stiff
+  // (tire stiffness / |r Omega_f|: h |lambda| >> 1), and on Gauss points the
+  // undamped fast component alternates the sticking force between +-mu Fz
+  // from node to node until Newton fails (collocation.h).
+  o.points = CollocationPoints::kRadau;
   o.ds = 0.05;
   o.ds_min = 1e-8;
   o.ds_max = 1.0;

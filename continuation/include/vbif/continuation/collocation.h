@@ -51,23 +51,42 @@
 namespace vbif {
 
 // The collocation constants of one interval (on [0, 1]).
+// Where the collocation equations hold in each interval.
+//  kGauss: the ncol Gauss-Legendre points (AUTO's choice; order 2 ncol at
+//    the mesh points, symmetric). Its stability function tends to (-1)^ncol
+//    for stiff decaying components (A- but not L-stable), so a component
+//    much faster than the mesh (h |lambda| >> 1) is not damped across the
+//    intervals.
+//  kRadau: the ncol Radau IIA points, the last one at the interval's end
+//    (order 2 ncol - 1; L-stable: such a component is on its slow manifold
+//    at every collocation point). For stiff orbits, e.g. the car's while a
+//    tire sticks on a nearly stopped wheel, where the tire stiffness over
+//    |r Omega| makes h |lambda| ~ 1e4..1e8 (Hairer & Wanner, Solving ODEs
+//    II, Sec. IV.3 and IV.5; Ascher, Mattheij & Russell, Ch. 10).
+enum class CollocationPoints { kGauss, kRadau };
+const char* ToString(CollocationPoints p);  // "gauss", "radau"
+
 struct CollocationBasis {
   int ncol = 0;
-  // Gauss-Legendre points and weights on [0, 1] (ncol of each).
+  CollocationPoints kind = CollocationPoints::kGauss;
+  // The collocation points z_k on [0, 1] and the weights of the quadrature
+  // on them (ncol of each; exact for degree 2 ncol - 1 (Gauss), 2 ncol - 2
+  // (Radau)).
   Eigen::VectorXd points, weights;
   // l(k, i) = L_i(z_k) and d(k, i) = L_i'(z_k): the Lagrange basis on the
-  // nodes i / ncol (i = 0..ncol) and its derivative at the Gauss points.
+  // nodes i / ncol (i = 0..ncol) and its derivative at the collocation points.
   Eigen::MatrixXd l, d;
   // Throws std::invalid_argument ("ncol") unless 1 <= ncol <= 7.
-  static CollocationBasis Make(int ncol);
+  static CollocationBasis Make(int ncol, CollocationPoints kind = CollocationPoints::kGauss);
 };
 
 // A periodic orbit on a collocation mesh.
 struct PeriodicOrbit {
   // ntst + 1 strictly increasing mesh points, mesh[0] = 0, mesh[ntst] = 1.
   Eigen::VectorXd mesh;
-  // Collocation points per interval.
+  // Collocation points per interval, and which.
   int ncol = 4;
+  CollocationPoints points = CollocationPoints::kGauss;
   // n x N node values, N = ntst * ncol + 1; column j * ncol + i is u at
   // tau_{j,i} = mesh[j] + (i / ncol) (mesh[j + 1] - mesh[j]).
   Eigen::MatrixXd profile;
@@ -102,11 +121,13 @@ class CollocationSystem {
  public:
   // Throws std::invalid_argument ("mesh", "ncol", "param_index") on
   // inconsistent input.
-  CollocationSystem(const VectorField& vf, int param_index, const Eigen::VectorXd& mesh, int ncol);
+  CollocationSystem(const VectorField& vf, int param_index, const Eigen::VectorXd& mesh, int ncol,
+                    CollocationPoints points = CollocationPoints::kGauss);
 
   int n() const { return n_; }
   int ntst() const { return ntst_; }
   int ncol() const { return ncol_; }
+  CollocationPoints points() const { return basis_.kind; }
   int num_nodes() const { return nodes_; }
   int size() const { return nodes_ * n_ + 2; }
   int param_index() const { return pidx_; }

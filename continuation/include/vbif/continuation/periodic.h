@@ -173,6 +173,9 @@ struct PeriodicOptions {
   // (ContinuePeriodicOrbits keeps the start orbit's mesh).
   int ntst = 50;
   int ncol = 4;
+  // Their collocation points (collocation.h): Gauss (AUTO's) or Radau IIA
+  // (for stiff orbits).
+  CollocationPoints points = CollocationPoints::kGauss;
   // Initial step (its sign: the direction of the parameter for
   // ContinuePeriodicOrbits; from a Hopf or PD point the first step always
   // increases the amplitude and |ds| is used), smallest and largest steps,
@@ -387,7 +390,8 @@ struct PeriodicResult {
 // The small-amplitude orbit at a Hopf point: u(tau) = x + amplitude (Re q
 // cos 2 pi tau - Im q sin 2 pi tau), T = 2 pi / omega, on a uniform mesh.
 // Throws std::invalid_argument ("hopf", "amplitude", "ntst", "ncol").
-PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, int ncol = 4);
+PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, int ncol = 4,
+                            CollocationPoints points = CollocationPoints::kGauss);
 
 // Continues the orbits born at a converged Hopf point (HopfResult of
 // LocateHopf) in params[options.param_index] (which should be hopf.param_index);
