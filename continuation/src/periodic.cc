@@ -710,6 +710,7 @@ class Runner {
       return;
     }
     int since_adapt = 0, retries = 0;
+    bool adapted_on_failure = false;
     while (true) {
       if (step_ >= o_.max_steps) {
         res_->branch.points.back().type = PointType::kEndPoint;
@@ -723,6 +724,20 @@ class Runner {
         res_->diagnostics.rejected_solves += res_->diagnostics.corrector_solves - solves0;
         ++res_->diagnostics.corrector_failures;
         ds *= 0.5;
+        // The first failure after an accepted step also re-adapts the mesh
+        // on the last orbit before the retry: a mesh point (on Radau points
+        // a collocation point) that sits on a near-discontinuous layer of
+        // the field, as where a tire is caught into sticking on a nearly
+        // stopped wheel (the car's adhesion region is then ~1e-5 s thin),
+        // makes Newton cycle on that one point at every smaller step; the
+        // adapted mesh moves it (of 18 perturbed starts and first steps of
+        // the car's branches at gamma = 5 and 10 deg, 6 stopped without
+        // this, 2 with it).
+        if (o_.adapt_every > 0 && !adapted_on_failure) {
+          adapted_on_failure = true;
+          Adapt(&cur);
+          since_adapt = 0;
+        }
         if (ds < o_.ds_min) {
           res_->branch.points.back().type = PointType::kEndPoint;
           Stop(ContinuationStatus::kStepTooSmall, "step below ds_min: " + why, t0);
@@ -774,6 +789,7 @@ class Runner {
         continue;
       }
       retries = 0;
+      adapted_on_failure = false;
       Commit(&found);
       s_ += sigma_end;
       ++step_;
