@@ -16,6 +16,9 @@
 //    none may appear there).
 #include "vbif/vehicle/orbits.h"
 
+#include "vbif/continuation/hopf.h"
+#include "vbif/vehicle/branches.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -274,6 +277,34 @@ TEST(CarOrbits, Gamma5BranchClimbsThroughTheStandstillToLargeStableOrbits) {
   EXPECT_GT(last.switching_max[SingleTrack5::kAdhesionFront], 0.0);
   EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedRear], 0.0);
   EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
+}
+
+// A failed corrector step re-adapts the mesh before it retries: the branch
+// as bench_orbits_car starts it (the Hopf point of the 480-550 N m study),
+// with a first step 1.1 times the default, stopped at 544.62 N m without
+// that (Newton cycled on a collocation point at the front tire's capture
+// into sticking) and gets to 550 with it.
+TEST(CarOrbits, FailedStepReAdaptsTheMeshAtTheCaptureIntoSticking) {
+  const SingleTrack5 car;
+  const VectorField vf = MakeVectorField(car);
+  BranchStudyOptions st = DefaultStudy5();
+  st.from = 480.0;
+  st.to = 550.0;
+  const BranchStudyResult study = ContinueSteadyStates5(car, kGamma10, st);
+  const SpecialPoint* hb = nullptr;
+  for (const auto& run : study.seeded.runs)
+    for (const auto& sp : run.result.branch.special_points)
+      if (sp.type == PointType::kHopf && !hb) hb = &sp;
+  ASSERT_NE(hb, nullptr);
+  const HopfResult h = LocateHopf(vf, hb->point.x, hb->point.params, SingleTrack5::kMd);
+  ASSERT_EQ(h.status, HopfStatus::kConverged);
+  PeriodicOptions o = DefaultOrbitOptions5();
+  o.p_min = 480.0;
+  o.p_max = 550.0;
+  o.ds *= 1.1;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
+  EXPECT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  EXPECT_GT(r.diagnostics.corrector_failures, 0);
 }
 
 TEST(CarOrbits, InvalidOptionsThrowNamingTheField) {
