@@ -201,8 +201,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                    {"continue_to", std::isnan(so.continue_to) ? so.to : so.continue_to},
                    {"labels", so.labels}};
   const PeriodicOptions& p = so.periodic;
-  run["options"] = {{"ntst", p.ntst}, {"ncol", p.ncol}, {"collocation", ToString(p.points)}, {"ds", p.ds}, {"ds_min", p.ds_min},
-                    {"ds_max", p.ds_max}, {"max_steps", p.max_steps}, {"adapt_every", p.adapt_every},
+  run["options"] = {{"ntst", p.ntst}, {"ncol", p.ncol}, {"collocation", ToString(p.points)},
+                    {"ds", p.ds}, {"ds_min", p.ds_min}, {"ds_max", p.ds_max}, {"max_steps", p.max_steps}, {"adapt_every", p.adapt_every},
                     {"tol_stability", p.tol_stability}, {"trivial_tol", p.trivial_tol},
                     {"product_floquet_above", p.product_floquet_above}, {"refine", refine},
                     {"seeds", seeds}, {"monodromy_tol", so.monodromy_tol}};

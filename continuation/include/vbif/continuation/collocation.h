@@ -50,7 +50,6 @@
 
 namespace vbif {
 
-// The collocation constants of one interval (on [0, 1]).
 // Where the collocation equations hold in each interval.
 //  kGauss: the ncol Gauss-Legendre points (AUTO's choice; order 2 ncol at
 //    the mesh points, symmetric). Its stability function tends to (-1)^ncol
@@ -66,6 +65,7 @@ namespace vbif {
 enum class CollocationPoints { kGauss, kRadau };
 const char* ToString(CollocationPoints p);  // "gauss", "radau"
 
+// The collocation constants of one interval (on [0, 1]).
 struct CollocationBasis {
   int ncol = 0;
   CollocationPoints kind = CollocationPoints::kGauss;
