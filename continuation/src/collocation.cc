@@ -268,11 +268,14 @@ CollocationBasis CollocationBasis::Make(int ncol, CollocationPoints kind) {
   CollocationBasis b;
   b.ncol = ncol;
   b.kind = kind;
-  VectorXd x, w;
-  GaussLegendre(ncol, &x, &w);
-  b.points = (x.array() + 1.0) / 2.0;
-  b.weights = w / 2.0;
-  if (kind == CollocationPoints::kRadau) RadauIIA(ncol, &b.points, &b.weights);
+  if (kind == CollocationPoints::kRadau) {
+    RadauIIA(ncol, &b.points, &b.weights);
+  } else {
+    VectorXd x, w;
+    GaussLegendre(ncol, &x, &w);
+    b.points = (x.array() + 1.0) / 2.0;
+    b.weights = w / 2.0;
+  }
   b.l.resize(ncol, ncol + 1);
   b.d.resize(ncol, ncol + 1);
   VectorXd l, d;
