@@ -119,9 +119,10 @@ struct NewtonMode {
 // The predictor-corrector on one mesh.
 class Engine {
  public:
-  Engine(const VectorField& vf, const VectorXd& params, int pidx, const PeriodicOrbit& orbit,
-         const PeriodicOptions& o, PeriodicDiagnostics* diag)
-      : vf_(vf), params_(params), pidx_(pidx), o_(o), diag_(diag) {
+  // On `orbit`'s mesh, collocation points and parameters.
+  Engine(const VectorField& vf, int pidx, const PeriodicOrbit& orbit, const PeriodicOptions& o,
+         PeriodicDiagnostics* diag)
+      : vf_(vf), params_(orbit.params), pidx_(pidx), o_(o), diag_(diag) {
     Rebuild(orbit);
   }
 
@@ -724,6 +725,11 @@ class Runner {
         res_->diagnostics.rejected_solves += res_->diagnostics.corrector_solves - solves0;
         ++res_->diagnostics.corrector_failures;
         ds *= 0.5;
+        if (ds < o_.ds_min) {
+          res_->branch.points.back().type = PointType::kEndPoint;
+          Stop(ContinuationStatus::kStepTooSmall, "step below ds_min: " + why, t0);
+          return;
+        }
         // The first failure after an accepted step also re-adapts the mesh
         // on the last orbit before the retry: a mesh point (on Radau points
         // a collocation point) that sits on a near-discontinuous layer of
@@ -737,11 +743,6 @@ class Runner {
           adapted_on_failure = true;
           Adapt(&cur);
           since_adapt = 0;
-        }
-        if (ds < o_.ds_min) {
-          res_->branch.points.back().type = PointType::kEndPoint;
-          Stop(ContinuationStatus::kStepTooSmall, "step below ds_min: " + why, t0);
-          return;
         }
         continue;
       }
@@ -1110,7 +1111,7 @@ PeriodicResult RunFromSeed(const VectorField& vf, const PeriodicOrbit& seed,
   PeriodicResult r;
   InitBranch(vf, pidx, &r);
   const auto t0 = std::chrono::steady_clock::now();
-  Engine eng(vf, seed.params, pidx, seed, o, &r.diagnostics);
+  Engine eng(vf, pidx, seed, o, &r.diagnostics);
   State a;
   a.u = eng.sys().Pack(seed);
   a.t = VectorXd::Zero(a.u.size());
@@ -1625,7 +1626,7 @@ PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit
   PeriodicResult r;
   InitBranch(vf, pidx, &r);
   const auto t0 = std::chrono::steady_clock::now();
-  Engine eng(vf, start.params, pidx, start, options, &r.diagnostics);
+  Engine eng(vf, pidx, start, options, &r.diagnostics);
   State s;
   std::string why;
   if (!eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why)) {
@@ -1832,7 +1833,7 @@ OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
   const int pidx = ValidateRun(vf, options, orbit, "orbit");
   OrbitCorrection c;
   PeriodicDiagnostics diag;
-  Engine eng(vf, orbit.params, pidx, orbit, options, &diag);
+  Engine eng(vf, pidx, orbit, options, &diag);
   State s;
   std::string why;
   if (!eng.Start(eng.sys().Pack(orbit), 1.0, &s, &why, constraint == OrbitConstraint::kPeriod)) {

@@ -127,7 +127,6 @@ class CollocationSystem {
   int n() const { return n_; }
   int ntst() const { return ntst_; }
   int ncol() const { return ncol_; }
-  CollocationPoints points() const { return basis_.kind; }
   int num_nodes() const { return nodes_; }
   int size() const { return nodes_ * n_ + 2; }
   int param_index() const { return pidx_; }
