@@ -70,6 +70,26 @@ bool NsPairIsComplex(const VectorXcd& mu, int trivial) {
   return complex_pair;
 }
 
+// At a fold of cycles the multiplier 1 is double (a Jordan block), so the
+// collocation's error d splits it into two at ~1 +- sqrt(d) whose mean is
+// off by O(d): |mean of the two multipliers nearest 1 - 1|, the located
+// fold's measure of reliability in place of the trivial multiplier's
+// distance. Sets *first, *second to the two (nearest first).
+double FoldPairDistance(const VectorXcd& mu, Complex* first, Complex* second) {
+  int i1 = -1, i2 = -1;
+  for (int i = 0; i < mu.size(); ++i) {
+    const double d = std::abs(mu[i] - 1.0);
+    if (i1 < 0 || d < std::abs(mu[i1] - 1.0))
+      i2 = i1, i1 = i;
+    else if (i2 < 0 || d < std::abs(mu[i2] - 1.0))
+      i2 = i;
+  }
+  if (i2 < 0) return std::numeric_limits<double>::infinity();
+  *first = mu[i1];
+  *second = mu[i2];
+  return std::abs(0.5 * (mu[i1] + mu[i2]) - 1.0);
+}
+
 // Extremum of node values y (cyclic, y[N-1] == y[0]) refined by a parabola
 // through the extremal node and its neighbours (in node index).
 double RefinedExtremum(const std::vector<double>& y, bool minimum) {
@@ -991,14 +1011,35 @@ class Runner {
       sp.location_iterations = its;
       sp.message = msg;
       bool unexplained = false;
+      // A located fold whose own trivial multiplier is off (the split of
+      // its double multiplier 1, FoldPairDistance) is retried like any other
+      // while retries remain, then judged by the pair's mean. (The retries
+      // re-locate the same fold, to 1e-10 N m on the car at gamma = 10 deg;
+      // judging it by the mean at once makes the step that follows another
+      // one, and that moved the car's branch off its path through the
+      // front-wheel standstill at 544 N m for 3 of 18 perturbed starts.)
+      double at_off = at.floquet.trivial_distance;
+      if (ts.type == PointType::kFoldOfCycles && !can_retry && at_off > o_.trivial_tol) {
+        Complex m1, m2;
+        const double pair = FoldPairDistance(at.floquet.multipliers, &m1, &m2);
+        if (pair <= o_.trivial_tol) {
+          at_off = pair;
+          std::ostringstream m;
+          if (!sp.message.empty()) m << sp.message << "; ";
+          m << "the fold's double multiplier 1 is split to " << m1.real() << ", " << m2.real()
+            << " (the trivial multiplier off by " << at.floquet.trivial_distance
+            << "): the mean of the two, off by " << pair << ", is within trivial_tol";
+          sp.message = m.str();
+        }
+      }
       if (ts.expected_delta > 0 &&
           (std::abs(sp.delta_unstable) != ts.expected_delta || !reliable ||
-           at.floquet.trivial_distance > o_.trivial_tol)) {
+           at_off > o_.trivial_tol)) {
         std::ostringstream m;
         if (!sp.message.empty()) m << sp.message << "; ";
         m << "n_unstable changes by " << sp.delta_unstable << " (expected +-" << ts.expected_delta
           << ")";
-        if (!reliable || at.floquet.trivial_distance > o_.trivial_tol)
+        if (!reliable || at_off > o_.trivial_tol)
           m << ", trivial multiplier off by up to "
             << std::max({a.floquet.trivial_distance, b.floquet.trivial_distance,
                          at.floquet.trivial_distance})

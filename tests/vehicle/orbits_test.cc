@@ -21,7 +21,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <complex>
 #include <cstdlib>
 #include <vector>
 
@@ -175,9 +177,50 @@ TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
   }
   ASSERT_GT(pd[0], 0.0);
   ASSERT_GT(pd[1], 0.0);
-  // Gauss collocation converges like h^(2 ncol) = h^8 at the mesh points: the
-  // PD value from 50 and 100 adapted intervals differs far below 1e-6.
+  // Radau IIA collocation (the car's) converges like h^(2 ncol - 1) = h^7 at
+  // the mesh points: the PD value from 50 and 100 adapted intervals differs
+  // far below 1e-6.
   EXPECT_LT(std::abs(pd[0] - pd[1]) / pd[1], 1e-6) << pd[0] << " vs " << pd[1];
+}
+
+// The fold of cycles 2e-8 N m past the second PD (the branch turns back
+// there towards the amplitude jump). At the fold the multiplier 1 is double,
+// and on 80 intervals the collocation's error splits it to 1 +- 0.011, past
+// trivial_tol; the mean of the pair is the reliable measure (off by O(d)
+// instead of O(sqrt d)), and the fold is reported. Reference: the same fold
+// on 120 intervals, where the trivial multiplier itself is within
+// trivial_tol.
+TEST(CarOrbits, FoldOfCyclesNextToTheSecondPeriodDoublingIsReported) {
+  const OrbitBranchRun& b = Study10().branches[0];
+  const auto fold_of = [](const PeriodicResult& r) -> const OrbitSpecialPoint* {
+    for (const OrbitSpecialPoint& sp : r.branch.special_points)
+      if (sp.type == PointType::kFoldOfCycles && sp.point.param > 488.5 && sp.point.param < 488.53)
+        return &sp;
+    return nullptr;
+  };
+  const OrbitSpecialPoint* lpc = fold_of(b.result);
+  ASSERT_NE(lpc, nullptr) << "no LPC near 488.5177 on 80 intervals";
+  EXPECT_EQ(lpc->status, SpecialPointStatus::kConverged);
+  EXPECT_EQ(std::abs(lpc->delta_unstable), 1);
+  // The two multipliers nearest 1 average to 1 within the collocation error
+  // of the orbits either side (trivial multipliers off by ~1e-4 there).
+  std::vector<std::complex<double>> mu(lpc->point.multipliers.begin(),
+                                       lpc->point.multipliers.end());
+  std::sort(mu.begin(), mu.end(), [](auto x, auto y) { return std::abs(x - 1.0) < std::abs(y - 1.0); });
+  ASSERT_GE(mu.size(), 2u);
+  EXPECT_LT(std::abs(0.5 * (mu[0] + mu[1]) - 1.0), 1e-3) << mu[0] << " " << mu[1];
+  PeriodicOptions o = DefaultOrbitOptions5();
+  o.ntst = 120;
+  o.p_min = 486.0;
+  o.p_max = 488.6;
+  o.max_steps = 200;
+  const PeriodicResult fine = ContinueOrbitsFromHopf(MakeVectorField(SingleTrack5()), b.hopf, o);
+  const OrbitSpecialPoint* ref = fold_of(fine);
+  ASSERT_NE(ref, nullptr) << "no LPC near 488.5177 on 120 intervals";
+  EXPECT_LE(ref->point.trivial_distance, o.trivial_tol);
+  // As for the PD: the fold's Md independent of the mesh to 1e-6 relative.
+  EXPECT_LT(std::abs(lpc->point.param - ref->point.param) / ref->point.param, 1e-6)
+      << lpc->point.param << " vs " << ref->point.param;
 }
 
 // Issue 4: where a wheel speed reaches zero along an orbit (here the front

@@ -276,7 +276,10 @@ struct PeriodicOptions {
   // (PeriodicDiagnostics::unexplained says where and why in both cases).
   // Neither is located before the last retry (an NS is: whether its pair is
   // complex decides), and one next to an unreliable orbit never is (its
-  // bracket is what unexplained gives then).
+  // bracket is what unexplained gives then). A located LPC is judged by its
+  // own trivial multiplier and, on the last attempt, by the mean of its two
+  // multipliers nearest 1 (at a fold the multiplier 1 is double: the
+  // collocation error d splits it by ~sqrt(d), their mean by O(d)).
   int max_unexplained_retries = 3;
   // Detection of special points.
   bool detect_pd = true;
