@@ -444,7 +444,7 @@ TEST(PeriodicOrbits, AdaptedMeshHasPointsOnTheSwitchingCrossings) {
 // (r^2 = 1) down in mu through the fold of cycles, stopped on the inner
 // branch before it reaches the (subcritical) Hopf point at mu = 0, where
 // the amplitude vanishes.
-PeriodicResult QuinticThroughTheFold(const VectorField& vf) {
+PeriodicResult QuinticThroughTheFold(const VectorField& vf, double trivial_tol = 1e-2) {
   PeriodicOrbit start;
   start.mesh = UniformMesh(40);
   start.ncol = 4;
@@ -462,6 +462,7 @@ PeriodicResult QuinticThroughTheFold(const VectorField& vf) {
   o.p_min = -1.0;
   o.p_max = 0.1;
   o.max_steps = 60;
+  o.trivial_tol = trivial_tol;
   return ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
 }
 
@@ -490,6 +491,35 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   for (const auto& m : last.multipliers) largest = std::max(largest, std::abs(m));
   EXPECT_NEAR(largest, std::exp(2.0 * r2 * (1.0 - 2.0 * r2) * last.period), 1e-8);
   EXPECT_EQ(r.branch.points.back().n_unstable, 1);
+}
+
+// At the located fold the double multiplier 1 is split by ~sqrt(d) (d: the
+// error of the collocation monodromy; measured 1.6e-8 here) while the
+// orbits either side have their trivial multipliers within 1e-8 of 1. With
+// trivial_tol = 1e-8 the fold's own trivial multiplier fails it, the steps
+// across it are retried, and on the last attempt the mean of the pair (off
+// by O(d)) reports it, at the exact mu = -1/4. (Before, it was dropped as
+// unexplained.)
+TEST(PeriodicOrbits, FoldOfCyclesIsJudgedByTheMeanOfItsDoubleMultiplier) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  const PeriodicResult r = QuinticThroughTheFold(vf, 1e-8);
+  EXPECT_EQ(r.status, ContinuationStatus::kObserverStopped) << r.message;
+  const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
+  ASSERT_NE(lpc, nullptr) << (r.diagnostics.unexplained.empty() ? r.message
+                                                                 : r.diagnostics.unexplained[0]);
+  EXPECT_GT(lpc->point.trivial_distance, 1e-8);  // the split pair ...
+  EXPECT_NE(lpc->message.find("split"), std::string::npos) << lpc->message;
+  std::vector<std::complex<double>> mu(lpc->point.multipliers.begin(), lpc->point.multipliers.end());
+  ASSERT_EQ(mu.size(), 2u);
+  EXPECT_LT(std::abs(0.5 * (mu[0] + mu[1]) - 1.0), 1e-10);  // ... and its mean
+  EXPECT_NEAR(lpc->point.param, -0.25, 1e-9);
+  EXPECT_EQ(lpc->n_unstable_before, 0);
+  EXPECT_EQ(lpc->n_unstable_after, 1);
+  // The steps across it were retried (the fold's own trivial multiplier
+  // fails trivial_tol each time); nothing is left unexplained.
+  EXPECT_GT(r.diagnostics.unexplained_retries, 0);
+  EXPECT_TRUE(r.diagnostics.unexplained.empty())
+      << (r.diagnostics.unexplained.empty() ? "" : r.diagnostics.unexplained[0]);
 }
 
 // At the fold of cycles the multiplier 1 is double and defective (a Jordan
