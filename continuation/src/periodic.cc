@@ -1423,6 +1423,47 @@ double ClusterDifference(const VectorXcd& a, const VectorXcd& b, double d, int* 
   return worst;
 }
 
+// Why an integrator's steps can collapse on an orbit: where the field's
+// Jacobian grows without bound along it near tau_fail (the largest |J_x|_F
+// at the nodes within 1 % of the period, and at the integrator's last state
+// x_fail, above 1e3 times the median over the nodes), the orbit passes
+// (nearly) through a point where the field is not Lipschitz (the car: a tire
+// sticking on its wheel as the wheel turns back, |J| ~ stiffness / |r
+// Omega|). Empty otherwise.
+std::string SingularStretch(const VectorField& vf, const PeriodicOrbit& orbit, double tau_fail,
+                            const VectorXd& x_fail) {
+  const int n = vf.dim(), nodes = orbit.num_nodes();
+  VectorXd f(n);
+  MatrixXd jx(n, n);
+  std::vector<double> norms;
+  double near = 0.0;
+  for (int k = 0; k + 1 < nodes; ++k) {
+    if (vf.Jacobian(orbit.profile.col(k), orbit.params, &f, &jx) != EvalStatus::kOk) continue;
+    const double j = jx.norm();
+    norms.push_back(j);
+    const double d = std::abs(orbit.NodeTime(k) - tau_fail);
+    if (std::min(d, 1.0 - d) <= 0.01) near = std::max(near, j);
+  }
+  const bool defined = vf.Jacobian(x_fail, orbit.params, &f, &jx) == EvalStatus::kOk;
+  const double at_fail = defined ? jx.norm() : std::numeric_limits<double>::infinity();
+  if (norms.empty()) return "";
+  std::nth_element(norms.begin(), norms.begin() + norms.size() / 2, norms.end());
+  const double median = norms[norms.size() / 2];
+  const double peak = std::max(near, at_fail);
+  if (!(peak > 1e3 * median)) return "";
+  std::ostringstream m;
+  m << "the field's Jacobian along the orbit peaks near tau = " << tau_fail << " (|J| up to "
+    << near << " at the collocation nodes there and ";
+  if (defined)
+    m << at_fail;
+  else
+    m << "undefined";
+  m << " at the state where CVODE stopped, against a median of " << median
+    << " over the orbit): the orbit passes (nearly) through a point where the field is not "
+       "Lipschitz, and CVODE cannot integrate its variational equations through it";
+  return m.str();
+}
+
 }  // namespace
 
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
@@ -1471,6 +1512,8 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
       const CvodeResult cr = integrator.Integrate(prob, t, y, t1, {}, co);
       if (!cr.ok()) {
         c.message = "CVODE failed: " + cr.message;
+        c.limitation = SingularStretch(vf, orbit, cr.t, cr.x.head(n));
+        if (!c.limitation.empty()) c.message += "; not attainable: " + c.limitation;
         return false;
       }
       steps_left -= cr.num_steps;

@@ -372,6 +372,25 @@ TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsOnAStronglyUnstableOrbit) {
   EXPECT_NEAR(std::abs(c.collocation.multipliers[0]) / big, 1.0, 1e-6);
 }
 
+// A CVODE failure on a smooth orbit (here its step budget) is reported as
+// it is: no limitation is claimed (the Jacobian is bounded along the
+// orbit), so the check says only that CVODE failed.
+TEST(PeriodicOrbits, MonodromyCheckClaimsNoLimitationForACvodeFailureOnASmoothOrbit) {
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  const PeriodicOrbit o = OrbitFromHopf(h, 0.1, 20, 4);
+  CvodeOptions cv;
+  cv.rtol = 1e-11;
+  cv.atol = 1e-13;
+  cv.max_steps = 5;
+  const MonodromyCheck c = CheckMonodromy(vf, o, 1e-6, cv);
+  EXPECT_FALSE(c.integration.ok);
+  EXPECT_FALSE(c.agree);
+  EXPECT_NE(c.message.find("CVODE failed"), std::string::npos) << c.message;
+  EXPECT_TRUE(c.limitation.empty()) << c.limitation;
+}
+
 TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
   // max_tau x = r = sqrt(mu) reaches the surface x = 0.5 at mu = 0.25.
   const VectorField vf = MakeVectorField(HopfNormalForm{});

@@ -252,6 +252,18 @@ TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
   ASSERT_GE(last.switching_min.size(), 4);
   EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
   EXPECT_TRUE(last.stable);
+  // There the front wheel turns back while its tire sticks: the adhesion
+  // force's Jacobian grows like the stiffness over |r Omega_f| as r Omega_f
+  // passes through zero, and CVODE's steps collapse on it (at any rtol from
+  // 1e-8 to 1e-11; 1e-8 here for the test's time). The check says why.
+  CvodeOptions cv;
+  cv.rtol = 1e-8;
+  cv.atol = 1e-10;
+  cv.max_steps = 1000000;
+  const MonodromyCheck c = CheckMonodromy(vf, last.orbit, 1e-6, cv);
+  EXPECT_FALSE(c.integration.ok) << c.message;
+  EXPECT_NE(c.limitation.find("not Lipschitz"), std::string::npos) << c.message;
+  EXPECT_NE(c.message.find("not attainable"), std::string::npos) << c.message;
 }
 
 // The passage through the near-singular stretch does not hang on the
