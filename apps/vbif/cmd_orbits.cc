@@ -235,6 +235,15 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       if (sp.status == SpecialPointStatus::kGuess) Print(os, "  [guess: %s]", sp.message.c_str());
       Print(os, "\n");
     }
+    const ContinuationStatus st = b.result.status;
+    if (st != ContinuationStatus::kReachedPMax && st != ContinuationStatus::kReachedPMin &&
+        !pts.empty()) {
+      Print(os, "  stopped at Md = %.8f, short of the range: %s\n", pts.back().param,
+            b.result.message.c_str());
+      if (st == ContinuationStatus::kStepTooSmall)
+        Print(os, "  (where an orbit passes a tire's standstill the passage depends on the path:"
+                  " another --ntst or --ds may get through; README, vbif orbits)\n");
+    }
     if (!b.result.diagnostics.unexplained.empty())
       Print(os, "  %zu PD/LPC/NS candidate(s) not reported (run.json: unexplained)\n",
             b.result.diagnostics.unexplained.size());

@@ -45,6 +45,20 @@ TEST(OrbitsCli, BadInputExitsTwoNamingTheFlagBeforeCreatingTheFolder) {
   EXPECT_NE(h.out.find("--ntst"), std::string::npos);
 }
 
+// A branch that ends before the range does (here on --max-steps) says
+// where and why, and the run still succeeds with what it computed.
+TEST(OrbitsCli, SaysWhereAndWhyABranchStoppedShortOfTheRange) {
+  const std::string dir = testing::TempDir() + "vbif_orbits_short_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  const RunResult r = Vbif("orbits --model 5dof --gamma-deg 10 --vary Md --from 486 --to 488.3 "
+                           "--ntst 50 --seeds 2 --max-steps 5 --no-check --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("max_steps"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("stopped at Md = 487.5"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("short of the range: max_steps reached"), std::string::npos) << r.out;
+  std::filesystem::remove_all(dir);
+}
+
 TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   const std::string dir = testing::TempDir() + "vbif_orbits_cli_" + std::to_string(::getpid());
   std::filesystem::remove_all(dir);
