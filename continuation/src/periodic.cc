@@ -1424,9 +1424,9 @@ double ClusterDifference(const VectorXcd& a, const VectorXcd& b, double d, int* 
 }
 
 // Why an integrator's steps can collapse on an orbit: where the field's
-// Jacobian grows without bound along it near tau_fail (the largest |J_x|_F
-// at the nodes within 1 % of the period, and at the integrator's last state
-// x_fail, above 1e3 times the median over the nodes), the orbit passes
+// Jacobian peaks along it near tau_fail (the largest |J_x|_F at the nodes
+// within 1 % of the period, or at the integrator's last state x_fail, above
+// 1e3 times the median over the nodes), the orbit passes
 // (nearly) through a point where the field is not Lipschitz (the car: a tire
 // sticking on its wheel as the wheel turns back, |J| ~ stiffness / |r
 // Omega|). Empty otherwise.

@@ -147,10 +147,10 @@ struct MonodromyCheck {
   // max(condition number x d, sqrt(d)): the nearly double multiplier 1 next
   // to a fold of cycles; or within condition number x d with a condition
   // number above 1e3; the message then adds how the cluster means compare);
-  // or CVODE failed where the field's Jacobian grows without bound along the
-  // orbit (above 1e3 times its median over the orbit, at the nodes within
-  // 1 % of the period of where CVODE stopped or at its last state): the
-  // orbit passes (nearly) through a point where the field is not Lipschitz.
+  // or CVODE failed where the field's Jacobian peaks along the orbit (above
+  // 1e3 times its median over the orbit, at the nodes within 1 % of the
+  // period of where CVODE stopped or at its last state): the orbit passes
+  // (nearly) through a point where the field is not Lipschitz.
   // The message then says "not attainable: ..." and why.
   std::string limitation;
   std::string message;
