@@ -1026,8 +1026,16 @@ class Runner {
           at_off = pair;
           std::ostringstream m;
           if (!sp.message.empty()) m << sp.message << "; ";
-          m << "the fold's double multiplier 1 is split to " << m1.real() << ", " << m2.real()
-            << " (the trivial multiplier off by " << at.floquet.trivial_distance
+          // (A split into a complex pair 1 +- i eps shows its imaginary parts.)
+          const auto put = [&m](Complex z) {
+            m << z.real();
+            if (z.imag() != 0.0) m << (z.imag() > 0.0 ? "+" : "-") << std::abs(z.imag()) << "i";
+          };
+          m << "the fold's double multiplier 1 is split to ";
+          put(m1);
+          m << ", ";
+          put(m2);
+          m << " (the trivial multiplier off by " << at.floquet.trivial_distance
             << "): the mean of the two, off by " << pair << ", is within trivial_tol";
           sp.message = m.str();
         }
