@@ -12,11 +12,15 @@
 // machine the CPU times are the figures to compare.
 //
 //   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [estimate] [gauss]
+//                    [threads=N]
 //
 // With "chord", the corrector is the chord iteration (PeriodicOptions::chord)
 // instead of Newton; with "estimate", Newton also stops by its error
 // estimate (PeriodicOptions::newton_estimate); with "gauss", the collocation
-// points are Gauss-Legendre instead of the car's default Radau IIA.
+// points are Gauss-Legendre instead of the car's default Radau IIA; with
+// threads=N, N threads share each collocation system's intervals
+// (PeriodicOptions::threads, default 1: the branch is the same bit for bit,
+// the wall time is what changes, and the CPU time counts all threads).
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -37,7 +41,9 @@ int main(int argc, char** argv) {
   const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
   const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
   bool chord = false, estimate = false, gauss = false;
+  int threads = 1;
   for (int i = 3; i < argc; ++i) {
+    if (std::string(argv[i]).rfind("threads=", 0) == 0) threads = std::atoi(argv[i] + 8);
     chord = chord || std::string(argv[i]) == "chord";
     estimate = estimate || std::string(argv[i]) == "estimate";
     gauss = gauss || std::string(argv[i]) == "gauss";
@@ -71,6 +77,7 @@ int main(int argc, char** argv) {
   o.chord = chord;
   o.newton_estimate = estimate;
   if (gauss) o.points = CollocationPoints::kGauss;
+  o.threads = threads;
   t0 = Clock::now();
   const std::clock_t c0 = std::clock();
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
@@ -88,8 +95,9 @@ int main(int argc, char** argv) {
   }
   const double floquet_s = std::chrono::duration<double>(Clock::now() - t0).count();
   const double floquet_cpu = static_cast<double>(std::clock() - c1) / CLOCKS_PER_SEC;
-  std::printf("car orbits, gamma = %g deg, %s points: Hopf Md = %.6f, steady-state study %.2f s\n",
-              gamma_deg, ToString(o.points), h.param_value, steady_s);
+  std::printf("car orbits, gamma = %g deg, %s points, %d thread%s: Hopf Md = %.6f, "
+              "steady-state study %.2f s\n",
+              gamma_deg, ToString(o.points), threads, threads == 1 ? "" : "s", h.param_value, steady_s);
   std::printf("  status %s (%s), last Md = %.6f\n", ToString(r.status), r.message.c_str(),
               r.branch.points.empty() ? NAN : r.branch.points.back().param);
   for (const OrbitSpecialPoint& sp : r.branch.special_points)

@@ -54,7 +54,7 @@ nlohmann::json Mults(const Eigen::VectorXcd& mu) {
 int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   po::options_description opts("options");
   std::string model, gamma_deg, vary, from, to, out, continue_to, labels, ds, ds_max, collocation;
-  int ntst = 80, ncol = 4, max_steps = 3000, adapt_every = 3, seeds = 5, refine = 3;
+  int ntst = 80, ncol = 4, max_steps = 3000, adapt_every = 3, seeds = 5, refine = 3, threads = 1;
   bool no_check = false;
   opts.add_options()
       ("model", po::value(&model)->default_value("5dof"), "5dof (the orbits need the 5-DoF model)")
@@ -76,7 +76,10 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       ("seeds", po::value(&seeds)->default_value(5), "MDBM seed values for the steady states (>= 2)")
       ("label", po::value(&labels), "comma-separated Md values whose orbits are labelled (e.g. 487.7,541.5)")
       ("refine", po::value(&refine)->default_value(3), "labelled orbits on refine x ntst intervals (1..20)")
-      ("no-check", po::bool_switch(&no_check), "skip the CVODE monodromy check of the labelled orbits");
+      ("no-check", po::bool_switch(&no_check), "skip the CVODE monodromy check of the labelled orbits")
+      ("threads", po::value(&threads)->default_value(1),
+       "threads sharing the collocation intervals (1..64; the same results bit for bit, less wall "
+       "time: README, benchmarks)");
   AddModelOptions(&opts);
   po::variables_map vm;
   if (!ParseOptions(args, opts, kUsage, &vm)) return 0;
@@ -102,12 +105,14 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   if (max_steps < 1) throw UsageError("--max-steps: must be positive");
   if (seeds < 2 || seeds > 1000) throw UsageError("--seeds: must be in 2..1000");
   if (refine < 1 || refine > 20) throw UsageError("--refine: must be in 1..20");
+  if (threads < 1 || threads > 64) throw UsageError("--threads: must be in 1..64");
   so.steady.seeds = seeds;
   so.periodic.ntst = ntst;
   so.periodic.ncol = ncol;
   so.periodic.points = collocation == "gauss" ? CollocationPoints::kGauss : CollocationPoints::kRadau;
   so.periodic.adapt_every = adapt_every;
   so.periodic.max_steps = max_steps;
+  so.periodic.threads = threads;
   if (vm.count("ds")) so.periodic.ds = ParseFinite(ds, "--ds");
   if (vm.count("ds-max")) so.periodic.ds_max = ParseFinite(ds_max, "--ds-max");
   so.refine_factor = refine;
@@ -205,7 +210,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                     {"ds", p.ds}, {"ds_min", p.ds_min}, {"ds_max", p.ds_max}, {"max_steps", p.max_steps}, {"adapt_every", p.adapt_every},
                     {"tol_stability", p.tol_stability}, {"trivial_tol", p.trivial_tol},
                     {"product_floquet_above", p.product_floquet_above}, {"refine", refine},
-                    {"seeds", seeds}, {"monodromy_tol", so.monodromy_tol}};
+                    {"seeds", seeds}, {"monodromy_tol", so.monodromy_tol}, {"threads", p.threads}};
   nlohmann::json params = nlohmann::json::object();
   for (const auto& [name, value] : vehicle::ListParams(vp)) params[name] = value;
   run["parameters"] = params;

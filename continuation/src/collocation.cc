@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "vbif/continuation/thread_team.h"
+
 namespace vbif {
 namespace {
 
@@ -360,18 +362,43 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
   stack_ = RowMatrix::Zero(4, ldc_);
   stack_rhs_ = VectorXd::Zero(2 * n);
   chain_border_fac_ = RowMatrix::Zero(ntst_, 4 * n);
-  rhs_work_ = VectorXd::Zero(nm);
   back_work_ = VectorXd::Zero(3 * n + 2);
   carry_ = RowMatrix::Zero(n, 2 * n + 3);
   carry_border_ = RowMatrix::Zero(4, 2 * n + 3);
   mesh_border_ = RowMatrix::Zero(4, n * (ntst_ + 1));
   a_star_ = MatrixXd::Zero(n, n);
   b_star_ = MatrixXd::Zero(n, n);
-  x_ = VectorXd::Zero(n);
-  rk_ = VectorXd::Zero(n);
-  f_ = VectorXd::Zero(n);
-  jx_ = MatrixXd::Zero(n, n);
-  jp_ = MatrixXd::Zero(n, vf.num_params());
+  interval_border_rhs_.assign(static_cast<size_t>(ntst_) * 4, 0.0);
+  interval_norm_.assign(ntst_, 0.0);
+  SetTeam(nullptr);
+}
+
+void CollocationSystem::SetTeam(ThreadTeam* team) {
+  team_ = team != nullptr && team->size() > 1 ? team : nullptr;
+  const int n = n_, m = ncol_;
+  slots_.clear();
+  slots_.resize(team_ ? team_->size() : 1);
+  for (Slot& s : slots_) {
+    s.x = VectorXd::Zero(n);
+    s.rk = VectorXd::Zero(n);
+    s.f = VectorXd::Zero(n);
+    s.rhs = VectorXd::Zero(n * m);
+    s.back = VectorXd::Zero(3 * n + 2);
+    s.jx = MatrixXd::Zero(n, n);
+    s.jp = MatrixXd::Zero(n, vf_.num_params());
+    s.dh = MatrixXd::Zero(m, m + 1);
+  }
+}
+
+template <typename F>
+void CollocationSystem::ForIntervals(F&& fn) const {
+  if (team_ == nullptr) {
+    for (int j = 0; j < ntst_; ++j) fn(j, 0);
+    return;
+  }
+  team_->For(ntst_, [&fn](int begin, int end, int slot) {
+    for (int j = begin; j < end; ++j) fn(j, slot);
+  });
 }
 
 Eigen::VectorXd CollocationSystem::Pack(const PeriodicOrbit& orbit) const {
@@ -430,34 +457,46 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
   pfull_[pidx_] = u[n * nodes_ + 1];
   const auto col_of = [&](int i) { return i == 0 ? cl : (i == m ? cr : (i - 1) * n); };
   factored_ = linearized_ = false;
-  double rnorm = 0.0;
-  for (int j = 0; j < ntst_; ++j) {
+  constexpr double kUndef = std::numeric_limits<double>::infinity();
+  ForIntervals([&](int j, int slot) {
+    Slot& sl = slots_[slot];
     const double h = mesh_[j + 1] - mesh_[j];
     // The Jacobian goes straight into the work matrix (row-major), which
     // Factor then eliminates in place.
     double* w = work_[j].data();
     VectorXd& r = res_[j];
-    dh_ = basis_.d / h;
+    sl.dh = basis_.d / h;
+    double rnorm = 0.0;
     for (int k = 0; k < m; ++k) {
-      PointValues(u.data() + j * m * n, k, h, x_.data(), rk_.data());
-      if (vf_.Jacobian(x_, pfull_, &f_, &jx_, &jp_) != EvalStatus::kOk) return EvalStatus::kUndefined;
+      PointValues(u.data() + j * m * n, k, h, sl.x.data(), sl.rk.data());
+      if (vf_.Jacobian(sl.x, pfull_, &sl.f, &sl.jx, &sl.jp) != EvalStatus::kOk) {
+        interval_norm_[j] = kUndef;
+        return;
+      }
       for (int a = 0; a < n; ++a) {
         double* row = w + (k * n + a) * ld;
         for (int i = 0; i <= m; ++i) {
           const double s = -period * basis_.l(k, i);
           double* blk = row + col_of(i);
-          for (int b = 0; b < n; ++b) blk[b] = s * jx_(a, b);
-          blk[a] += dh_(k, i);
+          for (int b = 0; b < n; ++b) blk[b] = s * sl.jx(a, b);
+          blk[a] += sl.dh(k, i);
         }
-        row[cg] = -f_[a];
-        row[cg + 1] = -period * jp_(a, pidx_);
+        row[cg] = -sl.f[a];
+        row[cg + 1] = -period * sl.jp(a, pidx_);
       }
       for (int a = 0; a < n; ++a) {
-        const double v = rk_[a] - period * f_[a];
+        const double v = sl.rk[a] - period * sl.f[a];
         r[k * n + a] = v;
         rnorm = std::max(rnorm, std::abs(v));
       }
     }
+    interval_norm_[j] = rnorm;
+  });
+  // (The maximum is the same in any grouping.)
+  double rnorm = 0.0;
+  for (int j = 0; j < ntst_; ++j) {
+    if (interval_norm_[j] == kUndef) return EvalStatus::kUndefined;
+    rnorm = std::max(rnorm, interval_norm_[j]);
   }
   per_res_ = prof.col(nodes_ - 1) - prof.col(0);
   residual_norm_ = std::max(rnorm, per_res_.lpNorm<Eigen::Infinity>());
@@ -482,21 +521,32 @@ double CollocationSystem::Residuals(const Eigen::VectorXd& u, const Eigen::Vecto
   const double period = u[n * nodes_];
   pfull_ = params;
   pfull_[pidx_] = u[n * nodes_ + 1];
+  constexpr double kUndef = std::numeric_limits<double>::infinity();
   double rnorm = (prof.col(nodes_ - 1) - prof.col(0)).lpNorm<Eigen::Infinity>();
   if (store) per_res_ = prof.col(nodes_ - 1) - prof.col(0);
-  for (int j = 0; j < ntst_; ++j) {
+  ForIntervals([&](int j, int slot) {
+    Slot& sl = slots_[slot];
     const double h = mesh_[j + 1] - mesh_[j];
+    double norm = 0.0;
     for (int k = 0; k < m; ++k) {
-      PointValues(u.data() + j * m * n, k, h, x_.data(), rk_.data());
-      if (vf_.F(x_, pfull_, &f_) != EvalStatus::kOk) return std::numeric_limits<double>::infinity();
+      PointValues(u.data() + j * m * n, k, h, sl.x.data(), sl.rk.data());
+      if (vf_.F(sl.x, pfull_, &sl.f) != EvalStatus::kOk) {
+        interval_norm_[j] = kUndef;
+        return;
+      }
       for (int a = 0; a < n; ++a) {
-        const double v = rk_[a] - period * f_[a];
+        const double v = sl.rk[a] - period * sl.f[a];
         if (store) res_[j][k * n + a] = v;
-        rnorm = std::max(rnorm, std::abs(v));
+        norm = std::max(norm, std::abs(v));
       }
     }
+    interval_norm_[j] = norm;
+  });
+  for (int j = 0; j < ntst_; ++j) {
+    if (interval_norm_[j] == kUndef) return kUndef;
+    rnorm = std::max(rnorm, interval_norm_[j]);
   }
-  return std::isfinite(rnorm) ? rnorm : std::numeric_limits<double>::infinity();
+  return std::isfinite(rnorm) ? rnorm : kUndef;
 }
 
 bool CollocationSystem::Factor() {
@@ -507,8 +557,11 @@ bool CollocationSystem::Factor() {
   const int n = n_, m = ncol_, nm = n * m, npiv = n * (m - 1), ld = ld_, lc = ldc_;
   const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n;
   // Condensation of every interval's interior unknowns.
+  ForIntervals([&](int j, int) {
+    interval_norm_[j] = FactorRows(work_[j].data(), ld, npiv, nm, perm_.data() + j * npiv) ? 0.0 : 1.0;
+  });
   for (int j = 0; j < ntst_; ++j)
-    if (!FactorRows(work_[j].data(), ld, npiv, nm, perm_.data() + j * npiv)) return false;
+    if (interval_norm_[j] != 0.0) return false;
   // The reduced block-bidiagonal system, eliminated sequentially; carry_
   // columns: v_0 | v_cur | g | rhs (the rhs is Solve's).
   const int cc = 2 * n + 3;
@@ -551,14 +604,13 @@ bool CollocationSystem::Factor() {
   return true;
 }
 
-void CollocationSystem::IntervalRhs(int j, bool homogeneous) {
+void CollocationSystem::IntervalRhs(int j, bool homogeneous, double* y) {
   const int nm = n_ * ncol_, npiv = n_ * (ncol_ - 1), cb = npiv + 2 * n_ + 2, ld = ld_;
   double* w = work_[j].data();
   if (homogeneous) {
     for (int r = 0; r < nm; ++r) w[r * ld + cb] = 0.0;
     return;
   }
-  double* y = rhs_work_.data();
   const double* res = res_[j].data();
   for (int r = 0; r < nm; ++r) y[r] = -res[r];
   ForwardRows(w, ld, npiv, nm, perm_.data() + j * npiv, y);
@@ -608,12 +660,17 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
   if (border_generation_ == factor_generation_ && border_rows_ == nb && same(border, border_cache_) &&
       (!two || same(*border2, border2_cache_))) {
     double rb[4] = {border_rhs[0], border_rhs[1], 0.0, 0.0};
-    for (int j = 0; j < ntst_; ++j) {
-      IntervalRhs(j, homogeneous);
-      if (homogeneous) continue;
+    ForIntervals([&](int j, int slot) {
+      double* y = slots_[slot].rhs.data();
+      IntervalRhs(j, homogeneous, y);
+      if (homogeneous) return;
       const double* w = work_[j].data();
-      for (int r = 0; r < nb; ++r) rb[r] += BorderRhs(w + (nm + r) * ld, npiv, rhs_work_.data(), 0.0);
-    }
+      for (int r = 0; r < nb; ++r)
+        interval_border_rhs_[j * 4 + r] = BorderRhs(w + (nm + r) * ld, npiv, y, 0.0);
+    });
+    if (!homogeneous)
+      for (int j = 0; j < ntst_; ++j)
+        for (int r = 0; r < nb; ++r) rb[r] += interval_border_rhs_[j * 4 + r];
     for (int a = 0; a < n; ++a) carry_(a, 2 * n + 2) = work_[0](npiv + a, cb);
     for (int k = 1; k < ntst_; ++k) {
       ChainRhs(k);
@@ -635,9 +692,9 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
   double g_border[4][2] = {}, rhs_border[4] = {border_rhs[0], border_rhs[1], 0.0, 0.0};
   for (int r = 0; r < nb; ++r)
     for (int c = 0; c < 2; ++c) g_border[r][c] = border_row(r)(r % 2, nn + c);
-  for (int j = 0; j < ntst_; ++j) {
+  ForIntervals([&](int j, int slot) {
     double* w = work_[j].data();
-    IntervalRhs(j, homogeneous);
+    IntervalRhs(j, homogeneous, slots_[slot].rhs.data());
     for (int r = 0; r < 4; ++r) {
       double* wr = w + (nm + r) * ld;
       std::fill(wr, wr + ld, 0.0);
@@ -648,6 +705,10 @@ bool CollocationSystem::Solve(const Eigen::MatrixXd& border, const Eigen::Vector
         for (int q = 0; q < n; ++q) wr[(i - 1) * n + q] = bm(br, (j * m + i) * n + q);
     }
     EliminateAgainst(w, ld, npiv, w, nm, nb);
+  });
+  // The border rows' sums over the intervals, in order.
+  for (int j = 0; j < ntst_; ++j) {
+    const double* w = work_[j].data();
     for (int r = 0; r < nb; ++r) {
       const double* wr = w + (nm + r) * ld;
       double* mr = mbd + r * mb;
@@ -790,21 +851,22 @@ void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::V
     UpperSolve(s, lc, n, xk);
   }
   if (npiv == 0) return;
-  for (int j = 0; j < ntst_; ++j) {
+  ForIntervals([&](int j, int slot) {
     const double* w = work_[j].data();
+    double* zj = slots_[slot].back.data();
     // Columns left | right | g.
-    std::copy(x + j * m * n, x + j * m * n + n, z);
-    std::copy(x + (j + 1) * m * n, x + (j + 1) * m * n + n, z + n);
-    z[2 * n] = g[0];
-    z[2 * n + 1] = g[1];
+    std::copy(x + j * m * n, x + j * m * n + n, zj);
+    std::copy(x + (j + 1) * m * n, x + (j + 1) * m * n + n, zj + n);
+    zj[2 * n] = g[0];
+    zj[2 * n + 1] = g[1];
     // The interior nodes j m + 1 .. j m + m - 1 are contiguous in du.
     double* ri = x + (j * m + 1) * n;
     for (int a = 0; a < npiv; ++a) {
       const double* wr = w + a * ld;
-      ri[a] = (homogeneous ? 0.0 : wr[cb]) - Dot(wr + cl, z, 2 * n + 2);
+      ri[a] = (homogeneous ? 0.0 : wr[cb]) - Dot(wr + cl, zj, 2 * n + 2);
     }
     UpperSolve(w, ld, npiv, ri);
-  }
+  });
 }
 
 Eigen::MatrixXd CollocationSystem::Monodromy() const {
@@ -814,10 +876,10 @@ Eigen::MatrixXd CollocationSystem::Monodromy() const {
 std::vector<Eigen::MatrixXd> CollocationSystem::TransferMatrices() const {
   const int n = n_, npiv = n * (ncol_ - 1), cl = npiv, cr = npiv + n;
   std::vector<MatrixXd> t(ntst_);
-  for (int j = 0; j < ntst_; ++j) {
+  ForIntervals([&](int j, int) {
     const MatrixXd a = work_[j].block(npiv, cl, n, n), b = work_[j].block(npiv, cr, n, n);
     t[j] = -b.partialPivLu().solve(a);
-  }
+  });
   return t;
 }
 

@@ -13,6 +13,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "vbif/continuation/thread_team.h"
+
 namespace vbif {
 namespace {
 
@@ -143,12 +145,14 @@ class Engine {
   Engine(const VectorField& vf, int pidx, const PeriodicOrbit& orbit, const PeriodicOptions& o,
          PeriodicDiagnostics* diag)
       : vf_(vf), params_(orbit.params), pidx_(pidx), o_(o), diag_(diag) {
+    if (o.threads > 1) team_ = std::make_unique<ThreadTeam>(o.threads);
     Rebuild(orbit);
   }
 
   // A new collocation system on `orbit`'s mesh and collocation points.
   void Rebuild(const PeriodicOrbit& orbit) {
     sys_ = std::make_unique<CollocationSystem>(vf_, pidx_, orbit.mesh, orbit.ncol, orbit.points);
+    sys_->SetTeam(team_.get());
     border_ = MatrixXd::Zero(2, sys_->size());
     have_tangent_ = false;
     at_solution_ = Known::kNothing;
@@ -567,6 +571,8 @@ class Engine {
   int pidx_;
   PeriodicOptions o_;
   PeriodicDiagnostics* diag_;
+  // (Declared before sys_, which uses it: destroyed after it.)
+  std::unique_ptr<ThreadTeam> team_;
   std::unique_ptr<CollocationSystem> sys_;
   MatrixXd border_, border2_;
   VectorXd row_;
@@ -1204,6 +1210,7 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   if (!(std::abs(ds) >= ds_min && std::abs(ds) <= ds_max)) return fail("|ds| must lie in [ds_min, ds_max]");
   if (std::isnan(p_min) || std::isnan(p_max) || !(p_min < p_max)) return fail("p_min must be < p_max");
   if (max_steps < 0) return fail("max_steps must be >= 0");
+  if (threads < 1 || threads > 64) return fail("threads must lie in [1, 64]");
   if (!(period_max > 0.0)) return fail("period_max must be > 0");
   if (!(period_weight >= 0.0 && std::isfinite(period_weight))) return fail("period_weight must be >= 0");
   if (!(param_weight >= 0.0 && std::isfinite(param_weight))) return fail("param_weight must be >= 0");

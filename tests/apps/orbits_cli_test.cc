@@ -35,6 +35,7 @@ TEST(OrbitsCli, BadInputExitsTwoNamingTheFlagBeforeCreatingTheFolder) {
   ExpectBadInput(base + "--out /dev/null/x --ncol 9", "--ncol");
   ExpectBadInput(base + "--out /dev/null/x --continue-to 500", "--continue-to");
   ExpectBadInput(base + "--out /dev/null/x --label 487.7,abc", "--label");
+  ExpectBadInput(base + "--out /dev/null/x --threads 0", "--threads");
   ExpectBadInput("orbits --gamma-deg 10 --vary Md --from 550 --to 480 --out /dev/null/x", "--from");
   ExpectBadInput("orbits --gamma-deg nan --vary Md --from 480 --to 550 --out /dev/null/x",
                  "--gamma-deg");

@@ -289,6 +289,52 @@ TEST(CarOrbits, FrontWheelReversalPassageIsRobustToRoundOffOfTheStart) {
   }
 }
 
+// PeriodicOptions::threads changes where the intervals' work runs, not what
+// it computes: the branch of the benchmark (486 to 550 N m, through the PDs,
+// the grazings, the mesh adaptations and the front wheel's standstill
+// passage, which any change of the path at round-off level redraws: README)
+// is the same bit for bit on two threads as on one. A reduction over the
+// intervals summed in another order would change the last bits (and, through
+// the passage, the branch).
+TEST(CarOrbits, BranchIsTheSameBitForBitOnTwoThreads) {
+  const OrbitBranchRun& b = Study10().branches[0];
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  PeriodicResult r[2];
+  for (int t = 0; t < 2; ++t) {
+    PeriodicOptions o = DefaultOrbitOptions5();
+    o.p_min = 486.0;
+    o.p_max = 550.0;
+    o.threads = t + 1;
+    r[t] = ContinueOrbitsFromHopf(vf, b.hopf, o);
+  }
+  EXPECT_EQ(r[0].status, ContinuationStatus::kReachedPMax) << r[0].message;
+  EXPECT_EQ(r[1].status, r[0].status);
+  EXPECT_EQ(r[1].diagnostics.corrector_solves, r[0].diagnostics.corrector_solves);
+  EXPECT_EQ(r[1].diagnostics.mesh_adaptations, r[0].diagnostics.mesh_adaptations);
+  const auto& p0 = r[0].branch.points;
+  const auto& p1 = r[1].branch.points;
+  ASSERT_EQ(p1.size(), p0.size());
+  ASSERT_GT(p0.size(), 100u);
+  for (size_t i = 0; i < p0.size(); ++i) {
+    ASSERT_EQ(p1[i].param, p0[i].param) << "point " << i;
+    ASSERT_EQ(p1[i].period, p0[i].period) << "point " << i;
+    ASSERT_EQ(p1[i].s, p0[i].s) << "point " << i;
+    ASSERT_EQ(p1[i].multipliers, p0[i].multipliers) << "point " << i;
+    ASSERT_EQ(p1[i].orbit.mesh, p0[i].orbit.mesh) << "point " << i;
+    ASSERT_EQ(p1[i].orbit.profile, p0[i].orbit.profile) << "point " << i;
+  }
+  const auto& s0 = r[0].branch.special_points;
+  const auto& s1 = r[1].branch.special_points;
+  ASSERT_EQ(s1.size(), s0.size());
+  ASSERT_GE(s0.size(), 5u);
+  for (size_t i = 0; i < s0.size(); ++i) {
+    EXPECT_EQ(s1[i].type, s0[i].type) << "special point " << i;
+    EXPECT_EQ(s1[i].test_name, s0[i].test_name) << "special point " << i;
+    EXPECT_EQ(s1[i].point.param, s0[i].point.param) << "special point " << i;
+    EXPECT_EQ(s1[i].point.multipliers, s0[i].point.multipliers) << "special point " << i;
+  }
+}
+
 // Fig 9(b) (gamma = 5 deg): from the supercritical Hopf point a PD, then at
 // 463.5209 N m the branch climbs at fixed Md through the orbits on which the
 // car nearly stops (the front tire sticks while its wheel turns back, a stiff

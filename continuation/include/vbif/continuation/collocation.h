@@ -50,6 +50,8 @@
 
 namespace vbif {
 
+class ThreadTeam;
+
 // Where the collocation equations hold in each interval.
 //  kGauss: the ncol Gauss-Legendre points (AUTO's choice; order 2 ncol at
 //    the mesh points, symmetric). Its stability function tends to (-1)^ncol
@@ -116,7 +118,10 @@ Eigen::VectorXd UniformMesh(int ntst);
 // linear algebra (see the file comment). The unknown vector is
 // U = (u_0, ..., u_{N-1}, T, p) with u_k = profile.col(k) (size n N + 2);
 // p = params[param_index]. Not thread-safe (it is a workspace); the field
-// must outlive it.
+// must outlive it. With a ThreadTeam (SetTeam) the intervals' linearisation,
+// condensation and back-substitution run on its threads, with the same
+// results bit for bit (each interval's operations are the same on any
+// thread, and sums over the intervals stay in order).
 class CollocationSystem {
  public:
   // Throws std::invalid_argument ("mesh", "ncol", "param_index") on
@@ -132,6 +137,11 @@ class CollocationSystem {
   int param_index() const { return pidx_; }
   const Eigen::VectorXd& mesh() const { return mesh_; }
   const CollocationBasis& basis() const { return basis_; }
+
+  // The team whose threads share the work over the intervals (not owned:
+  // it must outlive the system's use of it), or nullptr: the calling
+  // thread alone (the default).
+  void SetTeam(ThreadTeam* team);
 
   // Packing between a PeriodicOrbit (with this mesh) and U.
   Eigen::VectorXd Pack(const PeriodicOrbit& orbit) const;
@@ -208,8 +218,9 @@ class CollocationSystem {
 
  private:
   // Interval j's right-hand side (minus its residual, or zero) through its
-  // condensation, into work_[j]'s rhs column (and rhs_work_).
-  void IntervalRhs(int j, bool homogeneous);
+  // condensation, into work_[j]'s rhs column (and, unless homogeneous, y:
+  // n ncol).
+  void IntervalRhs(int j, bool homogeneous, double* y);
   // The carried right-hand side through mesh point k's stored elimination
   // (pivot rows' part into chain_[k]'s rhs column, the rest carried on).
   void ChainRhs(int k);
@@ -250,7 +261,7 @@ class CollocationSystem {
   RowMatrix stack_;
   // (back_work_ is written by the const BackSubstitute and IntegralRow: a
   // workspace, no allocation per call.)
-  Eigen::VectorXd stack_rhs_, rhs_work_;
+  Eigen::VectorXd stack_rhs_;
   mutable Eigen::VectorXd back_work_;
   // linearized_: work_ holds the last Linearize's Jacobian (not yet
   // eliminated); factored_: its elimination.
@@ -272,11 +283,25 @@ class CollocationSystem {
   // u and u' at the collocation point z_k of the interval whose ncol + 1
   // node values start at `nodes` (h: its width).
   void PointValues(const double* nodes, int k, double h, double* x, double* dx) const;
-  // Buffers for the field evaluations.
-  Eigen::VectorXd x_, rk_, f_, pfull_;
   // The basis values l(k, i), d(k, i), row-major.
   std::vector<double> lk_, dk_;
-  Eigen::MatrixXd jx_, jp_, dh_;
+  Eigen::VectorXd pfull_;
+  // Per thread of the team (one without): buffers for the field
+  // evaluations and the interval eliminations.
+  struct Slot {
+    Eigen::VectorXd x, rk, f, rhs, back;
+    Eigen::MatrixXd jx, jp, dh;
+  };
+  mutable std::vector<Slot> slots_;
+  ThreadTeam* team_ = nullptr;
+  // Per interval: the border rows' right-hand-side contributions of a
+  // chord solve, and whether f was defined (Linearize, Residuals), and its
+  // residual norm.
+  std::vector<double> interval_border_rhs_;
+  std::vector<double> interval_norm_;
+  // fn(j, slot) for the intervals j = 0..ntst-1, on the team if any.
+  template <typename F>
+  void ForIntervals(F&& fn) const;
 };
 
 }  // namespace vbif

@@ -299,6 +299,12 @@ struct PeriodicOptions {
   int adapt_every = 0;
   // Keep each point's profile in the branch (the special points always keep theirs).
   bool store_profiles = true;
+  // Threads sharing each collocation system's intervals (ThreadTeam of
+  // thread_team.h): linearisation, condensation, back-substitution and the
+  // transfer matrices. The branch is the same bit for bit on any number
+  // (test CarOrbits.BranchIsTheSameBitForBitOnTwoThreads); only the
+  // wall time changes. 1 (the default): the calling thread alone; at most 64.
+  int threads = 1;
 
   bool IsValid(std::string* error) const;
 };
