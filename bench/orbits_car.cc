@@ -11,12 +11,13 @@
 // linearisation and condensation plus the eigenvalue solve). On a shared
 // machine the CPU times are the figures to compare.
 //
-//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [estimate] [gauss]
+//   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [no-estimate] [gauss]
 //                    [threads=N]
 //
 // With "chord", the corrector is the chord iteration (PeriodicOptions::chord)
-// instead of Newton; with "estimate", Newton also stops by its error
-// estimate (PeriodicOptions::newton_estimate); with "gauss", the collocation
+// instead of Newton; with "no-estimate", Newton does not stop by its error
+// estimate (PeriodicOptions::newton_estimate, on in the car's defaults,
+// DefaultOrbitOptions5); with "gauss", the collocation
 // points are Gauss-Legendre instead of the car's default Radau IIA; with
 // threads=N, N threads share each collocation system's intervals
 // (PeriodicOptions::threads, default 1: the branch is the same bit for bit,
@@ -40,12 +41,12 @@ int main(int argc, char** argv) {
   using Clock = std::chrono::steady_clock;
   const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
   const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
-  bool chord = false, estimate = false, gauss = false;
+  bool chord = false, no_estimate = false, gauss = false;
   int threads = 1;
   for (int i = 3; i < argc; ++i) {
     if (std::string(argv[i]).rfind("threads=", 0) == 0) threads = std::atoi(argv[i] + 8);
     chord = chord || std::string(argv[i]) == "chord";
-    estimate = estimate || std::string(argv[i]) == "estimate";
+    no_estimate = no_estimate || std::string(argv[i]) == "no-estimate";
     gauss = gauss || std::string(argv[i]) == "gauss";
   }
   const double gamma = gamma_deg * std::numbers::pi / 180.0;
@@ -75,7 +76,7 @@ int main(int argc, char** argv) {
   o.p_max = st.to;
   o.max_steps = max_steps;
   o.chord = chord;
-  o.newton_estimate = estimate;
+  if (no_estimate) o.newton_estimate = false;
   if (gauss) o.points = CollocationPoints::kGauss;
   o.threads = threads;
   t0 = Clock::now();

@@ -155,6 +155,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                     {"product_floquet", d.product_floquet},
                     {"unexplained_retries", d.unexplained_retries},
                     {"unexplained", d.unexplained},
+                    {"backtracks", d.backtracks},
                     {"wall_time_s", d.wall_time}});
   }
   WriteFileAtomic(out + "/special_points.json", OrbitSpecialPointsJson(branches, 1));
@@ -249,6 +250,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
         Print(os, "  (where an orbit passes a tire's standstill the passage depends on the path:"
                   " another --ntst or --ds may get through; README, vbif orbits)\n");
     }
+    for (const std::string& bt : b.result.diagnostics.backtracks)
+      Print(os, "  backtracked: %s\n", bt.c_str());
     if (!b.result.diagnostics.unexplained.empty())
       Print(os, "  %zu PD/LPC/NS candidate(s) not reported (run.json: unexplained)\n",
             b.result.diagnostics.unexplained.size());

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <complex>
+#include <deque>
 #include <memory>
 #include <numbers>
 #include <sstream>
@@ -136,6 +137,8 @@ struct State {
 // Variants of the corrector (Engine::Newton).
 struct NewtonMode {
   bool estimate = false;
+  // Fail at the first Newton step that does not shrink.
+  bool monotone = false;
 };
 
 // The predictor-corrector on one mesh.
@@ -279,6 +282,10 @@ class Engine {
           step <= kEstimateReach * o_.newton_tol * scale && ResidualBelowTol(*u)) {
         estimated_ = true;
         return tangent();
+      }
+      if (mode.monotone && it >= 2 && step > last) {
+        *why = "Newton step grew";
+        return false;
       }
       last = step;
     }
@@ -738,6 +745,26 @@ class Runner {
     }
     int since_adapt = 0, retries = 0;
     bool adapted_on_failure = false;
+    // The last backtrack_steps (max_backtracks + 1) + 1 accepted points,
+    // for backtracking.
+    struct Checkpoint {
+      State state;
+      PeriodicOrbit orbit;  // its mesh (and profile)
+      double ds;
+      int since_adapt, step;
+      double s;
+      size_t points, special_points, unexplained;
+    };
+    std::deque<Checkpoint> ring;
+    const auto checkpoint = [&] {
+      if (o_.max_backtracks == 0) return;
+      ring.push_back({cur, eng_->sys().Unpack(cur.u, eng_->params()), ds, since_adapt, step_, s_,
+                      res_->branch.points.size(), res_->branch.special_points.size(),
+                      res_->diagnostics.unexplained.size()});
+      if (static_cast<int>(ring.size()) > o_.backtrack_steps * (o_.max_backtracks + 1) + 1)
+        ring.pop_front();
+    };
+    checkpoint();
     while (true) {
       if (step_ >= o_.max_steps) {
         res_->branch.points.back().type = PointType::kEndPoint;
@@ -752,6 +779,33 @@ class Runner {
         ++res_->diagnostics.corrector_failures;
         ds *= 0.5;
         if (ds < o_.ds_min) {
+          const int done = static_cast<int>(res_->diagnostics.backtracks.size());
+          if (done < o_.max_backtracks && ring.size() >= 2) {
+            // Resume from (done + 1) backtrack_steps points back (or the
+            // oldest kept) with a shorter step: each attempt a new approach.
+            const size_t back = static_cast<size_t>(o_.backtrack_steps) * (done + 1);
+            const size_t keep = ring.size() > back + 1 ? ring.size() - back - 1 : 0;
+            const Checkpoint ck = ring[keep];
+            std::ostringstream m;
+            m.precision(10);
+            m << "step " << step_ << " at " << eng_->Param(cur) << ": step below ds_min: " << why
+              << "; resumed from step " << ck.step << " at " << eng_->Param(ck.state)
+              << " with ds " << ck.ds * std::pow(0.7, done + 1);
+            res_->diagnostics.backtracks.push_back(m.str());
+            eng_->Rebuild(ck.orbit);
+            cur = ck.state;
+            ds = std::max(o_.ds_min, ck.ds * std::pow(0.7, done + 1));
+            since_adapt = ck.since_adapt;
+            step_ = ck.step;
+            s_ = ck.s;
+            res_->branch.points.resize(ck.points);
+            res_->branch.special_points.resize(ck.special_points);
+            res_->diagnostics.unexplained.resize(ck.unexplained);
+            retries = 0;
+            adapted_on_failure = false;
+            ring.resize(keep + 1);
+            continue;
+          }
           res_->branch.points.back().type = PointType::kEndPoint;
           Stop(ContinuationStatus::kStepTooSmall, "step below ds_min: " + why, t0);
           return;
@@ -839,15 +893,22 @@ class Runner {
         ds = std::min(o_.ds_max, ds * o_.step_grow);
       else if (Shrink(next))
         ds = std::max(o_.ds_min, ds * o_.step_shrink);
+      const bool had_trivial = cur.floquet.trivial_distance <= o_.trivial_tol;
       cur = next;
       // Lost trivial multiplier: adapt the mesh at once (the usual cause is
-      // an under-resolved fast segment of the orbit).
-      if (o_.adapt_every > 0 && cur.floquet.trivial_distance > o_.trivial_tol)
+      // an under-resolved fast segment of the orbit), where the previous
+      // orbit had it. Where that did not bring it back, the orbits that
+      // follow keep the usual schedule (on the car's nearly vertical segment
+      // at 488.5133 N m, gamma = 10 deg, with multipliers up to 1e10, 109 of
+      // 176 adaptations re-adapted orbits whose previous adaptation had not
+      // restored it, and none did).
+      if (o_.adapt_every > 0 && cur.floquet.trivial_distance > o_.trivial_tol && had_trivial)
         since_adapt = o_.adapt_every;
       if (o_.adapt_every > 0 && ++since_adapt >= o_.adapt_every) {
         since_adapt = 0;
         Adapt(&cur);
       }
+      checkpoint();
     }
   }
 
@@ -915,12 +976,12 @@ class Runner {
     // the old mesh (they differ by the discretisation error) go with it.
     State corrected;
     std::string why;
-    // (Failing the re-correction at its first growing Newton step, a
-    // monotonicity test, would save ~290 solves at gamma = 10 deg, but it
-    // also rejects re-corrections that grow once and then converge: from
-    // the Hopf point with p_min = 486 that moved the branch onto a path that
-    // stops at 544.58 N m on the front wheel's standstill passage.)
-    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord)) {
+    // The re-correction fails at its first Newton step that does not
+    // shrink (the old mesh is kept then): a re-correction that diverges
+    // costs no more than two solves. (Of the 18 perturbed starts of the
+    // car's branches at gamma = 5 and 10 deg, all get through with it as
+    // without, with 4.5 % (10 deg) and 7 % (5 deg) fewer solves.)
+    if (eng_->Step(base, 0.0, &corrected, false, &why, nullptr, !o_.chord, {.monotone = true})) {
       if (o_.chord) {
         corrected.t = base.t;
         corrected.floquet = cur->floquet;
@@ -1018,14 +1079,12 @@ class Runner {
       sp.message = msg;
       bool unexplained = false;
       // A located fold whose own trivial multiplier is off (the split of
-      // its double multiplier 1, FoldPairDistance) is retried like any other
-      // while retries remain, then judged by the pair's mean. (The retries
-      // re-locate the same fold, to 1e-10 N m on the car at gamma = 10 deg;
-      // judging it by the mean at once makes the step that follows another
-      // one, and that moved the car's branch off its path through the
-      // front-wheel standstill at 544 N m for 3 of 18 perturbed starts.)
+      // its double multiplier 1) is judged by the mean of the pair
+      // (FoldPairDistance). (Retrying it with smaller steps, as before,
+      // re-located the same fold to 1e-10 N m on the car at gamma = 10 deg,
+      // 3 retries for nothing.)
       double at_off = at.floquet.trivial_distance;
-      if (ts.type == PointType::kFoldOfCycles && !can_retry && at_off > o_.trivial_tol) {
+      if (ts.type == PointType::kFoldOfCycles && at_off > o_.trivial_tol) {
         Complex m1, m2;
         const double pair = FoldPairDistance(at.floquet.multipliers, &m1, &m2);
         if (pair <= o_.trivial_tol) {
@@ -1227,6 +1286,8 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   if (!(product_floquet_above > 1.0)) return fail("product_floquet_above must be > 1");
   if (!(trivial_tol > 0.0)) return fail("trivial_tol must be > 0");
   if (max_unexplained_retries < 0) return fail("max_unexplained_retries must be >= 0");
+  if (max_backtracks < 0) return fail("max_backtracks must be >= 0");
+  if (backtrack_steps < 1) return fail("backtrack_steps must be >= 1");
   if (!(location_tol > 0.0)) return fail("location_tol must be > 0");
   if (max_location_steps < 1) return fail("max_location_steps must be >= 1");
   if (adapt_every < 0) return fail("adapt_every must be >= 0");

@@ -29,6 +29,7 @@
 
 #include <cmath>
 #include <complex>
+#include <memory>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -534,9 +535,10 @@ TEST(PeriodicOrbits, FoldOfCyclesIsJudgedByTheMeanOfItsDoubleMultiplier) {
   EXPECT_NEAR(lpc->point.param, -0.25, 1e-9);
   EXPECT_EQ(lpc->n_unstable_before, 0);
   EXPECT_EQ(lpc->n_unstable_after, 1);
-  // The steps across it were retried (the fold's own trivial multiplier
-  // fails trivial_tol each time); nothing is left unexplained.
-  EXPECT_GT(r.diagnostics.unexplained_retries, 0);
+  // It is judged by the pair's mean at once: the step across it is not
+  // retried (its own trivial multiplier fails trivial_tol, and retrying with
+  // smaller steps only re-located the same fold); nothing is left unexplained.
+  EXPECT_EQ(r.diagnostics.unexplained_retries, 0);
   EXPECT_TRUE(r.diagnostics.unexplained.empty())
       << (r.diagnostics.unexplained.empty() ? "" : r.diagnostics.unexplained[0]);
 }
@@ -967,6 +969,89 @@ struct GappedNormalForm : HopfNormalForm {
     return HopfNormalForm::Rhs(x, p, dx);
   }
 };
+
+// The Hopf normal form, undefined beyond mu = 0.1 while `armed`: a barrier
+// that every step across fails on, down to ds_min, as long as it stands.
+struct TrappedNormalForm : HopfNormalForm {
+  std::shared_ptr<bool> armed = std::make_shared<bool>(true);
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    if (*armed && p[0] > 0.1) return EvalStatus::kUndefined;
+    return HopfNormalForm::Rhs(x, p, dx);
+  }
+};
+
+// PeriodicOptions::max_backtracks: a step that fails below ds_min resumes
+// from backtrack_steps accepted points back, with a shorter step, and the
+// discarded points are replaced. The observer disarms the barrier when it
+// first sees a step number repeat (the resumed path), so that the first
+// approach fails and the second gets through: without backtracking the run
+// stops at the barrier; with it the branch reaches p_max, one backtrack is
+// recorded, and the branch kept is one consistent path (steps numbered
+// 0, 1, 2, ..., arclength and mu increasing, every orbit the exact circle).
+TEST(PeriodicOrbits, StepBelowDsMinBacktracksAndResumesWithAShorterStep) {
+  for (int backtracks : {0, 3}) {
+    const TrappedNormalForm nf;
+    const VectorField vf = MakeVectorField(nf);
+    const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+    ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+    PeriodicOptions o = NormalFormOptions();
+    o.detect_nonsmooth = false;
+    o.max_backtracks = backtracks;
+    int last_step = -1;
+    const auto observer = [&](const OrbitPoint& p) {
+      if (p.step <= last_step) *nf.armed = false;
+      last_step = p.step;
+      return true;
+    };
+    const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o, observer);
+    if (backtracks == 0) {
+      EXPECT_EQ(r.status, ContinuationStatus::kStepTooSmall) << r.message;
+      EXPECT_TRUE(r.diagnostics.backtracks.empty());
+      EXPECT_LT(r.branch.points.back().param, 0.1);
+      EXPECT_GT(r.branch.points.back().param, 0.1 - 1e-6);
+      continue;
+    }
+    ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+    ASSERT_EQ(r.diagnostics.backtracks.size(), 1u);
+    EXPECT_NE(r.diagnostics.backtracks[0].find("step below ds_min"), std::string::npos)
+        << r.diagnostics.backtracks[0];
+    EXPECT_NE(r.diagnostics.backtracks[0].find("resumed from step"), std::string::npos);
+    EXPECT_FALSE(*nf.armed);
+    const auto& pts = r.branch.points;
+    ASSERT_GT(pts.size(), 10u);
+    for (size_t i = 1; i < pts.size(); ++i) {
+      EXPECT_EQ(pts[i].step, pts[i - 1].step + 1) << "point " << i;
+      EXPECT_GT(pts[i].s, pts[i - 1].s) << "point " << i;
+      EXPECT_GT(pts[i].param, pts[i - 1].param) << "point " << i;
+    }
+    for (const OrbitPoint& p : pts) EXPECT_NEAR(p.amplitude, std::sqrt(p.param), 1e-8);
+    EXPECT_EQ(pts.back().param, 0.2);
+  }
+}
+
+// A run that never fails below ds_min is the same bit for bit with and
+// without backtracking (the checkpoints it keeps have no effect on the path).
+TEST(PeriodicOrbits, BacktrackingLeavesARunWithoutFailuresUnchanged) {
+  const HopfNormalForm nf;
+  const VectorField vf = MakeVectorField(nf);
+  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  PeriodicResult r[2];
+  for (int i = 0; i < 2; ++i) {
+    PeriodicOptions o = NormalFormOptions();
+    o.max_backtracks = i == 0 ? 0 : 3;
+    o.adapt_every = 2;
+    r[i] = ContinueOrbitsFromHopf(vf, h, o);
+    ASSERT_EQ(r[i].status, ContinuationStatus::kReachedPMax) << r[i].message;
+  }
+  ASSERT_EQ(r[1].branch.points.size(), r[0].branch.points.size());
+  for (size_t i = 0; i < r[0].branch.points.size(); ++i) {
+    EXPECT_EQ(r[1].branch.points[i].param, r[0].branch.points[i].param);
+    EXPECT_EQ(r[1].branch.points[i].orbit.profile, r[0].branch.points[i].orbit.profile);
+  }
+  EXPECT_EQ(r[1].diagnostics.corrector_solves, r[0].diagnostics.corrector_solves);
+}
 
 TEST(PeriodicOrbits, FailedFirstTrialLocatingTheParameterBoundIsNotACrash) {
   // Regression: the bound location's first trial failing left its State

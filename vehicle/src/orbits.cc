@@ -80,6 +80,13 @@ PeriodicOptions DefaultOrbitOptions5() {
   o.adapt_every = 3;
   o.max_steps = 3000;
   o.period_max = 500.0;
+  // Newton stops on its error estimate (PeriodicOptions::newton_estimate):
+  // of 9 perturbed starts at gamma = 10 deg, 28 % fewer corrector solves
+  // than before it and backtracking (1408 against 1968 on average), at 5
+  // deg 30 %; the multipliers along the branch come from a Jacobian up to
+  // 1e3 newton_tol (relative) from the solution, far inside tol_stability,
+  // and the special points and labelled orbits converge in the step.
+  o.newton_estimate = true;
   return o;
 }
 

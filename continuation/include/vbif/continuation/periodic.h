@@ -219,15 +219,13 @@ struct PeriodicOptions {
   // multipliers then come from the Jacobian one step (<= 1e3 newton_tol
   // relative) from the solution instead of <= newton_tol. The step control
   // counts the saved iteration. Located points, starts and mesh adaptations
-  // always converge in the step. Off by default: the tangents it starts
-  // from differ at ~1e-10, which changes the path, and the car's
-  // front-wheel standstill passage (544.6 N m) gets stuck for some such
-  // perturbations, as it does without the estimate for some starts
-  // perturbed at 1e-11 (1 of 8 there, 2 of 8 with it), including one of
-  // the two in the vehicle tests; and on bench_orbits_car (gamma = 10 deg)
-  // it saved 22 % of the corrector solves when it was written (1614 against
-  // 2061) but none with today's path (2013 against 1977: more location
-  // solves), with the same special points.
+  // always converge in the step. Off by default: with the Jacobian up to
+  // 1e3 newton_tol from the solution the trivial multiplier of a smooth
+  // orbit is off by up to ~1e-9 instead of < 1e-10 (the Hopf normal form's
+  // and Lorenz's orbits in the tests). On for the car
+  // (vehicle::DefaultOrbitOptions5): 28 % fewer corrector solves there,
+  // and its front-wheel standstill passages, which any change of the path
+  // redraws, get through with backtracking (max_backtracks).
   bool newton_estimate = false;
   // Chord (simplified Newton) corrector: the iterations solve with the
   // factorised Jacobian of the last point where the system was linearised
@@ -281,10 +279,22 @@ struct PeriodicOptions {
   // Neither is located before the last retry (an NS is: whether its pair is
   // complex decides), and one next to an unreliable orbit never is (its
   // bracket is what unexplained gives then). A located LPC is judged by its
-  // own trivial multiplier and, on the last attempt, by the mean of its two
+  // own trivial multiplier or, where that is off, by the mean of its two
   // multipliers nearest 1 (at a fold the multiplier 1 is double: the
   // collocation error d splits it by ~sqrt(d), their mean by O(d)).
   int max_unexplained_retries = 3;
+  // Backtracking: a step that fails below ds_min (where the run would stop
+  // with kStepTooSmall) resumes from the accepted point k backtrack_steps
+  // steps before the last one at the k-th backtrack of the run, with the
+  // step it had there times 0.7^k, at most max_backtracks times per run;
+  // the points and special points after it are discarded (an observer sees
+  // their replacements as new points; PeriodicDiagnostics::backtracks says
+  // where and why). On stiff passages whose outcome depends on the path at
+  // round-off level (the car's front tire sticking on its nearly stopped
+  // wheel: README) each attempt is a new approach. A run that never fails
+  // below ds_min is unchanged by it, bit for bit. 0: stop at once.
+  int max_backtracks = 3;
+  int backtrack_steps = 10;
   // Detection of special points.
   bool detect_pd = true;
   bool detect_lpc = true;
@@ -388,8 +398,11 @@ struct PeriodicDiagnostics {
   int rejected_solves = 0;
   // Time in the Floquet multipliers (pencil and product eigensolver) [s].
   double floquet_time = 0.0;
-  // PD/LPC/NS candidates not reported, with the reason.
+  // PD/LPC/NS candidates not reported, with the reason (of the path kept).
   std::vector<std::string> unexplained;
+  // Each backtrack (PeriodicOptions::max_backtracks): where the step failed,
+  // why, and where the run resumed.
+  std::vector<std::string> backtracks;
   double wall_time = 0.0;  // [s]
 };
 
