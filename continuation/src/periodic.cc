@@ -1704,7 +1704,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
         << " segments): the start's error is amplified beyond the tolerance (collocation |mu| up to "
         << mu_max << ", trivial multiplier off by " << c.collocation.trivial_distance
         << "): a strongly unstable or unresolved orbit";
-  } else if (!c.agree && c.matrix_difference <= 10.0 * tol &&
+  } else if (!c.agree && c.matrix_difference <= tol &&
              c.multiplier_difference <= std::max(c.multiplier_condition * c.matrix_difference,
                                                  std::sqrt(c.matrix_difference))) {
     lim << "the multipliers are ill-conditioned (condition number " << c.multiplier_condition
@@ -1713,9 +1713,18 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     if (c.largest_cluster > 1)
       lim << "; the means of the clusters of nearly equal multipliers, which d moves by O(d), "
           << (c.cluster_difference <= tol ? "agree" : "differ") << " to " << c.cluster_difference;
-    if (c.matrix_difference > tol)
-      lim << "; the matrix difference itself is of the size of CVODE's closure over the period ("
-          << c.closure << ")";
+  } else if (!c.agree && c.matrix_difference > tol && c.collocation.trivial_distance > 0.1 * tol &&
+             c.closure <= 0.01 * c.matrix_difference &&
+             c.matrix_difference <= 10.0 * c.collocation.trivial_distance &&
+             c.multiplier_difference <= std::max(1.0, c.multiplier_condition) * c.matrix_difference) {
+    // The collocation's own error, by its trivial multiplier (exactly 1 for
+    // the exact orbit), is of the order of the tolerance, and the matrices
+    // differ by no more than 10 times it (CVODE's side closes far below).
+    lim << "the collocation resolves this orbit to ~" << c.collocation.trivial_distance
+        << " only (its trivial multiplier's distance from 1, on " << orbit.ntst()
+        << " intervals): the monodromy matrices differ by " << c.matrix_difference
+        << ", within 10 times that, the multipliers by " << c.multiplier_difference
+        << " (condition number " << c.multiplier_condition << ")";
   } else if (!c.agree && c.multiplier_condition * c.matrix_difference >= c.multiplier_difference &&
              c.multiplier_condition > 1e3) {
     lim << "multipliers ill-conditioned (condition number " << c.multiplier_condition

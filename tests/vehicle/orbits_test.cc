@@ -150,13 +150,24 @@ TEST(CarOrbits, OrbitHAgreesWithCvodeMonodromy) {
 // Every labelled orbit either agrees with CVODE or says why the comparison
 // cannot reach the tolerance (the PD and LPC at 488.5177 N m lie 2e-8 N m
 // apart: the multiplier 1 is nearly double, a Jordan block).
+// ... and the reason given fits the figures: ill-conditioned multipliers
+// only where the matrices themselves agree (on the rear tire's grazing orbit
+// at 488.51326 N m the matrices differ by ~3e-6 with condition number ~7:
+// that is the collocation's resolution of the orbit, its trivial multiplier
+// off by ~6e-7 on 1920 intervals, not the conditioning, which the check
+// used to say).
 TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
   const OrbitStudyResult& r = Study10();
+  constexpr double kTol = 1e-6;  // OrbitStudyOptions::monodromy_tol
   for (const LabelledOrbit& lo : r.labelled) {
     ASSERT_TRUE(lo.checked) << lo.label;
     if (lo.check.agree) continue;
     EXPECT_FALSE(lo.check.limitation.empty())
         << lo.label << " at " << lo.point.param << ": " << lo.check.message;
+    if (lo.check.matrix_difference > kTol) {
+      EXPECT_EQ(lo.check.limitation.find("ill-conditioned"), std::string::npos)
+          << lo.label << " at " << lo.point.param << ": " << lo.check.message;
+    }
   }
 }
 
