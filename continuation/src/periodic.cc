@@ -786,15 +786,16 @@ class Runner {
             const size_t back = static_cast<size_t>(o_.backtrack_steps) * (done + 1);
             const size_t keep = ring.size() > back + 1 ? ring.size() - back - 1 : 0;
             const Checkpoint ck = ring[keep];
+            const double resume_ds = std::max(o_.ds_min, ck.ds * std::pow(0.7, done + 1));
             std::ostringstream m;
             m.precision(10);
             m << "step " << step_ << " at " << eng_->Param(cur) << ": step below ds_min: " << why
               << "; resumed from step " << ck.step << " at " << eng_->Param(ck.state)
-              << " with ds " << ck.ds * std::pow(0.7, done + 1);
+              << " with ds " << resume_ds;
             res_->diagnostics.backtracks.push_back(m.str());
             eng_->Rebuild(ck.orbit);
             cur = ck.state;
-            ds = std::max(o_.ds_min, ck.ds * std::pow(0.7, done + 1));
+            ds = resume_ds;
             since_adapt = ck.since_adapt;
             step_ = ck.step;
             s_ = ck.s;
