@@ -369,7 +369,7 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
   a_star_ = MatrixXd::Zero(n, n);
   b_star_ = MatrixXd::Zero(n, n);
   interval_border_rhs_.assign(static_cast<size_t>(ntst_) * 4, 0.0);
-  interval_norm_.assign(ntst_, 0.0);
+  interval_status_.assign(ntst_, 0.0);
   SetTeam(nullptr);
 }
 
@@ -470,7 +470,7 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
     for (int k = 0; k < m; ++k) {
       PointValues(u.data() + j * m * n, k, h, sl.x.data(), sl.rk.data());
       if (vf_.Jacobian(sl.x, pfull_, &sl.f, &sl.jx, &sl.jp) != EvalStatus::kOk) {
-        interval_norm_[j] = kUndef;
+        interval_status_[j] = kUndef;
         return;
       }
       for (int a = 0; a < n; ++a) {
@@ -490,13 +490,13 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
         rnorm = std::max(rnorm, std::abs(v));
       }
     }
-    interval_norm_[j] = rnorm;
+    interval_status_[j] = rnorm;
   });
   // (The maximum is the same in any grouping.)
   double rnorm = 0.0;
   for (int j = 0; j < ntst_; ++j) {
-    if (interval_norm_[j] == kUndef) return EvalStatus::kUndefined;
-    rnorm = std::max(rnorm, interval_norm_[j]);
+    if (interval_status_[j] == kUndef) return EvalStatus::kUndefined;
+    rnorm = std::max(rnorm, interval_status_[j]);
   }
   per_res_ = prof.col(nodes_ - 1) - prof.col(0);
   residual_norm_ = std::max(rnorm, per_res_.lpNorm<Eigen::Infinity>());
@@ -531,7 +531,7 @@ double CollocationSystem::Residuals(const Eigen::VectorXd& u, const Eigen::Vecto
     for (int k = 0; k < m; ++k) {
       PointValues(u.data() + j * m * n, k, h, sl.x.data(), sl.rk.data());
       if (vf_.F(sl.x, pfull_, &sl.f) != EvalStatus::kOk) {
-        interval_norm_[j] = kUndef;
+        interval_status_[j] = kUndef;
         return;
       }
       for (int a = 0; a < n; ++a) {
@@ -540,11 +540,11 @@ double CollocationSystem::Residuals(const Eigen::VectorXd& u, const Eigen::Vecto
         norm = std::max(norm, std::abs(v));
       }
     }
-    interval_norm_[j] = norm;
+    interval_status_[j] = norm;
   });
   for (int j = 0; j < ntst_; ++j) {
-    if (interval_norm_[j] == kUndef) return kUndef;
-    rnorm = std::max(rnorm, interval_norm_[j]);
+    if (interval_status_[j] == kUndef) return kUndef;
+    rnorm = std::max(rnorm, interval_status_[j]);
   }
   return std::isfinite(rnorm) ? rnorm : kUndef;
 }
@@ -558,10 +558,10 @@ bool CollocationSystem::Factor() {
   const int cl = npiv, cr = npiv + n, cg = npiv + 2 * n;
   // Condensation of every interval's interior unknowns.
   ForIntervals([&](int j, int) {
-    interval_norm_[j] = FactorRows(work_[j].data(), ld, npiv, nm, perm_.data() + j * npiv) ? 0.0 : 1.0;
+    interval_status_[j] = FactorRows(work_[j].data(), ld, npiv, nm, perm_.data() + j * npiv) ? 0.0 : 1.0;
   });
   for (int j = 0; j < ntst_; ++j)
-    if (interval_norm_[j] != 0.0) return false;
+    if (interval_status_[j] != 0.0) return false;
   // The reduced block-bidiagonal system, eliminated sequentially; carry_
   // columns: v_0 | v_cur | g | rhs (the rhs is Solve's).
   const int cc = 2 * n + 3;

@@ -294,11 +294,13 @@ class CollocationSystem {
   };
   mutable std::vector<Slot> slots_;
   ThreadTeam* team_ = nullptr;
-  // Per interval: the border rows' right-hand-side contributions of a
-  // chord solve, and whether f was defined (Linearize, Residuals), and its
-  // residual norm.
+  // Per interval, written by its thread and read in interval order
+  // afterwards: the border rows' right-hand-side contributions of a solve
+  // with the previous border rows (4 each), and interval_status_: the
+  // residual norm (Linearize, Residuals; +inf where f is undefined), or 0 /
+  // 1 for a regular / singular condensation (Factor).
   std::vector<double> interval_border_rhs_;
-  std::vector<double> interval_norm_;
+  std::vector<double> interval_status_;
   // fn(j, slot) for the intervals j = 0..ntst-1, on the team if any.
   template <typename F>
   void ForIntervals(F&& fn) const;

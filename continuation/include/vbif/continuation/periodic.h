@@ -377,6 +377,8 @@ struct PeriodicBranch {
 using OrbitObserver = std::function<bool(const OrbitPoint&)>;
 
 struct PeriodicDiagnostics {
+  // Accepted steps (after a backtrack, those discarded count too: the
+  // diagnostics count the work done).
   int steps = 0;
   int corrector_failures = 0;
   int angle_rejections = 0;
