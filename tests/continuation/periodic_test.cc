@@ -292,6 +292,12 @@ TEST(CollocationBasis, RadauIIAPointsWeightsAndStiffDecay) {
 }
 
 // Orbits of the normal forms from their Hopf point at mu = 0 up to mu = 0.2.
+// The Hopf point of a normal form with its equilibrium at the origin (mu = 0
+// there; located from mu = 0.05).
+HopfResult NormalFormHopf(const VectorField& vf, const VectorXd& x0) {
+  return LocateHopf(vf, x0, VectorXd::Constant(1, 0.05), 0);
+}
+
 PeriodicOptions NormalFormOptions() {
   PeriodicOptions o;
   o.param_index = 0;
@@ -305,7 +311,7 @@ PeriodicOptions NormalFormOptions() {
 void CheckHopfNormalFormBranch(bool chord) {
   const HopfNormalForm nf;
   const VectorField vf = MakeVectorField(nf);
-  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector2d(0.0, 0.0));
   ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
   PeriodicOptions o = NormalFormOptions();
   o.detect_nonsmooth = false;
@@ -357,7 +363,7 @@ TEST(PeriodicOrbits, HopfNormalFormWithTheChordCorrector) { CheckHopfNormalFormB
 TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsOnAStronglyUnstableOrbit) {
   const UnstableNormalForm nf;
   const VectorField vf = MakeVectorField(nf);
-  const HopfResult h = LocateHopf(vf, Eigen::Vector3d(0.0, 0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector3d(0.0, 0.0, 0.0));
   ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, NormalFormOptions());
   ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
@@ -378,7 +384,7 @@ TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsOnAStronglyUnstableOrbit) {
 // orbit), so the check says only that CVODE failed.
 TEST(PeriodicOrbits, MonodromyCheckClaimsNoLimitationForACvodeFailureOnASmoothOrbit) {
   const VectorField vf = MakeVectorField(HopfNormalForm{});
-  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector2d(0.0, 0.0));
   ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
   const PeriodicOrbit o = OrbitFromHopf(h, 0.1, 20, 4);
   CvodeOptions cv;
@@ -395,7 +401,7 @@ TEST(PeriodicOrbits, MonodromyCheckClaimsNoLimitationForACvodeFailureOnASmoothOr
 TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
   // max_tau x = r = sqrt(mu) reaches the surface x = 0.5 at mu = 0.25.
   const VectorField vf = MakeVectorField(HopfNormalForm{});
-  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector2d(0.0, 0.0));
   ASSERT_EQ(h.status, HopfStatus::kConverged);
   PeriodicOptions o;
   o.param_index = 0;
@@ -825,7 +831,7 @@ TEST_F(RosslerTest, MeshAdaptationKeepsTheSolution) {
 // and a residual at another point is solved with the old Jacobian.
 TEST(CollocationSystem, FactorisationIsReusedExactlyAcrossSolves) {
   const VectorField vf = MakeVectorField(HopfNormalForm{});
-  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector2d(0.0, 0.0));
   ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
   const PeriodicOrbit o = OrbitFromHopf(h, 0.1, 12, 4);
   const auto solve = [&](CollocationSystem* sys, const MatrixXd& border, bool hom) {
@@ -993,7 +999,7 @@ TEST(PeriodicOrbits, StepBelowDsMinBacktracksAndResumesWithAShorterStep) {
   for (int backtracks : {0, 3}) {
     const TrappedNormalForm nf;
     const VectorField vf = MakeVectorField(nf);
-    const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+    const HopfResult h = NormalFormHopf(vf, Eigen::Vector2d(0.0, 0.0));
     ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
     PeriodicOptions o = NormalFormOptions();
     o.detect_nonsmooth = false;
@@ -1035,7 +1041,7 @@ TEST(PeriodicOrbits, StepBelowDsMinBacktracksAndResumesWithAShorterStep) {
 TEST(PeriodicOrbits, BacktrackingLeavesARunWithoutFailuresUnchanged) {
   const HopfNormalForm nf;
   const VectorField vf = MakeVectorField(nf);
-  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector2d(0.0, 0.0));
   ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
   PeriodicResult r[2];
   for (int i = 0; i < 2; ++i) {
@@ -1059,7 +1065,7 @@ TEST(PeriodicOrbits, FailedFirstTrialLocatingTheParameterBoundIsNotACrash) {
   // vector: a segfault in the 5-DoF car's run at gamma = 10 deg). Now the
   // step is halved, as for any failed location.
   const VectorField vf = MakeVectorField(GappedNormalForm{});
-  const HopfResult h = LocateHopf(vf, Eigen::Vector2d(0.0, 0.0), VectorXd::Constant(1, 0.05), 0);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector2d(0.0, 0.0));
   ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
   PeriodicOptions o;
   o.param_index = 0;
