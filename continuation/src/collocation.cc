@@ -386,7 +386,6 @@ void CollocationSystem::SetTeam(ThreadTeam* team) {
     s.back = VectorXd::Zero(3 * n + 2);
     s.jx = MatrixXd::Zero(n, n);
     s.jp = MatrixXd::Zero(n, vf_.num_params());
-    s.dh = MatrixXd::Zero(m, m + 1);
   }
 }
 
@@ -465,7 +464,6 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
     // Factor then eliminates in place.
     double* w = work_[j].data();
     VectorXd& r = res_[j];
-    sl.dh = basis_.d / h;
     double rnorm = 0.0;
     for (int k = 0; k < m; ++k) {
       PointValues(u.data() + j * m * n, k, h, sl.x.data(), sl.rk.data());
@@ -473,13 +471,16 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
         interval_status_[j] = kUndef;
         return;
       }
+      // L_i'(z_k) / h (ncol <= 7).
+      double dkh[8];
+      for (int i = 0; i <= m; ++i) dkh[i] = basis_.d(k, i) / h;
       for (int a = 0; a < n; ++a) {
         double* row = w + (k * n + a) * ld;
         for (int i = 0; i <= m; ++i) {
           const double s = -period * basis_.l(k, i);
           double* blk = row + col_of(i);
           for (int b = 0; b < n; ++b) blk[b] = s * sl.jx(a, b);
-          blk[a] += sl.dh(k, i);
+          blk[a] += dkh[i];
         }
         row[cg] = -sl.f[a];
         row[cg + 1] = -period * sl.jp(a, pidx_);

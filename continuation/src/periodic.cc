@@ -749,7 +749,7 @@ class Runner {
     // for backtracking.
     struct Checkpoint {
       State state;
-      PeriodicOrbit orbit;  // its mesh (and profile)
+      Eigen::VectorXd mesh;  // state.u's
       double ds;
       int since_adapt, step;
       double s;
@@ -758,7 +758,7 @@ class Runner {
     std::deque<Checkpoint> ring;
     const auto checkpoint = [&] {
       if (o_.max_backtracks == 0) return;
-      ring.push_back({cur, eng_->sys().Unpack(cur.u, eng_->params()), ds, since_adapt, step_, s_,
+      ring.push_back({cur, eng_->sys().mesh(), ds, since_adapt, step_, s_,
                       res_->branch.points.size(), res_->branch.special_points.size(),
                       res_->diagnostics.unexplained.size()});
       if (static_cast<int>(ring.size()) > o_.backtrack_steps * (o_.max_backtracks + 1) + 1)
@@ -793,7 +793,11 @@ class Runner {
               << "; resumed from step " << ck.step << " at " << eng_->Param(ck.state)
               << " with ds " << resume_ds;
             res_->diagnostics.backtracks.push_back(m.str());
-            eng_->Rebuild(ck.orbit);
+            PeriodicOrbit on;  // Rebuild reads the mesh and the collocation points
+            on.mesh = ck.mesh;
+            on.ncol = eng_->sys().ncol();
+            on.points = eng_->sys().basis().kind;
+            eng_->Rebuild(on);
             cur = ck.state;
             ds = resume_ds;
             since_adapt = ck.since_adapt;

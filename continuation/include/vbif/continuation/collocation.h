@@ -290,7 +290,7 @@ class CollocationSystem {
   // evaluations and the interval eliminations.
   struct Slot {
     Eigen::VectorXd x, rk, f, rhs, back;
-    Eigen::MatrixXd jx, jp, dh;
+    Eigen::MatrixXd jx, jp;
   };
   mutable std::vector<Slot> slots_;
   ThreadTeam* team_ = nullptr;
