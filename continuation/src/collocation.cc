@@ -142,23 +142,35 @@ using V4 = double __attribute__((vector_size(32), aligned(8)));
 
 int Pad4(int cols) { return (cols + 3) & ~3; }
 
+using M4 = long long __attribute__((vector_size(32), aligned(8)));
+
 // rr[q] -= fac pr[q] for q in [q0, ld) (q0 and ld multiples of 4), leaving
-// rr[q0..keep) as it was.
+// rr[q0..keep) as it was, then rr[keep] = value (q0 - 1 <= keep <= q0 + 3). The
+// first vector is blended in registers and stored whole rather than patched
+// by scalar stores afterwards: the next elimination step loads that vector
+// again, and a vector load of freshly stored scalars waits for them (a
+// store-forwarding stall, once per row and pivot; 12-16 % of the
+// factorisation's time).
 inline void SubtractRow(double* __restrict rr, const double* __restrict pr, double fac, int q0,
-                        int keep, int ld) {
-  // (keep - q0 <= 3; all three are inside the row.)
-  const double s0 = rr[q0], s1 = rr[q0 + 1], s2 = rr[q0 + 2];
+                        int keep, double value, int ld) {
   const V4 f = {fac, fac, fac, fac};
-  for (int q = q0; q < ld; q += 4) {
-    V4 x, y;
+  V4 x, y;
+  std::memcpy(&x, rr + q0, sizeof x);
+  std::memcpy(&y, pr + q0, sizeof y);
+  V4 z = x - f * y;
+  const M4 lane = {0, 1, 2, 3};
+  const long long k = keep - q0;
+  const V4 v = {value, value, value, value};
+  z = lane < k ? x : z;
+  z = lane == k ? v : z;
+  std::memcpy(rr + q0, &z, sizeof z);
+  for (int q = q0 + 4; q < ld; q += 4) {
     std::memcpy(&x, rr + q, sizeof x);
     std::memcpy(&y, pr + q, sizeof y);
     x -= f * y;
     std::memcpy(rr + q, &x, sizeof x);
   }
-  if (keep > q0) rr[q0] = s0;
-  if (keep > q0 + 1) rr[q0 + 1] = s1;
-  if (keep > q0 + 2) rr[q0 + 2] = s2;
+  if (keep < q0) rr[keep] = value;
 }
 
 // LU factorisation with partial row pivoting of the first npiv columns of
@@ -183,8 +195,10 @@ VBIF_KERNEL bool FactorRows(double* a, int ld, int npiv, int rows, int* perm) {
     for (int r = c + 1; r < rows; ++r) {
       double* rr = a + r * ld;
       const double fac = rr[c] * inv;
-      if (fac != 0.0) SubtractRow(rr, pr, fac, q0, c, ld);
-      rr[c] = fac;
+      if (fac != 0.0)
+        SubtractRow(rr, pr, fac, q0, c, fac, ld);
+      else
+        rr[c] = fac;
     }
   }
   return true;
@@ -223,9 +237,7 @@ VBIF_KERNEL void EliminateAgainst(const double* u, int ld, int npiv, double* m, 
     for (int r = first; r < first + count; ++r) {
       double* rr = m + r * ld;
       const double fac = rr[c] * inv;
-      if (fac == 0.0) continue;
-      SubtractRow(rr, pr, fac, q0, c, ld);
-      rr[c] = fac;
+      if (fac != 0.0) SubtractRow(rr, pr, fac, q0, c, fac, ld);
     }
   }
 }
@@ -384,8 +396,8 @@ void CollocationSystem::SetTeam(ThreadTeam* team) {
     s.f = VectorXd::Zero(n);
     s.rhs = VectorXd::Zero(n * m);
     s.back = VectorXd::Zero(3 * n + 2);
-    s.jx = MatrixXd::Zero(n, n);
-    s.jp = MatrixXd::Zero(n, vf_.num_params());
+    s.jx = VectorXd::Zero(n * n);
+    s.jp = VectorXd::Zero(n);
   }
 }
 
@@ -424,27 +436,67 @@ PeriodicOrbit CollocationSystem::Unpack(const Eigen::VectorXd& u,
   return o;
 }
 
+namespace {
+
+// u(z_k) and u'(z_k) h on one interval from its m + 1 nodes (n states
+// each, node-major) and point k's basis values lk, dk: each state's sums in
+// node order, accumulated in a register. NT > 0: n = NT at compile time
+// (unrolled), 0: n at run time.
+template <int NT>
+void PointSums(const double* __restrict nodes, int n_run, int m, const double* __restrict lk,
+               const double* __restrict dk, double inv_h, double* __restrict x,
+               double* __restrict dx) {
+  const int n = NT > 0 ? NT : n_run;
+  for (int a = 0; a < n; ++a) {
+    double s = nodes[a] * lk[0], t = nodes[a] * dk[0];
+    for (int i = 1; i <= m; ++i) {
+      s += nodes[i * n + a] * lk[i];
+      t += nodes[i * n + a] * dk[i];
+    }
+    x[a] = s;
+    dx[a] = t * inv_h;
+  }
+}
+
+// The collocation rows (k n + a, a < n) of point k in the interval's work
+// matrix w (row stride ld): -T L_i(z_k) J + L_i'(z_k) / h I in node i's
+// columns col[i] (sk = -T L_i(z_k), dkh = L_i'(z_k) / h), -f in column cg
+// and -T df/dp in cg + 1; jx row-major. NT as for PointSums.
+template <int NT>
+void PointRows(double* __restrict w, int ld, int k, int n_run, int m, const double* __restrict jx,
+               const double* __restrict sk, const double* __restrict dkh, const int* col,
+               const double* __restrict f, const double* __restrict jp, double period, int cg) {
+  const int n = NT > 0 ? NT : n_run;
+  for (int a = 0; a < n; ++a) {
+    double* row = w + (k * n + a) * ld;
+    const double* ja = jx + a * n;
+    for (int i = 0; i <= m; ++i) {
+      const double s = sk[i];
+      double* blk = row + col[i];
+      for (int b = 0; b < n; ++b) blk[b] = s * ja[b];
+      blk[a] += dkh[i];
+    }
+    row[cg] = -f[a];
+    row[cg + 1] = -period * jp[a];
+  }
+}
+
+}  // namespace
+
 void CollocationSystem::PointValues(const double* nodes, int k, double h, double* x,
                                     double* dx) const {
-  const int n = n_, m = ncol_;
-  // Node by node (the states' sums are independent: no chain of dependent
-  // additions), with the basis values of point k (lk_, dk_: row-major).
+  // With the basis values of point k (lk_, dk_: row-major).
+  const int m = ncol_;
   const double* lk = lk_.data() + k * (m + 1);
   const double* dk = dk_.data() + k * (m + 1);
-  for (int a = 0; a < n; ++a) {
-    x[a] = nodes[a] * lk[0];
-    dx[a] = nodes[a] * dk[0];
-  }
-  for (int i = 1; i <= m; ++i) {
-    const double li = lk[i], di = dk[i];
-    const double* u = nodes + i * n;
-    for (int a = 0; a < n; ++a) {
-      x[a] += u[a] * li;
-      dx[a] += u[a] * di;
-    }
-  }
   const double inv_h = 1.0 / h;
-  for (int a = 0; a < n; ++a) dx[a] *= inv_h;
+  switch (n_) {
+    case 2: return PointSums<2>(nodes, n_, m, lk, dk, inv_h, x, dx);
+    case 3: return PointSums<3>(nodes, n_, m, lk, dk, inv_h, x, dx);
+    case 4: return PointSums<4>(nodes, n_, m, lk, dk, inv_h, x, dx);
+    case 5: return PointSums<5>(nodes, n_, m, lk, dk, inv_h, x, dx);
+    default: return PointSums<0>(nodes, n_, m, lk, dk, inv_h, x, dx);
+  }
 }
 
 EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
@@ -467,23 +519,26 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
     double rnorm = 0.0;
     for (int k = 0; k < m; ++k) {
       PointValues(u.data() + j * m * n, k, h, sl.x.data(), sl.rk.data());
-      if (vf_.Jacobian(sl.x, pfull_, &sl.f, &sl.jx, &sl.jp) != EvalStatus::kOk) {
+      if (vf_.JacobianColumn(sl.x.data(), pfull_, pidx_, sl.f.data(), sl.jx.data(), sl.jp.data()) !=
+          EvalStatus::kOk) {
         interval_status_[j] = kUndef;
         return;
       }
-      // L_i'(z_k) / h (ncol <= 7).
-      double dkh[8];
-      for (int i = 0; i <= m; ++i) dkh[i] = basis_.d(k, i) / h;
-      for (int a = 0; a < n; ++a) {
-        double* row = w + (k * n + a) * ld;
-        for (int i = 0; i <= m; ++i) {
-          const double s = -period * basis_.l(k, i);
-          double* blk = row + col_of(i);
-          for (int b = 0; b < n; ++b) blk[b] = s * sl.jx(a, b);
-          blk[a] += dkh[i];
-        }
-        row[cg] = -sl.f[a];
-        row[cg + 1] = -period * sl.jp(a, pidx_);
+      // Per node i (ncol <= 7): L_i'(z_k) / h, -T L_i(z_k) and its columns.
+      double dkh[8], sk[8];
+      int col[8];
+      for (int i = 0; i <= m; ++i) {
+        dkh[i] = basis_.d(k, i) / h;
+        sk[i] = -period * basis_.l(k, i);
+        col[i] = col_of(i);
+      }
+      const double* jx = sl.jx.data();
+      switch (n) {
+        case 2: PointRows<2>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
+        case 3: PointRows<3>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
+        case 4: PointRows<4>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
+        case 5: PointRows<5>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
+        default: PointRows<0>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg);
       }
       for (int a = 0; a < n; ++a) {
         const double v = sl.rk[a] - period * sl.f[a];

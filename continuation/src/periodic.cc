@@ -160,6 +160,7 @@ class Engine {
     have_tangent_ = false;
     at_solution_ = Known::kNothing;
     stale_ = true;
+    residual_known_ = false;
   }
 
   CollocationSystem& sys() { return *sys_; }
@@ -449,11 +450,22 @@ class Engine {
     }
   }
 
+  // The collocation residual at u; Newton's convergence test and Finish's
+  // check ask for it at the same u, which is then evaluated once.
+  double ResidualAt(const VectorXd& u) {
+    if (!(residual_known_ && residual_u_.size() == u.size() && residual_u_ == u)) {
+      residual_u_ = u;
+      residual_ = sys_->ResidualAt(u, params_);
+      residual_known_ = true;
+    }
+    return residual_;
+  }
+
   // The collocation residual at the corrected u itself (not at Newton's last
   // linearisation point, one step before) against residual_tol.
   bool ResidualBelowTol(const VectorXd& u) {
     const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
-    return sys_->ResidualAt(u, params_) <= o_.residual_tol * scale;
+    return ResidualAt(u) <= o_.residual_tol * scale;
   }
 
   // The collocation residual at the corrected u itself against
@@ -461,7 +473,7 @@ class Engine {
   // u, when known).
   bool ResidualOk(const VectorXd& u, std::string* why) {
     const double scale = std::max(1.0, u.head(nn()).lpNorm<Eigen::Infinity>());
-    const double res = at_solution_ != Known::kNothing ? sys_->ResidualNorm() : sys_->ResidualAt(u, params_);
+    const double res = at_solution_ != Known::kNothing ? sys_->ResidualNorm() : ResidualAt(u);
     if (!(res <= o_.residual_tol * scale)) {
       std::ostringstream m;
       m << "collocation residual " << res << " above residual_tol";
@@ -598,6 +610,10 @@ class Engine {
   // The factorised Jacobian is of a failed iterate: the next corrector
   // re-evaluates it at its initial guess.
   bool stale_ = true;
+  // ResidualAt's last u and residual (on this system).
+  VectorXd residual_u_;
+  double residual_ = 0.0;
+  bool residual_known_ = false;
 };
 
 // Adds the corrector solves made during its lifetime to *counter.

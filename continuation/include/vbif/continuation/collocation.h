@@ -289,8 +289,8 @@ class CollocationSystem {
   // Per thread of the team (one without): buffers for the field
   // evaluations and the interval eliminations.
   struct Slot {
-    Eigen::VectorXd x, rk, f, rhs, back;
-    Eigen::MatrixXd jx, jp;
+    // jx: J_x row-major (n x n); jp: df/dp of the continuation parameter.
+    Eigen::VectorXd x, rk, f, rhs, back, jx, jp;
   };
   mutable std::vector<Slot> slots_;
   ThreadTeam* team_ = nullptr;

@@ -13,14 +13,28 @@
 
 namespace vbif {
 
+// The gradient is a plain array updated by loops over its N entries, which
+// GCC vectorises and inlines for every N: on an Eigen vector, its inliner
+// left the assignments and operator*= of some sizes out of line (a call per
+// product in the tire formulas). Every entry goes through the same IEEE
+// operations as the value's derivative formula says, so the derivatives do
+// not depend on N.
+#if defined(__GNUC__)
+#define VBIF_DUAL_INLINE inline __attribute__((always_inline))
+#else
+#define VBIF_DUAL_INLINE inline
+#endif
+
 template <int N>
 class Dual {
  public:
   using Grad = Eigen::Matrix<double, N, 1>;
 
-  Dual() : v_(0.0), d_(Grad::Zero()) {}
-  Dual(double value) : v_(value), d_(Grad::Zero()) {}  // NOLINT: implicit by design
-  Dual(double value, const Grad& grad) : v_(value), d_(grad) {}
+  Dual() : v_(0.0) { Fill(0.0); }
+  Dual(double value) : v_(value) { Fill(0.0); }  // NOLINT: implicit by design
+  Dual(double value, const Grad& grad) : v_(value) {
+    for (int i = 0; i < N; ++i) d_[i] = grad[i];
+  }
 
   // The i-th independent variable with value `value`.
   static Dual Variable(double value, int i) {
@@ -30,34 +44,47 @@ class Dual {
   }
 
   double value() const { return v_; }
-  const Grad& grad() const { return d_; }
-  Grad& grad() { return d_; }
+  Eigen::Map<const Grad> grad() const { return Eigen::Map<const Grad>(d_); }
+  Eigen::Map<Grad> grad() { return Eigen::Map<Grad>(d_); }
 
-  Dual operator-() const { return Dual(-v_, -d_); }
-  Dual& operator+=(const Dual& o) { v_ += o.v_; d_ += o.d_; return *this; }
-  Dual& operator-=(const Dual& o) { v_ -= o.v_; d_ -= o.d_; return *this; }
-  Dual& operator*=(const Dual& o) { d_ = d_ * o.v_ + o.d_ * v_; v_ *= o.v_; return *this; }
-  Dual& operator/=(const Dual& o) {
+  VBIF_DUAL_INLINE Dual operator-() const { return Negated(-v_, *this); }
+  VBIF_DUAL_INLINE Dual& operator+=(const Dual& o) {
+    v_ += o.v_;
+    for (int i = 0; i < N; ++i) d_[i] += o.d_[i];
+    return *this;
+  }
+  VBIF_DUAL_INLINE Dual& operator-=(const Dual& o) {
+    v_ -= o.v_;
+    for (int i = 0; i < N; ++i) d_[i] -= o.d_[i];
+    return *this;
+  }
+  VBIF_DUAL_INLINE Dual& operator*=(const Dual& o) {
+    for (int i = 0; i < N; ++i) d_[i] = d_[i] * o.v_ + o.d_[i] * v_;
+    v_ *= o.v_;
+    return *this;
+  }
+  VBIF_DUAL_INLINE Dual& operator/=(const Dual& o) {
     const double inv = 1.0 / o.v_;
-    d_ = (d_ - o.d_ * (v_ * inv)) * inv;
+    const double q = v_ * inv;
+    for (int i = 0; i < N; ++i) d_[i] = (d_[i] - o.d_[i] * q) * inv;
     v_ *= inv;
     return *this;
   }
 
-  friend Dual operator+(Dual a, const Dual& b) { return a += b; }
-  friend Dual operator-(Dual a, const Dual& b) { return a -= b; }
-  friend Dual operator*(Dual a, const Dual& b) { return a *= b; }
-  friend Dual operator/(Dual a, const Dual& b) { return a /= b; }
-  friend Dual operator+(Dual a, double b) { a.v_ += b; return a; }
-  friend Dual operator+(double b, Dual a) { a.v_ += b; return a; }
-  friend Dual operator-(Dual a, double b) { a.v_ -= b; return a; }
-  friend Dual operator-(double b, const Dual& a) { return Dual(b - a.v_, -a.d_); }
-  friend Dual operator*(Dual a, double b) { a.v_ *= b; a.d_ *= b; return a; }
-  friend Dual operator*(double b, Dual a) { a.v_ *= b; a.d_ *= b; return a; }
-  friend Dual operator/(Dual a, double b) { a.v_ /= b; a.d_ /= b; return a; }
-  friend Dual operator/(double b, const Dual& a) {
+  friend VBIF_DUAL_INLINE Dual operator+(Dual a, const Dual& b) { return a += b; }
+  friend VBIF_DUAL_INLINE Dual operator-(Dual a, const Dual& b) { return a -= b; }
+  friend VBIF_DUAL_INLINE Dual operator*(Dual a, const Dual& b) { return a *= b; }
+  friend VBIF_DUAL_INLINE Dual operator/(Dual a, const Dual& b) { return a /= b; }
+  friend VBIF_DUAL_INLINE Dual operator+(Dual a, double b) { a.v_ += b; return a; }
+  friend VBIF_DUAL_INLINE Dual operator+(double b, Dual a) { a.v_ += b; return a; }
+  friend VBIF_DUAL_INLINE Dual operator-(Dual a, double b) { a.v_ -= b; return a; }
+  friend VBIF_DUAL_INLINE Dual operator-(double b, const Dual& a) { return Negated(b - a.v_, a); }
+  friend VBIF_DUAL_INLINE Dual operator*(const Dual& a, double b) { return Scaled(a.v_ * b, a, b); }
+  friend VBIF_DUAL_INLINE Dual operator*(double b, const Dual& a) { return Scaled(a.v_ * b, a, b); }
+  friend VBIF_DUAL_INLINE Dual operator/(const Dual& a, double b) { return Divided(a.v_ / b, a, b); }
+  friend VBIF_DUAL_INLINE Dual operator/(double b, const Dual& a) {
     const double q = b / a.v_;
-    return Dual(q, a.d_ * (-q / a.v_));
+    return Scaled(q, a, -q / a.v_);
   }
 
   friend bool operator<(const Dual& a, const Dual& b) { return a.v_ < b.v_; }
@@ -74,42 +101,76 @@ class Dual {
 
   // Elementary functions, found by argument-dependent lookup from generic code
   // that says `using std::sqrt; sqrt(x);`.
-  friend Dual sqrt(const Dual& a) {
+  friend VBIF_DUAL_INLINE Dual sqrt(const Dual& a) {
     const double s = std::sqrt(a.v_);
-    return Dual(s, a.d_ * (0.5 / s));
+    return Scaled(s, a, 0.5 / s);
   }
-  friend Dual abs(const Dual& a) { return a.v_ < 0.0 ? -a : a; }
-  friend Dual fabs(const Dual& a) { return abs(a); }
-  friend Dual sin(const Dual& a) { return Dual(std::sin(a.v_), a.d_ * std::cos(a.v_)); }
-  friend Dual cos(const Dual& a) { return Dual(std::cos(a.v_), a.d_ * -std::sin(a.v_)); }
-  friend Dual tan(const Dual& a) {
+  friend VBIF_DUAL_INLINE Dual abs(const Dual& a) { return a.v_ < 0.0 ? -a : a; }
+  friend VBIF_DUAL_INLINE Dual fabs(const Dual& a) { return abs(a); }
+  friend VBIF_DUAL_INLINE Dual sin(const Dual& a) { return Scaled(std::sin(a.v_), a, std::cos(a.v_)); }
+  friend VBIF_DUAL_INLINE Dual cos(const Dual& a) { return Scaled(std::cos(a.v_), a, -std::sin(a.v_)); }
+  friend VBIF_DUAL_INLINE Dual tan(const Dual& a) {
     const double t = std::tan(a.v_);
-    return Dual(t, a.d_ * (1.0 + t * t));
+    return Scaled(t, a, 1.0 + t * t);
   }
-  friend Dual atan(const Dual& a) { return Dual(std::atan(a.v_), a.d_ / (1.0 + a.v_ * a.v_)); }
-  friend Dual atan2(const Dual& y, const Dual& x) {
+  friend VBIF_DUAL_INLINE Dual atan(const Dual& a) {
+    return Divided(std::atan(a.v_), a, 1.0 + a.v_ * a.v_);
+  }
+  friend VBIF_DUAL_INLINE Dual atan2(const Dual& y, const Dual& x) {
     const double r2 = x.v_ * x.v_ + y.v_ * y.v_;
-    return Dual(std::atan2(y.v_, x.v_), (y.d_ * x.v_ - x.d_ * y.v_) / r2);
+    Dual r;
+    r.v_ = std::atan2(y.v_, x.v_);
+    for (int i = 0; i < N; ++i) r.d_[i] = (y.d_[i] * x.v_ - x.d_[i] * y.v_) / r2;
+    return r;
   }
-  friend Dual exp(const Dual& a) {
+  friend VBIF_DUAL_INLINE Dual exp(const Dual& a) {
     const double e = std::exp(a.v_);
-    return Dual(e, a.d_ * e);
+    return Scaled(e, a, e);
   }
-  friend Dual log(const Dual& a) { return Dual(std::log(a.v_), a.d_ / a.v_); }
-  friend Dual pow(const Dual& a, double n) {
+  friend VBIF_DUAL_INLINE Dual log(const Dual& a) { return Divided(std::log(a.v_), a, a.v_); }
+  friend VBIF_DUAL_INLINE Dual pow(const Dual& a, double n) {
     const double p = std::pow(a.v_, n);
-    return Dual(p, a.d_ * (n * std::pow(a.v_, n - 1.0)));
+    return Scaled(p, a, n * std::pow(a.v_, n - 1.0));
   }
-  friend Dual hypot(const Dual& x, const Dual& y) {
+  friend VBIF_DUAL_INLINE Dual hypot(const Dual& x, const Dual& y) {
     const double h = std::hypot(x.v_, y.v_);
     if (h == 0.0) return Dual(0.0);  // one-sided choice: zero derivative at the origin
-    return Dual(h, (x.d_ * x.v_ + y.d_ * y.v_) / h);
+    Dual r;
+    r.v_ = h;
+    for (int i = 0; i < N; ++i) r.d_[i] = (x.d_[i] * x.v_ + y.d_[i] * y.v_) / h;
+    return r;
   }
-  friend bool isfinite(const Dual& a) { return std::isfinite(a.v_) && a.d_.allFinite(); }
+  friend bool isfinite(const Dual& a) {
+    bool ok = std::isfinite(a.v_);
+    for (int i = 0; i < N; ++i) ok = ok && std::isfinite(a.d_[i]);
+    return ok;
+  }
 
  private:
+  VBIF_DUAL_INLINE void Fill(double x) {
+    for (int i = 0; i < N; ++i) d_[i] = x;
+  }
+  // Value v, gradient a's times c, negated, over c.
+  static VBIF_DUAL_INLINE Dual Scaled(double v, const Dual& a, double c) {
+    Dual r(v, kNoInit);
+    for (int i = 0; i < N; ++i) r.d_[i] = a.d_[i] * c;
+    return r;
+  }
+  static VBIF_DUAL_INLINE Dual Negated(double v, const Dual& a) {
+    Dual r(v, kNoInit);
+    for (int i = 0; i < N; ++i) r.d_[i] = -a.d_[i];
+    return r;
+  }
+  static VBIF_DUAL_INLINE Dual Divided(double v, const Dual& a, double c) {
+    Dual r(v, kNoInit);
+    for (int i = 0; i < N; ++i) r.d_[i] = a.d_[i] / c;
+    return r;
+  }
+  enum NoInit { kNoInit };
+  Dual(double v, NoInit) : v_(v) {}
+
   double v_;
-  Grad d_;
+  double d_[N];
 };
 
 // The value of a scalar, for branching in generic code.

@@ -36,6 +36,15 @@ class VectorField {
     return jac_(x, p, f, jx, jp);
   }
 
+  // The collocation's hot path: f (n), J_x row-major (n x n) and the column
+  // df/dp_k (n) at (x[0..n), p), exact, in one AD pass over the n state
+  // directions and p_k alone (the same values as Jacobian's), without
+  // allocation.
+  EvalStatus JacobianColumn(const double* x, const VectorXd& p, int k, double* f, double* jx,
+                            double* jpk) const {
+    return jac_col_(x, p, k, f, jx, jpk);
+  }
+
   // The switching functions h_k(x, p).
   void Switching(const VectorXd& x, const VectorXd& p, VectorXd* h) const { sw_(x, p, h); }
 
@@ -51,6 +60,7 @@ class VectorField {
   std::vector<VariableInfo> states_, params_, switching_names_;
   std::function<EvalStatus(const VectorXd&, const VectorXd&, VectorXd*)> f_;
   std::function<EvalStatus(const VectorXd&, const VectorXd&, VectorXd*, MatrixXd*, MatrixXd*)> jac_;
+  std::function<EvalStatus(const double*, const VectorXd&, int, double*, double*, double*)> jac_col_;
   std::function<void(const VectorXd&, const VectorXd&, VectorXd*)> sw_;
 };
 
@@ -76,6 +86,31 @@ EvalStatus ModelJacobian(const M& model, const Vec<double, M::kDim>& x,
     if (f) (*f)[i] = fd[i].value();
     if (jx) jx->row(i) = fd[i].grad().template head<n>().transpose();
     if (jp) jp->row(i) = fd[i].grad().template segment<np>(n).transpose();
+  }
+  return EvalStatus::kOk;
+}
+
+// f, J_x and df/dp_k alone: derivatives in the n state directions and p_k
+// (the other parameters enter as constants), the same values as
+// ModelJacobian's (each derivative direction is computed on its own).
+template <Model M>
+EvalStatus ModelJacobianColumn(const M& model, const Vec<double, M::kDim>& x,
+                               const Vec<double, M::kNumParams>& p, int k,
+                               Vec<double, M::kDim>* f, Eigen::Matrix<double, M::kDim, M::kDim>* jx,
+                               Vec<double, M::kDim>* jpk) {
+  constexpr int n = M::kDim, np = M::kNumParams;
+  using D = Dual<(n + 2) / 2 * 2>;  // padded to even, as in ModelJacobian
+  Vec<D, n> xd;
+  Vec<D, np> pd;
+  for (int i = 0; i < n; ++i) xd[i] = D::Variable(x[i], i);
+  for (int i = 0; i < np; ++i) pd[i] = i == k ? D::Variable(p[i], n) : D(p[i]);
+  Vec<D, n> fd;
+  const EvalStatus s = model.template Rhs<D>(xd, pd, &fd);
+  if (s != EvalStatus::kOk) return s;
+  for (int i = 0; i < n; ++i) {
+    (*f)[i] = fd[i].value();
+    jx->row(i) = fd[i].grad().template head<n>().transpose();
+    (*jpk)[i] = fd[i].grad()[n];
   }
   return EvalStatus::kOk;
 }
@@ -147,6 +182,20 @@ VectorField MakeVectorField(M model) {
     if (f) *f = fx;
     if (jx) *jx = a;
     if (jp) *jp = b;
+    return s;
+  };
+  vf.jac_col_ = [m](const double* x, const Eigen::VectorXd& p, int k, double* f, double* jx,
+                    double* jpk) {
+    Vec<double, n> fx, jk;
+    Eigen::Matrix<double, n, n> a;
+    const EvalStatus s = ModelJacobianColumn(*m, Eigen::Map<const Vec<double, n>>(x),
+                                             Vec<double, np>(p), k, &fx, &a, &jk);
+    if (s != EvalStatus::kOk) return s;
+    for (int i = 0; i < n; ++i) {
+      f[i] = fx[i];
+      jpk[i] = jk[i];
+      for (int j = 0; j < n; ++j) jx[i * n + j] = a(i, j);
+    }
     return s;
   };
   vf.sw_ = [m](const Eigen::VectorXd& x, const Eigen::VectorXd& p, Eigen::VectorXd* h) {
