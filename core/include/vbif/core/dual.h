@@ -169,8 +169,10 @@ class Dual {
   enum NoInit { kNoInit };
   Dual(double v, NoInit) : v_(v) {}
 
+  // The gradient first and 16-byte aligned, as Eigen's fixed-size vectors
+  // are: its vector loads and stores never split a cache line.
+  alignas(16) double d_[N];
   double v_;
-  double d_[N];
 };
 
 // The value of a scalar, for branching in generic code.
