@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <mutex>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -98,9 +99,10 @@ void RadauIIA(int m, VectorXd* z, VectorXd* w) {
 }
 
 // Lagrange basis on the nodes i / m (i = 0..m): L_i(z) and L_i'(z).
+// (d may be null: the values alone.)
 void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
   l->resize(m + 1);
-  d->resize(m + 1);
+  if (d) d->resize(m + 1);
   for (int i = 0; i <= m; ++i) {
     const double si = static_cast<double>(i) / m;
     double prod = 1.0, deriv = 0.0;
@@ -109,6 +111,8 @@ void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
       const double sj = static_cast<double>(j) / m;
       prod *= (z - sj) / (si - sj);
     }
+    (*l)[i] = prod;
+    if (!d) continue;
     for (int q = 0; q <= m; ++q) {
       if (q == i) continue;
       const double sq = static_cast<double>(q) / m;
@@ -120,7 +124,6 @@ void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
       }
       deriv += term;
     }
-    (*l)[i] = prod;
     (*d)[i] = deriv;
   }
 }
@@ -301,6 +304,21 @@ CollocationBasis CollocationBasis::Make(int ncol, CollocationPoints kind) {
   return b;
 }
 
+namespace {
+
+// CollocationBasis::Make's result, computed once per (ncol, points): every
+// mesh adaptation builds a new system.
+const CollocationBasis& CachedBasis(int ncol, CollocationPoints kind) {
+  if (ncol < 1 || ncol > 7) Invalid("ncol must lie in [1, 7]");
+  static std::once_flag once[2][8];
+  static CollocationBasis basis[2][8];
+  const int k = kind == CollocationPoints::kRadau ? 1 : 0;
+  std::call_once(once[k][ncol], [&] { basis[k][ncol] = CollocationBasis::Make(ncol, kind); });
+  return basis[k][ncol];
+}
+
+}  // namespace
+
 Eigen::VectorXd UniformMesh(int ntst) {
   if (ntst < 1) Invalid("ntst must be >= 1");
   VectorXd m = VectorXd::LinSpaced(ntst + 1, 0.0, 1.0);
@@ -321,8 +339,8 @@ Eigen::VectorXd PeriodicOrbit::Evaluate(double tau) const {
   int j = static_cast<int>(std::upper_bound(mesh.data(), mesh.data() + nt + 1, tau) - mesh.data()) - 1;
   j = std::clamp(j, 0, nt - 1);
   const double h = mesh[j + 1] - mesh[j];
-  VectorXd l, d;
-  Lagrange(ncol, (tau - mesh[j]) / h, &l, &d);
+  VectorXd l;
+  Lagrange(ncol, (tau - mesh[j]) / h, &l, nullptr);
   return profile.middleCols(j * ncol, ncol + 1) * l;
 }
 
@@ -345,7 +363,7 @@ CollocationSystem::CollocationSystem(const VectorField& vf, int param_index,
                                      CollocationPoints points)
     : vf_(vf), pidx_(param_index), n_(vf.dim()), mesh_(mesh) {
   if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
-  basis_ = CollocationBasis::Make(ncol, points);
+  basis_ = CachedBasis(ncol, points);
   ncol_ = ncol;
   ntst_ = static_cast<int>(mesh.size()) - 1;
   if (ntst_ < 1 || mesh[0] != 0.0 || mesh[ntst_] != 1.0) Invalid("mesh must run from 0 to 1");
