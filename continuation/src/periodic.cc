@@ -1315,18 +1315,20 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   return true;
 }
 
-ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>& factors,
-                                              int max_cycles, double tol) {
-  if (factors.empty()) Invalid("factors must not be empty");
-  const int n = static_cast<int>(factors[0].rows());
-  for (const MatrixXd& f : factors)
-    if (f.rows() != n || f.cols() != n || !f.allFinite())
-      Invalid("factors must be finite n x n matrices of one size");
+namespace {
+
+// PeriodicProductEigenvalues for n x n factors, Mat fixed at n (2..8) or
+// dynamic: with fixed sizes Eigen's products and QR of these small
+// matrices are unrolled and allocate nothing (the car's 5 x 5 factors of
+// an ntst-80 orbit: 215 us a call with MatrixXd).
+template <class Mat>
+ProductEigenvalues ProductEigenvaluesOf(const std::vector<Eigen::MatrixXd>& factors, int n,
+                                        int max_cycles, double tol) {
   const int k_count = static_cast<int>(factors.size());
   ProductEigenvalues out;
-  MatrixXd q0 = MatrixXd::Identity(n, n), q(n, n), z(n, n);
-  std::vector<MatrixXd> r(k_count, MatrixXd::Zero(n, n));
-  MatrixXd w(n, n);
+  Mat q0 = Mat::Identity(n, n), q = Mat::Zero(n, n), z = Mat::Zero(n, n), f = Mat::Zero(n, n);
+  std::vector<Mat> r(k_count, Mat::Zero(n, n));
+  Mat w = Mat::Zero(n, n);
   // Block structure of W: start[i] = true where a block starts.
   std::vector<int> bsize(n, 1);
   const auto structure = [&](double thr, bool* ok) {
@@ -1348,15 +1350,16 @@ ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>
   };
   // One QR object and identity for all factors and cycles (no allocation
   // per factor beyond the product with Q).
-  Eigen::HouseholderQR<MatrixXd> qr(n, n);
-  const MatrixXd ident = MatrixXd::Identity(n, n);
+  Eigen::HouseholderQR<Mat> qr(n, n);
+  const Mat ident = Mat::Identity(n, n);
   for (int cycle = 1; cycle <= max_cycles; ++cycle) {
     q = q0;
     for (int k = 0; k < k_count; ++k) {
-      z.noalias() = factors[k] * q;
+      f = factors[k];
+      z.noalias() = f * q;
       qr.compute(z);
       q = qr.householderQ() * ident;
-      r[k] = qr.matrixQR().triangularView<Eigen::Upper>();
+      r[k] = qr.matrixQR().template triangularView<Eigen::Upper>();
       for (int i = 0; i < n; ++i)
         if (r[k](i, i) < 0.0) r[k].row(i) *= -1.0, q.col(i) *= -1.0;
     }
@@ -1390,13 +1393,13 @@ ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>
       Eigen::Matrix2d b = Eigen::Matrix2d::Identity();
       double lg = 0.0;
       for (int k = 0; k < k_count; ++k) {
-        b = r[k].block<2, 2>(i, i) * b;
+        b = r[k].template block<2, 2>(i, i) * b;
         const double sc = b.cwiseAbs().maxCoeff();
         if (!(sc > 0.0)) break;
         b /= sc;
         lg += std::log(sc);
       }
-      const Eigen::Matrix2d wb = w.block<2, 2>(i, i) * b;
+      const Eigen::Matrix2d wb = w.template block<2, 2>(i, i) * b;
       Eigen::EigenSolver<Eigen::Matrix2d> es(wb, false);
       const double scale = std::exp(std::min(lg, 690.0));
       out.values[i] = es.eigenvalues()[0] * scale;
@@ -1405,6 +1408,26 @@ ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>
     }
   }
   return out;
+}
+
+
+}  // namespace
+
+ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>& factors,
+                                              int max_cycles, double tol) {
+  if (factors.empty()) Invalid("factors must not be empty");
+  const int n = static_cast<int>(factors[0].rows());
+  for (const MatrixXd& f : factors)
+    if (f.rows() != n || f.cols() != n || !f.allFinite())
+      Invalid("factors must be finite n x n matrices of one size");
+  switch (n) {
+    case 2: return ProductEigenvaluesOf<Eigen::Matrix<double, 2, 2>>(factors, n, max_cycles, tol);
+    case 3: return ProductEigenvaluesOf<Eigen::Matrix<double, 3, 3>>(factors, n, max_cycles, tol);
+    case 4: return ProductEigenvaluesOf<Eigen::Matrix<double, 4, 4>>(factors, n, max_cycles, tol);
+    case 5: return ProductEigenvaluesOf<Eigen::Matrix<double, 5, 5>>(factors, n, max_cycles, tol);
+    case 6: return ProductEigenvaluesOf<Eigen::Matrix<double, 6, 6>>(factors, n, max_cycles, tol);
+    default: return ProductEigenvaluesOf<MatrixXd>(factors, n, max_cycles, tol);
+  }
 }
 
 FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability) {
