@@ -274,6 +274,19 @@ void UpperSolve(const double* a, int ld, int rows, double* x) {
   }
 }
 
+// UpperSolve on two independent systems at once, row by row: the same
+// operations on each, but the two chains of dependent divisions overlap.
+void UpperSolve2(const double* a1, double* x1, const double* a2, double* x2, int ld, int rows) {
+  for (int r = rows - 1; r >= 0; --r) {
+    const double* ar1 = a1 + r * ld;
+    const double* ar2 = a2 + r * ld;
+    const double d1 = Dot(ar1 + r + 1, x1 + r + 1, rows - r - 1);
+    const double d2 = Dot(ar2 + r + 1, x2 + r + 1, rows - r - 1);
+    x1[r] = (x1[r] - d1) / ar1[r];
+    x2[r] = (x2[r] - d2) / ar2[r];
+  }
+}
+
 }  // namespace
 
 const char* ToString(CollocationPoints p) {
@@ -427,6 +440,18 @@ void CollocationSystem::ForIntervals(F&& fn) const {
   }
   team_->For(ntst_, [&fn](int begin, int end, int slot) {
     for (int j = begin; j < end; ++j) fn(j, slot);
+  });
+}
+
+template <typename F>
+void CollocationSystem::ForPairs(F&& fn) const {
+  const int pairs = (ntst_ + 1) / 2;
+  if (team_ == nullptr) {
+    for (int q = 0; q < pairs; ++q) fn(q, 0);
+    return;
+  }
+  team_->For(pairs, [&fn](int begin, int end, int slot) {
+    for (int q = begin; q < end; ++q) fn(q, slot);
   });
 }
 
@@ -925,21 +950,33 @@ void CollocationSystem::BackSubstitute(const Eigen::VectorXd& v0, const Eigen::V
     UpperSolve(s, lc, n, xk);
   }
   if (npiv == 0) return;
-  ForIntervals([&](int j, int slot) {
+  // Interval j's interior nodes j m + 1 .. j m + m - 1 (contiguous in du)
+  // before its back substitution.
+  const auto interior_rhs = [&](int j, double* zj) {
     const double* w = work_[j].data();
-    double* zj = slots_[slot].back.data();
     // Columns left | right | g.
     std::copy(x + j * m * n, x + j * m * n + n, zj);
     std::copy(x + (j + 1) * m * n, x + (j + 1) * m * n + n, zj + n);
     zj[2 * n] = g[0];
     zj[2 * n + 1] = g[1];
-    // The interior nodes j m + 1 .. j m + m - 1 are contiguous in du.
     double* ri = x + (j * m + 1) * n;
     for (int a = 0; a < npiv; ++a) {
       const double* wr = w + a * ld;
       ri[a] = (homogeneous ? 0.0 : wr[cb]) - Dot(wr + cl, zj, 2 * n + 2);
     }
-    UpperSolve(w, ld, npiv, ri);
+    return ri;
+  };
+  // Intervals in pairs (2 q, 2 q + 1), their back substitutions interleaved.
+  ForPairs([&](int q, int slot) {
+    double* zj = slots_[slot].back.data();
+    const int j = 2 * q;
+    double* r1 = interior_rhs(j, zj);
+    if (j + 1 == ntst_) {
+      UpperSolve(work_[j].data(), ld, npiv, r1);
+      return;
+    }
+    double* r2 = interior_rhs(j + 1, zj);
+    UpperSolve2(work_[j].data(), r1, work_[j + 1].data(), r2, ld, npiv);
   });
 }
 

@@ -304,6 +304,10 @@ class CollocationSystem {
   // fn(j, slot) for the intervals j = 0..ntst-1, on the team if any.
   template <typename F>
   void ForIntervals(F&& fn) const;
+  // fn(q, slot) for the interval pairs (2 q, 2 q + 1), q < ceil(ntst / 2)
+  // (the last pair may be interval ntst - 1 alone), on the team if any.
+  template <typename F>
+  void ForPairs(F&& fn) const;
 };
 
 }  // namespace vbif
