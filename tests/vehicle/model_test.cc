@@ -120,6 +120,38 @@ TEST(SingleTrack5, AdJacobianMatchesCentralDifferencesInEveryTireRegime) {
   }
 }
 
+// The collocation's Jacobian (VectorField::JacobianColumn: one AD pass over
+// the 5 states and one parameter, Dual<6>) against the full one (Dual<8>):
+// every derivative direction goes through the same operations, so f, J_x
+// and the parameter's column agree to the bit, in every tire regime.
+TEST(SingleTrack5, JacobianColumnIsTheFullJacobiansToTheBit) {
+  const SingleTrack5 car;
+  const VectorField vf = MakeVectorField(car);
+  std::mt19937 rng(777);
+  for (Regime regime : {Regime::kAdhesionBoth, Regime::kRearSliding, Regime::kBothSliding,
+                        Regime::kFrontBackward}) {
+    for (int trial = 0; trial < 10; ++trial) {
+      V5 xs;
+      P2 ps;
+      ASSERT_TRUE(SampleState(car, regime, &rng, &xs, &ps));
+      const Eigen::VectorXd x = xs, p = ps;
+      Eigen::VectorXd f;
+      Eigen::MatrixXd jx, jp;
+      ASSERT_EQ(vf.Jacobian(x, p, &f, &jx, &jp), EvalStatus::kOk);
+      for (int k = 0; k < 2; ++k) {
+        double fc[5], jr[25], jk[5];
+        ASSERT_EQ(vf.JacobianColumn(x.data(), p, k, fc, jr, jk), EvalStatus::kOk);
+        for (int a = 0; a < 5; ++a) {
+          EXPECT_EQ(fc[a], f[a]);
+          EXPECT_EQ(jk[a], jp(a, k)) << "regime " << int(regime) << " row " << a << " param " << k;
+          for (int b = 0; b < 5; ++b)
+            EXPECT_EQ(jr[a * 5 + b], jx(a, b)) << "regime " << int(regime) << " entry " << a << b;
+        }
+      }
+    }
+  }
+}
+
 TEST(SingleTrack5, VectorFieldAgreesWithModel) {
   const SingleTrack5 car;
   const VectorField vf = MakeVectorField(car);
