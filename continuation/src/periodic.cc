@@ -1317,7 +1317,7 @@ bool PeriodicOptions::IsValid(std::string* error) const {
 
 namespace {
 
-// PeriodicProductEigenvalues for n x n factors, Mat fixed at n (2..8) or
+// PeriodicProductEigenvalues for n x n factors, Mat fixed at n (2..6) or
 // dynamic: with fixed sizes Eigen's products and QR of these small
 // matrices are unrolled and allocate nothing (the car's 5 x 5 factors of
 // an ntst-80 orbit: 215 us a call with MatrixXd).
