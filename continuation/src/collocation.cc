@@ -524,6 +524,19 @@ void PointRows(double* __restrict w, int ld, int k, int n_run, int m, const doub
   }
 }
 
+// fn.template operator()<NT>() with NT = n for the unrolled kernels' sizes
+// 2..5, NT = 0 (n at run time) for any other n.
+template <typename F>
+void WithDim(int n, F&& fn) {
+  switch (n) {
+    case 2: return fn.template operator()<2>();
+    case 3: return fn.template operator()<3>();
+    case 4: return fn.template operator()<4>();
+    case 5: return fn.template operator()<5>();
+    default: return fn.template operator()<0>();
+  }
+}
+
 }  // namespace
 
 void CollocationSystem::PointValues(const double* nodes, int k, double h, double* x,
@@ -533,13 +546,7 @@ void CollocationSystem::PointValues(const double* nodes, int k, double h, double
   const double* lk = lk_.data() + k * (m + 1);
   const double* dk = dk_.data() + k * (m + 1);
   const double inv_h = 1.0 / h;
-  switch (n_) {
-    case 2: return PointSums<2>(nodes, n_, m, lk, dk, inv_h, x, dx);
-    case 3: return PointSums<3>(nodes, n_, m, lk, dk, inv_h, x, dx);
-    case 4: return PointSums<4>(nodes, n_, m, lk, dk, inv_h, x, dx);
-    case 5: return PointSums<5>(nodes, n_, m, lk, dk, inv_h, x, dx);
-    default: return PointSums<0>(nodes, n_, m, lk, dk, inv_h, x, dx);
-  }
+  WithDim(n_, [&]<int NT>() { PointSums<NT>(nodes, n_, m, lk, dk, inv_h, x, dx); });
 }
 
 EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::VectorXd& params) {
@@ -576,13 +583,9 @@ EvalStatus CollocationSystem::Linearize(const Eigen::VectorXd& u, const Eigen::V
         col[i] = col_of(i);
       }
       const double* jx = sl.jx.data();
-      switch (n) {
-        case 2: PointRows<2>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
-        case 3: PointRows<3>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
-        case 4: PointRows<4>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
-        case 5: PointRows<5>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg); break;
-        default: PointRows<0>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg);
-      }
+      WithDim(n, [&]<int NT>() {
+        PointRows<NT>(w, ld, k, n, m, jx, sk, dkh, col, sl.f.data(), sl.jp.data(), period, cg);
+      });
       for (int a = 0; a < n; ++a) {
         const double v = sl.rk[a] - period * sl.f[a];
         r[k * n + a] = v;

@@ -37,9 +37,9 @@ class VectorField {
   }
 
   // The collocation's hot path: f (n), J_x row-major (n x n) and the column
-  // df/dp_k (n) at (x[0..n), p), exact, in one AD pass over the n state
-  // directions and p_k alone (the same values as Jacobian's), without
-  // allocation.
+  // df/dp_k (n, k in [0, num_params())) at (x[0..n), p), exact, in one AD
+  // pass over the n state directions and p_k alone (the same values as
+  // Jacobian's), without allocation.
   EvalStatus JacobianColumn(const double* x, const VectorXd& p, int k, double* f, double* jx,
                             double* jpk) const {
     return jac_col_(x, p, k, f, jx, jpk);
