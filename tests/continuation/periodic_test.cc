@@ -963,6 +963,35 @@ TEST(PeriodicProductEigenvalues, SpreadMultipliersOfAMatrixExponential) {
   EXPECT_THROW(PeriodicProductEigenvalues({}), std::invalid_argument);
 }
 
+// The solver is compiled for fixed sizes 2..6 and for any other n
+// (dynamic matrices): both against the closed form, n = 4 and n = 7, with
+// 100 factors exp(h A), A = S diag(0.3 - 0.1 i) S^-1, the product's
+// eigenvalues exp(100 (0.3 - 0.1 i)) spanning e^30 down to e^-30 (n = 7),
+// each to 1e-10 relative as above.
+TEST(PeriodicProductEigenvalues, FixedAndDynamicSizesAgainstTheClosedForm) {
+  for (int n : {4, 7}) {
+    const int kf = 100;
+    const double h = 100.0 / kf;
+    Eigen::MatrixXd e = Eigen::MatrixXd::Zero(n, n), s = Eigen::MatrixXd::Identity(n, n);
+    for (int i = 0; i < n; ++i) {
+      e(i, i) = std::exp(h * (0.3 - 0.1 * i));
+      for (int j = 0; j < n; ++j)
+        if (j != i) s(i, j) = 0.1 * std::sin(1.0 + i + 2.0 * j);
+    }
+    const Eigen::MatrixXd m = s * e * s.inverse();
+    const ProductEigenvalues pe = PeriodicProductEigenvalues(std::vector<Eigen::MatrixXd>(kf, m));
+    ASSERT_TRUE(pe.converged) << "n = " << n;
+    ASSERT_EQ(pe.values.size(), n);
+    for (int i = 0; i < n; ++i) {
+      const double ex = std::exp(100.0 * (0.3 - 0.1 * i));
+      double best = 1e300;
+      for (Eigen::Index k = 0; k < pe.values.size(); ++k)
+        best = std::min(best, std::abs(pe.values[k] - ex) / ex);
+      EXPECT_LT(best, 1e-10) << "n = " << n << ", exp(100 lambda_" << i << ") = " << ex;
+    }
+  }
+}
+
 
 // The planar normal form, undefined (EvalStatus::kUndefined) for mu in
 // [0.22, 0.31): a step from below the gap that succeeds lands beyond
