@@ -104,10 +104,10 @@ int main(int argc, char** argv) {
   for (const OrbitSpecialPoint& sp : r.branch.special_points)
     std::printf("  %-4s Md = %.8f  T = %.5f  amplitude %.4f  %s\n", ToString(sp.type), sp.point.param,
                 sp.point.period, sp.point.amplitude, sp.test_name.c_str());
-  std::printf("  steps %d, corrector failures %d, corrector solves %d, mesh adaptations %d, "
-              "product eigensolver %d, unexplained retries %d\n",
+  std::printf("  steps %d, corrector failures %d, corrector solves %d, mesh adaptations %d "
+              "(%d skipped), product eigensolver %d, unexplained retries %d\n",
               d.steps, d.corrector_failures, d.corrector_solves, d.mesh_adaptations,
-              d.product_floquet, d.unexplained_retries);
+              d.adaptations_skipped, d.product_floquet, d.unexplained_retries);
   std::printf("  corrector solves: %d Newton, %d location, %d mesh adaptation, %d rejected steps\n",
               d.newton_iterations, d.location_solves, d.adaptation_solves, d.rejected_solves);
   std::printf("  evaluations: %d residuals, %d Jacobians (each factorised once); %.2f Jacobians/step\n",

@@ -923,11 +923,19 @@ class Runner {
       // at 488.5133 N m, gamma = 10 deg, with multipliers up to 1e10, 109 of
       // 176 adaptations re-adapted orbits whose previous adaptation had not
       // restored it, and none did).
-      if (o_.adapt_every > 0 && cur.floquet.trivial_distance > o_.trivial_tol && had_trivial)
+      bool forced = false;
+      if (o_.adapt_every > 0 && cur.floquet.trivial_distance > o_.trivial_tol && had_trivial) {
         since_adapt = o_.adapt_every;
+        forced = true;
+      }
       if (o_.adapt_every > 0 && ++since_adapt >= o_.adapt_every) {
         since_adapt = 0;
-        Adapt(&cur);
+        // A mesh that already equidistributes the monitor is kept.
+        if (forced || o_.adapt_above <= 0.0 ||
+            MeshEquidistribution(eng_->sys().Unpack(cur.u, eng_->params())) >= o_.adapt_above)
+          Adapt(&cur);
+        else
+          ++res_->diagnostics.adaptations_skipped;
       }
       checkpoint();
     }
@@ -1312,6 +1320,7 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   if (!(location_tol > 0.0)) return fail("location_tol must be > 0");
   if (max_location_steps < 1) return fail("max_location_steps must be >= 1");
   if (adapt_every < 0) return fail("adapt_every must be >= 0");
+  if (!(adapt_above >= 0.0) || !std::isfinite(adapt_above)) return fail("adapt_above must be >= 0 (finite)");
   return true;
 }
 
@@ -1913,10 +1922,13 @@ PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialP
   return r;
 }
 
-PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst) {
+namespace {
+
+// AUTO's error monitor per interval of orbit's mesh (ADAPT/EQDF): the
+// (ncol+1)-th derivative's norm to the power 1 / (ncol + 1), smoothed over
+// neighbouring intervals and floored at 5 % of its mean.
+VectorXd MeshMonitor(const PeriodicOrbit& orbit) {
   const int nt = orbit.ntst(), m = orbit.ncol, n = static_cast<int>(orbit.profile.rows());
-  if (ntst == 0) ntst = nt;
-  if (ntst < 1) Invalid("ntst must be >= 1");
   if (orbit.profile.cols() != nt * m + 1) Invalid("orbit.profile does not match the mesh");
   // ncol-th derivative on every interval: m-th forward difference over (h/m)^m.
   std::vector<double> binom(m + 1, 1.0);
@@ -1941,30 +1953,81 @@ PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst) {
                      2.0;
     rho[j] = std::pow(d, 1.0 / (m + 1));
   }
+  // Two passes of the filter (1/4, 1/2, 1/4) over neighbouring intervals,
+  // as moving-mesh methods smooth their monitors (Huang & Russell, Adaptive
+  // Moving Mesh Methods, 2011). Where the field is only C^1 (a tire entering
+  // total sliding: its second derivative jumps) the estimate on the interval
+  // that holds the kink depends on where in it the kink falls, and the mesh
+  // does not settle: ten adaptations in a row of one orbit of the car (520
+  // N m, gamma = 10 deg, each re-corrected) left MeshEquidistribution
+  // between 1.4 and 6.9 unsmoothed (above 3 twice), 1.3 and 3.6 smoothed
+  // (above 3 once). With PeriodicOptions::adapt_above the car's branches take
+  // fewer solves smoothed (vehicle::DefaultOrbitOptions5).
+  for (int pass = 0; pass < 2; ++pass) {
+    const VectorXd r = rho;
+    for (int j = 0; j < nt; ++j)
+      rho[j] = 0.25 * r[(j - 1 + nt) % nt] + 0.5 * r[j] + 0.25 * r[(j + 1) % nt];
+  }
   // A floor keeps every interval from collapsing where u is nearly polynomial.
   const double mean_rho = rho.mean();
   rho = rho.array().max(0.05 * mean_rho + 1e-300);
+  return rho;
+}
+
+// The mesh of ntst intervals that equidistributes MeshMonitor(orbit).
+VectorXd EquidistributedMesh(const PeriodicOrbit& orbit, int ntst) {
+  const int nt = orbit.ntst();
+  const VectorXd rho = MeshMonitor(orbit);
   VectorXd cum(nt + 1);
   cum[0] = 0.0;
   for (int j = 0; j < nt; ++j) cum[j + 1] = cum[j] + rho[j] * (orbit.mesh[j + 1] - orbit.mesh[j]);
-  PeriodicOrbit a;
-  a.ncol = m;
-  a.points = orbit.points;
-  a.period = orbit.period;
-  a.params = orbit.params;
-  a.mesh.resize(ntst + 1);
-  a.mesh[0] = 0.0;
-  a.mesh[ntst] = 1.0;
+  VectorXd mesh(ntst + 1);
+  mesh[0] = 0.0;
+  mesh[ntst] = 1.0;
   int j = 0;
   for (int k = 1; k < ntst; ++k) {
     const double target = cum[nt] * k / ntst;
     while (j < nt - 1 && cum[j + 1] < target) ++j;
-    a.mesh[k] = orbit.mesh[j] + (target - cum[j]) / rho[j];
+    mesh[k] = orbit.mesh[j] + (target - cum[j]) / rho[j];
   }
-  a.profile.resize(n, ntst * m + 1);
+  return mesh;
+}
+
+}  // namespace
+
+PeriodicOrbit OrbitOnMesh(const PeriodicOrbit& orbit, const Eigen::VectorXd& mesh) {
+  const int nt = static_cast<int>(mesh.size()) - 1, n = static_cast<int>(orbit.profile.rows());
+  if (nt < 1 || mesh[0] != 0.0 || mesh[nt] != 1.0) Invalid("mesh must run from 0 to 1");
+  for (int j = 0; j < nt; ++j)
+    if (!(mesh[j + 1] > mesh[j])) Invalid("mesh must increase");
+  PeriodicOrbit a;
+  a.ncol = orbit.ncol;
+  a.points = orbit.points;
+  a.period = orbit.period;
+  a.params = orbit.params;
+  a.mesh = mesh;
+  a.profile.resize(n, nt * a.ncol + 1);
   for (int k = 0; k < a.profile.cols(); ++k) a.profile.col(k) = orbit.Evaluate(a.NodeTime(k));
   a.profile.col(a.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
   return a;
+}
+
+PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst) {
+  if (ntst == 0) ntst = orbit.ntst();
+  if (ntst < 1) Invalid("ntst must be >= 1");
+  return OrbitOnMesh(orbit, EquidistributedMesh(orbit, ntst));
+}
+
+double MeshEquidistribution(const PeriodicOrbit& orbit) {
+  const VectorXd rho = MeshMonitor(orbit);
+  const int nt = orbit.ntst();
+  double sum = 0.0, mx = 0.0;
+  for (int j = 0; j < nt; ++j) {
+    const double e = rho[j] * (orbit.mesh[j + 1] - orbit.mesh[j]);
+    sum += e;
+    mx = std::max(mx, e);
+  }
+  return mx / (sum / nt);
 }
 
 std::vector<double> SwitchingCrossings(const VectorField& vf, const PeriodicOrbit& orbit) {

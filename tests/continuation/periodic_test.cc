@@ -815,13 +815,67 @@ TEST_F(RosslerTest, MeshAdaptationKeepsTheSolution) {
   o.ds_max = 0.2;
   o.p_max = 3.0;
   o.adapt_every = 2;
+  // Every scheduled adaptation carried out (adapt_above 0, the default), and
+  // with adapt_above 3 (the car's): the mesh adapted at the start
+  // equidistributes the monitor well enough along this branch that all of
+  // them are skipped.
   const PeriodicResult b = ContinuePeriodicOrbits(vf, adapted, o);
   ASSERT_EQ(b.status, ContinuationStatus::kReachedPMax) << b.message;
   EXPECT_GT(b.diagnostics.mesh_adaptations, 0);
+  EXPECT_EQ(b.diagnostics.adaptations_skipped, 0);
+  o.adapt_above = 3.0;
+  const PeriodicResult c = ContinuePeriodicOrbits(vf, adapted, o);
+  ASSERT_EQ(c.status, ContinuationStatus::kReachedPMax) << c.message;
+  EXPECT_GT(c.diagnostics.adaptations_skipped, 0);
+  EXPECT_EQ(c.diagnostics.mesh_adaptations, 0);
+  EXPECT_LT(MeshEquidistribution(c.branch.points.back().orbit), o.adapt_above);
   const OrbitSpecialPoint* pa = FindSpecial(a, PointType::kPeriodDoubling);
   const OrbitSpecialPoint* pb = FindSpecial(b, PointType::kPeriodDoubling);
-  ASSERT_TRUE(pa && pb);
+  const OrbitSpecialPoint* pc = FindSpecial(c, PointType::kPeriodDoubling);
+  ASSERT_TRUE(pa && pb && pc);
   EXPECT_LT(std::abs(pb->point.param - pa->point.param), 1e-6 * pa->point.param);
+  EXPECT_LT(std::abs(pc->point.param - pa->point.param), 1e-6 * pa->point.param);
+}
+
+// MeshEquidistribution is 1 on a mesh that equidistributes the monitor
+// exactly and grows with the mismatch; OrbitOnMesh interpolates onto another
+// mesh and refuses what is not a mesh.
+TEST_F(RosslerTest, MeshEquidistributionAndOrbitOnMesh) {
+  const VectorField vf = MakeVectorField(Rossler{});
+  VectorXd p(3);
+  p << 0.2, 0.2, 2.5;
+  const PeriodicOrbit start = SimulatedOrbit(vf, p, Eigen::Vector3d(0.0, -4.0, 0.0), 300.0, 50, 4);
+  const PeriodicOrbit full = AdaptMesh(start);
+  // Halfway between the uniform and the adapted mesh.
+  const PeriodicOrbit half = OrbitOnMesh(start, 0.5 * (start.mesh + full.mesh));
+  // The uniform mesh does not equidistribute the monitor over the spike of
+  // z. On this smooth orbit the monitor re-estimated on the adapted mesh
+  // changes little: one adaptation equidistributes it to within 10 % (1.045
+  // here, from 1.79 on the uniform mesh), a second one further (1.018), and
+  // the mesh halfway in between comes out in between (1.43). The ratio is
+  // >= 1 by definition.
+  const double r0 = MeshEquidistribution(start), r1 = MeshEquidistribution(full);
+  EXPECT_GT(r0, 1.5);
+  EXPECT_LT(r1, 1.1);
+  EXPECT_GE(r1, 1.0);
+  EXPECT_LT(MeshEquidistribution(AdaptMesh(full)), r1);
+  const double rh = MeshEquidistribution(half);
+  EXPECT_LT(rh, r0);
+  EXPECT_GT(rh, r1);
+  VectorXd bad = start.mesh;
+  bad[1] = bad[2];
+  EXPECT_THROW(OrbitOnMesh(start, bad), std::invalid_argument);
+  // The profile interpolated onto another mesh (37 uniform intervals) is
+  // the same function to the interpolation error of its degree-4 pieces
+  // (5.5e-6 here, on a profile of scale 4.7; the bound leaves a factor 20),
+  // and keeps the last node exactly.
+  const PeriodicOrbit on = OrbitOnMesh(full, UniformMesh(37));
+  EXPECT_EQ(on.ntst(), 37);
+  double err = 0.0;
+  for (int k = 0; k < 200; ++k)
+    err = std::max(err, (on.Evaluate(k / 200.0) - full.Evaluate(k / 200.0)).norm());
+  EXPECT_LT(err, 1e-4);
+  EXPECT_EQ(on.profile.col(on.profile.cols() - 1), full.profile.col(full.profile.cols() - 1));
 }
 
 // One factorisation serves solves with other border rows and right-hand

@@ -78,6 +78,16 @@ PeriodicOptions DefaultOrbitOptions5() {
   o.ds_min = 1e-8;
   o.ds_max = 1.0;
   o.adapt_every = 3;
+  // A scheduled adaptation is skipped on a mesh whose largest share of the
+  // (smoothed) monitor is below 3 times the mean (PeriodicOptions::
+  // adapt_above). Of the 9 perturbed starts at each of gamma = 5, 10 and
+  // 15 deg (README: the robustness check), all 27 get through, with 36 %,
+  // 12 % and 14 % fewer corrector solves than with the unsmoothed monitor
+  // adapted every time (4819, 1236, 682 on average against 7501, 1408,
+  // 795); the smoothing alone takes 17 % fewer at 5 deg but 11 % more at
+  // 10 deg. adapt_above 4 stopped one of the 9 at 5 deg (at the standstill
+  // passage, 463.5209 N m, after 3 backtracks).
+  o.adapt_above = 3.0;
   o.max_steps = 3000;
   o.period_max = 500.0;
   // Newton stops on its error estimate (PeriodicOptions::newton_estimate):

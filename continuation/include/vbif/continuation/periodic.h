@@ -307,6 +307,12 @@ struct PeriodicOptions {
   // Mesh adaptation (equidistribution of the ncol-th derivative, AUTO)
   // every adapt_every accepted steps; 0: never.
   int adapt_every = 0;
+  // Such a scheduled adaptation is skipped when the mesh equidistributes
+  // the monitor within this ratio (MeshEquidistribution below it; 0: never
+  // skipped, as AUTO). The adaptations after a lost trivial multiplier and
+  // after a failed step are never skipped.
+  // The car's orbits use 3 (vehicle::DefaultOrbitOptions5: why).
+  double adapt_above = 0.0;
   // Keep each point's profile in the branch (the special points always keep theirs).
   bool store_profiles = true;
   // Threads sharing each collocation system's intervals (ThreadTeam of
@@ -389,6 +395,9 @@ struct PeriodicDiagnostics {
   int residual_evaluations = 0;
   int jacobian_evaluations = 0;
   int mesh_adaptations = 0;
+  // Scheduled adaptations skipped on a mesh that equidistributed the
+  // monitor within adapt_above.
+  int adaptations_skipped = 0;
   // Points whose multipliers came from the product eigensolver.
   int product_floquet = 0;
   int unexplained_retries = 0;
@@ -444,11 +453,22 @@ PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialP
                                       const PeriodicOptions& options,
                                       const OrbitObserver& observer = {});
 
-// An adapted mesh for `orbit`: AUTO's equidistribution of |u^(ncol)|^(1/ncol)
-// (ncol-th derivatives from the interval polynomials, averaged at mesh
-// points), with the profile interpolated onto it. ntst may differ from the
-// orbit's (0: keep).
+// An adapted mesh for `orbit`: AUTO's equidistribution of
+// |u^(ncol+1)|^(1/(ncol+1)) (the ncol-th derivatives of the interval
+// polynomials, differenced between neighbouring intervals), the monitor
+// smoothed over neighbouring intervals, with the profile interpolated onto
+// it. ntst may differ from the orbit's (0: keep).
 PeriodicOrbit AdaptMesh(const PeriodicOrbit& orbit, int ntst = 0);
+
+// How far orbit's mesh is from equidistributing AdaptMesh's monitor: the
+// largest of the intervals' shares rho_j h_j of the monitor's integral over
+// their mean (1 where AdaptMesh would keep the mesh).
+double MeshEquidistribution(const PeriodicOrbit& orbit);
+
+// `orbit` interpolated onto `mesh` (increasing from 0 to 1; the number of
+// intervals may differ), the last node kept exactly. Throws
+// std::invalid_argument for another mesh.
+PeriodicOrbit OrbitOnMesh(const PeriodicOrbit& orbit, const Eigen::VectorXd& mesh);
 
 // The times tau in (0, 1) where a switching function h_k(u(tau), p) of vf
 // changes sign along the orbit (sign changes between consecutive nodes,
