@@ -1997,6 +1997,8 @@ VectorXd EquidistributedMesh(const PeriodicOrbit& orbit, int ntst) {
 
 PeriodicOrbit OrbitOnMesh(const PeriodicOrbit& orbit, const Eigen::VectorXd& mesh) {
   const int nt = static_cast<int>(mesh.size()) - 1, n = static_cast<int>(orbit.profile.rows());
+  if (orbit.profile.cols() != orbit.ntst() * orbit.ncol + 1)
+    Invalid("orbit.profile does not match the mesh");
   if (nt < 1 || mesh[0] != 0.0 || mesh[nt] != 1.0) Invalid("mesh must run from 0 to 1");
   for (int j = 0; j < nt; ++j)
     if (!(mesh[j + 1] > mesh[j])) Invalid("mesh must increase");

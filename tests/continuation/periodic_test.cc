@@ -865,6 +865,10 @@ TEST_F(RosslerTest, MeshEquidistributionAndOrbitOnMesh) {
   VectorXd bad = start.mesh;
   bad[1] = bad[2];
   EXPECT_THROW(OrbitOnMesh(start, bad), std::invalid_argument);
+  PeriodicOrbit broken = start;
+  broken.profile.conservativeResize(Eigen::NoChange, 3);
+  EXPECT_THROW(OrbitOnMesh(broken, start.mesh), std::invalid_argument);
+  EXPECT_THROW(MeshEquidistribution(broken), std::invalid_argument);
   // The profile interpolated onto another mesh (37 uniform intervals) is
   // the same function to the interpolation error of its degree-4 pieces
   // (5.5e-6 here, on a profile of scale 4.7; the bound leaves a factor 20),

@@ -85,8 +85,9 @@ PeriodicOptions DefaultOrbitOptions5() {
   // 12 % and 14 % fewer corrector solves than with the unsmoothed monitor
   // adapted every time (4819, 1236, 682 on average against 7501, 1408,
   // 795); the smoothing alone takes 17 % fewer at 5 deg but 11 % more at
-  // 10 deg. adapt_above 4 stopped one of the 9 at 5 deg (at the standstill
-  // passage, 463.5209 N m, after 3 backtracks).
+  // 10 deg. With adapt_above 4: 4116, 1337, 678, all through, but 2 of the
+  // 10 deg runs need backtracks (none with 3; 2 of the 5 deg runs with 3,
+  // none with 4).
   o.adapt_above = 3.0;
   o.max_steps = 3000;
   o.period_max = 500.0;

@@ -304,8 +304,8 @@ struct PeriodicOptions {
   // location_tol * max(1, |ds|), or after max_location_steps corrector solves.
   double location_tol = 1e-10;
   int max_location_steps = 60;
-  // Mesh adaptation (equidistribution of the ncol-th derivative, AUTO)
-  // every adapt_every accepted steps; 0: never.
+  // Mesh adaptation (AdaptMesh: AUTO's equidistribution, on the smoothed
+  // monitor) every adapt_every accepted steps; 0: never.
   int adapt_every = 0;
   // Such a scheduled adaptation is skipped when the mesh equidistributes
   // the monitor within this ratio (MeshEquidistribution below it; 0: never
