@@ -192,6 +192,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"multiplier_condition", Jnum(lo.check.multiplier_condition)},
                               {"cluster_difference", Jnum(lo.check.cluster_difference)},
                               {"largest_cluster", lo.check.largest_cluster},
+                              {"cvode_rtol", Jnum(lo.check.cvode_rtol)},
+                              {"cvode_change", Jnum(lo.check.cvode_change)},
                               {"limitation", lo.check.limitation},
                               {"message", lo.check.message}};
     if (lo.point.orbit.profile.cols() > 0) {

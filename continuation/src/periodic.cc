@@ -1595,10 +1595,13 @@ std::string SingularStretch(const VectorField& vf, const PeriodicOrbit& orbit, d
 
 }  // namespace
 
-MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
-                              const CvodeOptions& cvode) {
-  if (!(tol > 0.0)) Invalid("tol must be > 0");
+namespace {
+
+// CheckMonodromy with one CVODE tolerance.
+MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
+                                const CvodeOptions& cvode) {
   MonodromyCheck c;
+  c.cvode_rtol = cvode.rtol;
   c.collocation = FloquetMultipliers(vf, orbit, 0);
   const int n = vf.dim();
   const double period = orbit.period;
@@ -1800,6 +1803,47 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   if (c.segments > 1) msg << " (multiple shooting, " << c.segments << " segments)";
   if (!c.limitation.empty()) msg << "; not attainable: " << c.limitation;
   c.message = msg.str();
+  return c;
+}
+
+}  // namespace
+
+MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
+                              const CvodeOptions& cvode) {
+  if (!(tol > 0.0)) Invalid("tol must be > 0");
+  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode);
+  // CVODE's own error: where it got round the orbit and the two still
+  // disagree, while the collocation resolves the orbit (its trivial
+  // multiplier within tol of 1) or the matrices agree (the multipliers are
+  // ill-conditioned, as next to a fold of cycles, where the trivial one is
+  // split by ~sqrt(d)): tighter tolerances, while CVODE succeeds and its
+  // matrix converges, the first run that agrees ending it.
+  const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
+  CvodeOptions tight = cvode;
+  for (int k = 0; k < 2 && !c.agree && c.integration.ok && c.collocation.ok &&
+                  (c.collocation.trivial_distance <= tol || c.matrix_difference <= tol) &&
+                  c.closure <= 1e-4 * scale && tight.rtol >= 1e-12 * (1.0 - 1e-9);
+       ++k) {
+    tight.rtol /= 10.0;
+    tight.atol /= 10.0;
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight);
+    if (!d.integration.ok) break;
+    const MatrixXd& m0 = c.integration.monodromy;
+    const MatrixXd& m1 = d.integration.monodromy;
+    d.cvode_change = (m1 - m0).cwiseAbs().maxCoeff() / std::max(1.0, m1.cwiseAbs().maxCoeff());
+    // CVODE no longer converging with its tolerance (roundoff: on the car's
+    // fold of cycles at 488.5177 N m its matrix moved by 1.3e-7 from 1e-11 to
+    // 1e-12 and by 2.3e-7 from 1e-12 to 1e-13): the run before is kept.
+    if (k > 0 && d.cvode_change >= c.cvode_change) break;
+    std::ostringstream more;
+    more.precision(3);
+    more << " (CVODE at rtol " << tight.rtol << ": its monodromy moved by " << d.cvode_change
+         << " from rtol " << c.cvode_rtol << ")";
+    // Into the first clause of the message, before any "; not attainable".
+    const size_t cut = d.message.find(';');
+    d.message.insert(cut == std::string::npos ? d.message.size() : cut, more.str());
+    c = std::move(d);
+  }
   return c;
 }
 

@@ -704,6 +704,32 @@ TEST_F(RosslerTest, FirstPeriodDoublingLocatedAndVerifiedByCvode) {
   EXPECT_LT(nearest, 1e-6);
 }
 
+// Where CVODE's own error is what differs, CheckMonodromy tightens its
+// tolerance: at rtol 1e-6 (atol 1e-8) CVODE's monodromy of the PD orbit is
+// off by more than the 1e-6 tolerance; the check integrates again at 1e-7
+// (and would at 1e-8), where they agree (matrix difference 2.9e-7 here;
+// CVODE's matrix moved by 1.1e-5 between the two), and says so. A check that
+// agrees at once is not repeated.
+TEST_F(RosslerTest, MonodromyCheckTightensCvodeWhereItsErrorDiffers) {
+  const PeriodicResult r = Run(50, 0.2, 0.01);
+  const OrbitSpecialPoint* pd = FindSpecial(r, PointType::kPeriodDoubling);
+  ASSERT_NE(pd, nullptr);
+  const VectorField vf = MakeVectorField(Rossler{});
+  CvodeOptions loose;
+  loose.rtol = 1e-6;
+  loose.atol = 1e-8;
+  const MonodromyCheck c = CheckMonodromy(vf, pd->point.orbit, 1e-6, loose);
+  EXPECT_LT(c.cvode_rtol, loose.rtol);
+  EXPECT_GE(c.cvode_rtol, 1e-8 * (1 - 1e-9));
+  EXPECT_GT(c.cvode_change, 0.0);
+  EXPECT_TRUE(c.agree) << c.message;
+  EXPECT_NE(c.message.find("CVODE at rtol"), std::string::npos) << c.message;
+  const MonodromyCheck d = CheckMonodromy(vf, pd->point.orbit, 1e-6);
+  EXPECT_TRUE(d.agree) << d.message;
+  EXPECT_EQ(d.cvode_rtol, 1e-11);
+  EXPECT_EQ(d.cvode_change, 0.0);
+}
+
 TEST_F(RosslerTest, PeriodDoublingIndependentOfStepAndMesh) {
   const PeriodicResult a = Run(50, 0.2, 0.01);
   // ds_max 10x larger and a first step that jumps far past -1.

@@ -139,6 +139,12 @@ struct MonodromyCheck {
   // Largest eigenvalue condition number of CVODE's monodromy (over the
   // multipliers above 1e-8 of the largest; inf for a defective matrix).
   double multiplier_condition = 0.0;
+  // CVODE's relative tolerance in the run compared (cvode.rtol, or tighter:
+  // CheckMonodromy), and where it was tightened, how far CVODE's monodromy
+  // moved from the run at 10 times it (max_ij |dM| / max(1, max_ij |M|);
+  // 0 when it was not tightened).
+  double cvode_rtol = 0.0;
+  double cvode_change = 0.0;
   // Non-empty when the comparison cannot reach tol, and why: CVODE left a
   // strongly unstable orbit (closure above 1e-4 max(1, |u|) even with
   // multiple shooting), the collocation does not resolve the orbit (its
@@ -156,6 +162,16 @@ struct MonodromyCheck {
   std::string message;
 };
 
+// Where the two disagree, CVODE got round the orbit, and the collocation
+// resolves it (its trivial multiplier within tol of 1) or the matrices agree
+// (ill-conditioned multipliers, as next to a fold of cycles), CVODE's side
+// is integrated again at rtol and atol / 10 and then / 100 (not below rtol
+// 1e-13), and the last run is the one compared, as long as CVODE succeeds
+// and its matrix moves less from one tolerance to the next than it did
+// from the one before (the first run that agrees ends it): its own error,
+// not the collocation's, can be what
+// differs (the car's PD next to its fold of cycles at 488.5177 N m: matrix
+// difference 1.9e-7 at rtol 1e-11, 5e-8 at 1e-12).
 // Throws like FloquetMultipliers, and std::invalid_argument ("tol") unless tol > 0.
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol = 1e-6,
                               const CvodeOptions& cvode = [] {
