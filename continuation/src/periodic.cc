@@ -1831,8 +1831,8 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     const MatrixXd& m0 = c.integration.monodromy;
     const MatrixXd& m1 = d.integration.monodromy;
     d.cvode_change = (m1 - m0).cwiseAbs().maxCoeff() / std::max(1.0, m1.cwiseAbs().maxCoeff());
-    // CVODE no longer converging with its tolerance (roundoff: on the car's
-    // fold of cycles at 488.5177 N m its matrix moved by 1.3e-7 from 1e-11 to
+    // CVODE no longer converging with its tolerance (roundoff: at the car's
+    // fold of cycles at 488.5177 N m its matrix moved by 9.7e-8 from 1e-11 to
     // 1e-12 and by 2.3e-7 from 1e-12 to 1e-13): the run before is kept.
     if (k > 0 && d.cvode_change >= c.cvode_change) break;
     std::ostringstream more;

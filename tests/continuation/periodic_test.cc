@@ -711,20 +711,19 @@ TEST_F(RosslerTest, FirstPeriodDoublingLocatedAndVerifiedByCvode) {
 // CVODE's matrix moved by 1.1e-5 between the two), and says so. A check that
 // agrees at once is not repeated.
 TEST_F(RosslerTest, MonodromyCheckTightensCvodeWhereItsErrorDiffers) {
-  const PeriodicResult r = Run(50, 0.2, 0.01);
-  const OrbitSpecialPoint* pd = FindSpecial(r, PointType::kPeriodDoubling);
-  ASSERT_NE(pd, nullptr);
-  const VectorField vf = MakeVectorField(Rossler{});
   CvodeOptions loose;
   loose.rtol = 1e-6;
   loose.atol = 1e-8;
-  const MonodromyCheck c = CheckMonodromy(vf, pd->point.orbit, 1e-6, loose);
+  const PeriodicResult r = Run(50, 0.2, 0.01);
+  const OrbitSpecialPoint* pd = FindSpecial(r, PointType::kPeriodDoubling);
+  ASSERT_NE(pd, nullptr);
+  const MonodromyCheck c = CheckMonodromy(MakeVectorField(Rossler{}), pd->point.orbit, 1e-6, loose);
   EXPECT_LT(c.cvode_rtol, loose.rtol);
   EXPECT_GE(c.cvode_rtol, 1e-8 * (1 - 1e-9));
   EXPECT_GT(c.cvode_change, 0.0);
   EXPECT_TRUE(c.agree) << c.message;
   EXPECT_NE(c.message.find("CVODE at rtol"), std::string::npos) << c.message;
-  const MonodromyCheck d = CheckMonodromy(vf, pd->point.orbit, 1e-6);
+  const MonodromyCheck d = CheckMonodromy(MakeVectorField(Rossler{}), pd->point.orbit, 1e-6);
   EXPECT_TRUE(d.agree) << d.message;
   EXPECT_EQ(d.cvode_rtol, 1e-11);
   EXPECT_EQ(d.cvode_change, 0.0);
