@@ -169,9 +169,9 @@ struct MonodromyCheck {
 // 1e-13), and the last run is the one compared, as long as CVODE succeeds
 // and its matrix moves less from one tolerance to the next than it did
 // from the one before (the first run that agrees ends it): its own error,
-// not the collocation's, can be what
-// differs (the car's PD next to its fold of cycles at 488.5177 N m: matrix
-// difference 1.9e-7 at rtol 1e-11, 5e-8 at 1e-12).
+// not the collocation's, can be what differs (the car's PD next to its fold
+// of cycles at 488.5177 N m: matrix difference 1.9e-7 at rtol 1e-11, 5e-8
+// at 1e-12).
 // Throws like FloquetMultipliers, and std::invalid_argument ("tol") unless tol > 0.
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol = 1e-6,
                               const CvodeOptions& cvode = [] {
