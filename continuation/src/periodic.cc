@@ -1597,12 +1597,13 @@ std::string SingularStretch(const VectorField& vf, const PeriodicOrbit& orbit, d
 
 namespace {
 
-// CheckMonodromy with one CVODE tolerance.
+// CheckMonodromy with one CVODE tolerance, against the collocation's
+// multipliers `collocation` (FloquetMultipliers of the orbit).
 MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
-                                const CvodeOptions& cvode) {
+                                const CvodeOptions& cvode, const FloquetResult& collocation) {
   MonodromyCheck c;
   c.cvode_rtol = cvode.rtol;
-  c.collocation = FloquetMultipliers(vf, orbit, 0);
+  c.collocation = collocation;
   const int n = vf.dim();
   const double period = orbit.period;
   const VectorXd params = orbit.params;
@@ -1811,7 +1812,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
                               const CvodeOptions& cvode) {
   if (!(tol > 0.0)) Invalid("tol must be > 0");
-  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode);
+  const FloquetResult collocation = FloquetMultipliers(vf, orbit, 0);
+  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation);
   // CVODE's own error: where it got round the orbit and the two still
   // disagree, while the collocation resolves the orbit (its trivial
   // multiplier within tol of 1) or the matrices agree (the multipliers are
@@ -1826,7 +1828,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
        ++k) {
     tight.rtol /= 10.0;
     tight.atol /= 10.0;
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, collocation);
     if (!d.integration.ok) break;
     const MatrixXd& m0 = c.integration.monodromy;
     const MatrixXd& m1 = d.integration.monodromy;
