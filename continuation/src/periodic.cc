@@ -1597,6 +1597,10 @@ std::string SingularStretch(const VectorField& vf, const PeriodicOrbit& orbit, d
 
 namespace {
 
+// CVODE left the orbit when its closure exceeds this times max(1, |u|):
+// the comparison is then not attainable, and tighter tolerances do not help.
+constexpr double kLeftOrbit = 1e-4;
+
 // CheckMonodromy with one CVODE tolerance, against the collocation's
 // multipliers `collocation` (FloquetMultipliers of the orbit).
 MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
@@ -1756,7 +1760,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   }
   const double mu_max = c.collocation.multipliers.size() ? std::abs(c.collocation.multipliers[0]) : 0.0;
   std::ostringstream lim;
-  if (c.closure > 1e-4 * scale) {
+  if (c.closure > kLeftOrbit * scale) {
     lim << "CVODE left the orbit (closure " << c.closure << " over each of " << c.segments
         << " segments): the start's error is amplified beyond the tolerance (collocation |mu| up to "
         << mu_max << ", trivial multiplier off by " << c.collocation.trivial_distance
@@ -1824,7 +1828,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   CvodeOptions tight = cvode;
   for (int k = 0; k < 2 && !c.agree && c.integration.ok && c.collocation.ok &&
                   (c.collocation.trivial_distance <= tol || c.matrix_difference <= tol) &&
-                  c.closure <= 1e-4 * scale && tight.rtol >= 1e-12 * (1.0 - 1e-9);
+                  c.closure <= kLeftOrbit * scale && tight.rtol >= 1e-12 * (1.0 - 1e-9);
        ++k) {
     tight.rtol /= 10.0;
     tight.atol /= 10.0;

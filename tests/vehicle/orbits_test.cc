@@ -156,11 +156,21 @@ TEST(CarOrbits, OrbitHAgreesWithCvodeMonodromy) {
 // that is the collocation's resolution of the orbit, its trivial multiplier
 // off by ~6e-7 on 1920 intervals, not the conditioning, which the check
 // used to say).
+// The PD 2e-8 N m from the fold of cycles at 488.5177 N m is smooth and
+// agrees once CVODE's tolerance is tightened from 1e-11 (matrices 1.9e-7,
+// multipliers 1.2e-6 apart: CVODE's own error) to 1e-12 (5e-8, 3.2e-7).
 TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
   const OrbitStudyResult& r = Study10();
   constexpr double kTol = 1e-6;  // OrbitStudyOptions::monodromy_tol
+  bool second_pd = false;
   for (const LabelledOrbit& lo : r.labelled) {
     ASSERT_TRUE(lo.checked) << lo.label;
+    if (lo.label == "PD" && std::abs(lo.point.param - 488.5177) < 1e-3) {
+      second_pd = true;
+      EXPECT_TRUE(lo.check.agree) << lo.check.message;
+      EXPECT_LT(lo.check.cvode_rtol, 1e-11) << lo.check.message;
+      EXPECT_GT(lo.check.cvode_change, 0.0) << lo.check.message;
+    }
     if (lo.check.agree) continue;
     EXPECT_FALSE(lo.check.limitation.empty())
         << lo.label << " at " << lo.point.param << ": " << lo.check.message;
@@ -169,6 +179,7 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
           << lo.label << " at " << lo.point.param << ": " << lo.check.message;
     }
   }
+  EXPECT_TRUE(second_pd);
 }
 
 TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
