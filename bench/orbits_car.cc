@@ -12,14 +12,16 @@
 // machine the CPU times are the figures to compare.
 //
 //   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [no-estimate] [gauss]
-//                    [threads=N]
+//                    [tangent] [target=N] [threads=N]
 //
 // With "chord", the corrector is the chord iteration (PeriodicOptions::chord)
 // instead of Newton; with "no-estimate", Newton does not stop by its error
 // estimate (PeriodicOptions::newton_estimate, on in the car's defaults,
 // DefaultOrbitOptions5); with "gauss", the collocation
 // points are Gauss-Legendre instead of the car's default Radau IIA; with
-// threads=N, N threads share each collocation system's intervals
+// "tangent", the corrector starts from the tangent predictor instead of the
+// quadratic one (PeriodicOptions::quadratic_predictor); target=N sets
+// PeriodicOptions::target_iterations; with threads=N, N threads share each collocation system's intervals
 // (PeriodicOptions::threads, default 1: the branch is the same bit for bit,
 // the wall time is what changes, and the CPU time counts all threads).
 #include <chrono>
@@ -41,13 +43,15 @@ int main(int argc, char** argv) {
   using Clock = std::chrono::steady_clock;
   const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
   const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
-  bool chord = false, no_estimate = false, gauss = false;
-  int threads = 1;
+  bool chord = false, no_estimate = false, gauss = false, tangent = false;
+  int threads = 1, target = 0;
   for (int i = 3; i < argc; ++i) {
     if (std::string(argv[i]).rfind("threads=", 0) == 0) threads = std::atoi(argv[i] + 8);
     chord = chord || std::string(argv[i]) == "chord";
     no_estimate = no_estimate || std::string(argv[i]) == "no-estimate";
     gauss = gauss || std::string(argv[i]) == "gauss";
+    tangent = tangent || std::string(argv[i]) == "tangent";
+    if (std::string(argv[i]).rfind("target=", 0) == 0) target = std::atoi(argv[i] + 7);
   }
   const double gamma = gamma_deg * std::numbers::pi / 180.0;
   const vehicle::SingleTrack5 car;
@@ -79,6 +83,8 @@ int main(int argc, char** argv) {
   if (no_estimate) o.newton_estimate = false;
   if (gauss) o.points = CollocationPoints::kGauss;
   o.threads = threads;
+  if (tangent) o.quadratic_predictor = false;
+  if (target > 0) o.target_iterations = target;
   t0 = Clock::now();
   const std::clock_t c0 = std::clock();
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);

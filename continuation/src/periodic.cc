@@ -761,6 +761,10 @@ class Runner {
     }
     int since_adapt = 0, retries = 0;
     bool adapted_on_failure = false;
+    // The quadratic predictor's curvature term (valid while have_prev: the
+    // previous point is on the current mesh).
+    bool have_prev = false;
+    VectorXd curve, guess;
     // The last backtrack_steps (max_backtracks + 1) + 1 accepted points,
     // for backtracking.
     struct Checkpoint {
@@ -790,7 +794,15 @@ class Runner {
       State next;
       std::string why;
       const int solves0 = res_->diagnostics.corrector_solves;
-      if (!eng_->Step(cur, ds, &next, true, &why, nullptr, true, {.estimate = o_.newton_estimate})) {
+      const VectorXd* start = nullptr;
+      if (o_.quadratic_predictor && have_prev) {
+        // The parabola through the previous point with the current tangent
+        // (u(s) = u + s t + s^2 c, u(-h) = u_prev) extrapolated to ds: the
+        // initial guess only, the equations are the tangent predictor's.
+        guess = cur.u + ds * cur.t + (ds * ds) * curve;
+        start = &guess;
+      }
+      if (!eng_->Step(cur, ds, &next, true, &why, start, true, {.estimate = o_.newton_estimate})) {
         res_->diagnostics.rejected_solves += res_->diagnostics.corrector_solves - solves0;
         ++res_->diagnostics.corrector_failures;
         ds *= 0.5;
@@ -815,6 +827,7 @@ class Runner {
             on.points = eng_->sys().basis().kind;
             eng_->Rebuild(on);
             cur = ck.state;
+            have_prev = false;
             ds = resume_ds;
             since_adapt = ck.since_adapt;
             step_ = ck.step;
@@ -843,6 +856,7 @@ class Runner {
         if (o_.adapt_every > 0 && !adapted_on_failure) {
           adapted_on_failure = true;
           Adapt(&cur);
+          have_prev = false;
           since_adapt = 0;
         }
         continue;
@@ -915,6 +929,10 @@ class Runner {
       else if (Shrink(next))
         ds = std::max(o_.ds_min, ds * o_.step_shrink);
       const bool had_trivial = cur.floquet.trivial_distance <= o_.trivial_tol;
+      if (o_.quadratic_predictor) {
+        curve = (cur.u - next.u + sigma_end * next.t) / (sigma_end * sigma_end);
+        have_prev = true;
+      }
       cur = next;
       // Lost trivial multiplier: adapt the mesh at once (the usual cause is
       // an under-resolved fast segment of the orbit), where the previous
@@ -932,8 +950,10 @@ class Runner {
         since_adapt = 0;
         // A mesh that already equidistributes the monitor is kept.
         if (forced || o_.adapt_above <= 0.0 ||
-            MeshEquidistribution(eng_->sys().Unpack(cur.u, eng_->params())) >= o_.adapt_above)
+            MeshEquidistribution(eng_->sys().Unpack(cur.u, eng_->params())) >= o_.adapt_above) {
           Adapt(&cur);
+          have_prev = false;
+        }
         else
           ++res_->diagnostics.adaptations_skipped;
       }

@@ -652,7 +652,7 @@ TEST(PeriodicOrbits, LorenzOrbitsFromTheSubcriticalHopfPoint) {
 class RosslerTest : public ::testing::Test {
  protected:
   static PeriodicResult Run(int ntst, double ds_max, double ds, double max_angle = 0.3,
-                            bool chord = false, bool estimate = false) {
+                            bool chord = false, bool estimate = false, bool quadratic = true) {
     const VectorField vf = MakeVectorField(Rossler{});
     VectorXd p(3);
     p << 0.2, 0.2, 2.5;
@@ -665,6 +665,7 @@ class RosslerTest : public ::testing::Test {
     o.p_max = 3.0;
     o.chord = chord;
     o.newton_estimate = estimate;
+    o.quadratic_predictor = quadratic;
     return ContinuePeriodicOrbits(vf, start, o);
   }
   // The period doubling of `other`, converged and within the location
@@ -786,6 +787,26 @@ TEST_F(RosslerTest, NewtonErrorEstimateLocatesTheSamePeriodDoublingWithFewerJaco
   EXPECT_EQ(est.diagnostics.steps, plain.diagnostics.steps);
   EXPECT_LT(est.diagnostics.jacobian_evaluations, plain.diagnostics.jacobian_evaluations)
       << est.diagnostics.jacobian_evaluations << " vs " << plain.diagnostics.jacobian_evaluations;
+}
+
+// The quadratic predictor (PeriodicOptions::quadratic_predictor, the
+// default) is only the corrector's initial guess: on steps of a fixed
+// length (ds_max = ds = 0.03) it solves the same equations as the tangent
+// predictor, so the period doubling is the same to the location tolerance,
+// in fewer Newton iterations (its initial error is O(ds^3) against O(ds^2);
+// at ds 0.1 both take 3 per step here).
+TEST_F(RosslerTest, QuadraticPredictorSavesNewtonIterationsOnTheSameSteps) {
+  const PeriodicResult tangent = Run(50, 0.03, 0.03, 0.3, false, false, false);
+  const PeriodicResult quadratic = Run(50, 0.03, 0.03);
+  ASSERT_NE(SamePeriodDoubling(tangent, quadratic), nullptr);
+  const PeriodicDiagnostics& dt = tangent.diagnostics;
+  const PeriodicDiagnostics& dq = quadratic.diagnostics;
+  EXPECT_EQ(dq.steps, dt.steps);
+  // Measured: 106 iterations against 77 over the 29 steps (3 per step
+  // against 2 after the first); the bound asks for at least 2 of every 3
+  // steps to save one.
+  EXPECT_LT(dq.newton_iterations, dt.newton_iterations - 2 * dt.steps / 3)
+      << dq.newton_iterations << " vs " << dt.newton_iterations;
 }
 
 TEST_F(RosslerTest, BranchSwitchingAtPeriodDoubling) {

@@ -87,7 +87,9 @@ PeriodicOptions DefaultOrbitOptions5() {
   // 795); the smoothing alone takes 17 % fewer at 5 deg but 11 % more at
   // 10 deg. With adapt_above 4: 4116, 1337, 678, all through, but 2 of the
   // 10 deg runs need backtracks (none with 3; 2 of the 5 deg runs with 3,
-  // none with 4).
+  // none with 4). These figures are of the tangent predictor; the
+  // quadratic one (PeriodicOptions::quadratic_predictor) takes 4406, 1116,
+  // 573, all 27 through.
   o.adapt_above = 3.0;
   o.max_steps = 3000;
   o.period_max = 500.0;

@@ -262,6 +262,17 @@ struct PeriodicOptions {
   // (bench_orbits_car ... chord), so Newton stays the default.
   bool chord = false;
   double chord_contraction = 0.3;
+  // Initial guess of the continuation steps' corrector: the parabola
+  // through the previous point with the current tangent, extrapolated to
+  // the step (error O(ds^3) against the tangent predictor's O(ds^2)); the
+  // tangent predictor after a start, a mesh adaptation or a backtrack (no
+  // previous point on the current mesh). The equations are the tangent
+  // predictor's either way: a guess changes the iterations, not the
+  // solution. With the step control below it makes longer steps: 9 %, 10 %
+  // and 16 % fewer corrector solves on the car's branches at gamma = 5, 10
+  // and 15 deg (README: the robustness check), 20 % fewer Jacobians on
+  // bench_periodic_orbits' fixed steps.
+  bool quadratic_predictor = true;
   // Step control: grow by step_grow after fewer than target_iterations
   // Newton iterations, shrink by step_shrink after more; halve on failure.
   int target_iterations = 4;
