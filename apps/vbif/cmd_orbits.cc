@@ -191,6 +191,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"restarts", lo.check.restarts},
                               {"multiplier_condition", Jnum(lo.check.multiplier_condition)},
                               {"cluster_difference", Jnum(lo.check.cluster_difference)},
+                              {"deflated_difference", Jnum(lo.check.deflated_difference)},
                               {"largest_cluster", lo.check.largest_cluster},
                               {"cvode_rtol", Jnum(lo.check.cvode_rtol)},
                               {"cvode_change", Jnum(lo.check.cvode_change)},

@@ -1524,6 +1524,50 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
 
 namespace {
 
+// The largest distance between the multipliers of a and their greedy
+// nearest matches in b, relative to max(1, |mu|) (inf for a non-finite one
+// or sets of unequal size).
+double MatchedDifference(const VectorXcd& a, const VectorXcd& b) {
+  const int n = static_cast<int>(a.size());
+  if (b.size() != n) return std::numeric_limits<double>::infinity();
+  std::vector<bool> used(n, false);
+  double worst = 0.0;
+  for (int i = 0; i < n; ++i) {
+    int bj = -1;
+    double bd = std::numeric_limits<double>::infinity();
+    for (int j = 0; j < n; ++j)
+      if (!used[j] && std::abs(a[i] - b[j]) < bd) bd = std::abs(a[i] - b[j]), bj = j;
+    if (bj < 0) return std::numeric_limits<double>::infinity();  // non-finite: no match
+    used[bj] = true;
+    worst = std::max(worst, bd / std::max(1.0, std::abs(a[i])));
+  }
+  return worst;
+}
+
+// The multipliers of a monodromy matrix m with the trivial one deflated
+// (Lust, Improved numerical Floquet multipliers, Int. J. Bifurcation Chaos
+// 11, 2001): with q1 = f(x(0)) / |f(x(0))|, the exact monodromy's trivial
+// eigenvector, completed to an orthonormal basis [q1 Q2], Q^T m Q is block
+// upper triangular up to Q2^T (m q1 - q1), the discretisation's error, so
+// the multipliers are q1^T m q1 (the trivial one) and the eigenvalues of
+// Q2^T m Q2, which that error does not touch. Next to a fold of cycles the
+// multiplier 1 is double and defective: a perturbation d of m moves the
+// eigenvalues of m by ~sqrt(d), these by O(d). Empty for f(x(0)) = 0.
+VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
+  const int n = static_cast<int>(m.rows());
+  if (!(f0.norm() > 0.0) || !m.allFinite()) return VectorXcd();
+  const MatrixXd q = Eigen::HouseholderQR<MatrixXd>(f0).householderQ() * MatrixXd::Identity(n, n);
+  VectorXcd mu(n);
+  mu[0] = q.col(0).dot(m * q.col(0));
+  if (n > 1) {
+    const MatrixXd m22 = q.rightCols(n - 1).transpose() * m * q.rightCols(n - 1);
+    Eigen::EigenSolver<MatrixXd> es(m22, false);
+    if (es.info() != Eigen::Success) return VectorXcd();
+    mu.tail(n - 1) = es.eigenvalues();
+  }
+  return mu;
+}
+
 // The largest difference between the means of matched clusters of the two
 // sets of multipliers, relative to max(1, |mean|). A cluster: multipliers
 // of both sets linked by distances below 10 sqrt(d) max(1, |mu|) (d: the
@@ -1741,24 +1785,17 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   }
   c.matrix_difference = (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
                         std::max(1.0, m.cwiseAbs().maxCoeff());
-  std::vector<bool> used(n, false);
-  double worst = 0.0;
-  for (int i = 0; i < n; ++i) {
-    const Complex a = c.collocation.multipliers[i];
-    int bj = -1;
-    double bd = std::numeric_limits<double>::infinity();
-    for (int j = 0; j < n; ++j)
-      if (!used[j] && std::abs(a - c.integration.multipliers[j]) < bd)
-        bd = std::abs(a - c.integration.multipliers[j]), bj = j;
-    if (bj < 0) {  // a non-finite multiplier: no match
-      worst = std::numeric_limits<double>::infinity();
-      continue;
-    }
-    used[bj] = true;
-    worst = std::max(worst, bd / std::max(1.0, std::abs(a)));
+  c.multiplier_difference = MatchedDifference(c.collocation.multipliers, c.integration.multipliers);
+  {
+    VectorXd f0(n);
+    const bool have_f = vf.F(orbit.profile.col(0), orbit.params, &f0) == EvalStatus::kOk;
+    c.deflated_difference =
+        have_f ? MatchedDifference(DeflatedMultipliers(c.collocation.monodromy, f0),
+                                   DeflatedMultipliers(m, f0))
+               : std::numeric_limits<double>::infinity();
   }
-  c.multiplier_difference = worst;
-  c.agree = c.matrix_difference <= tol && c.multiplier_difference <= tol;
+  c.agree = c.matrix_difference <= tol &&
+            (c.multiplier_difference <= tol || c.deflated_difference <= tol);
   c.cluster_difference = ClusterDifference(c.collocation.multipliers, c.integration.multipliers,
                                            c.matrix_difference, &c.largest_cluster);
   // Eigenvalue condition numbers of CVODE's monodromy (||x|| ||y|| / |y^H x|
@@ -1823,8 +1860,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   c.limitation = lim.str();
   std::ostringstream msg;
   msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
-      << ", multiplier difference " << c.multiplier_difference << " (tol " << tol
-      << "), CVODE closure " << c.closure;
+      << ", multiplier difference " << c.multiplier_difference << ", with the trivial one deflated "
+      << c.deflated_difference << " (tol " << tol << "), CVODE closure " << c.closure;
   if (c.segments > 1) msg << " (multiple shooting, " << c.segments << " segments)";
   if (!c.limitation.empty()) msg << "; not attainable: " << c.limitation;
   c.message = msg.str();

@@ -572,6 +572,13 @@ TEST(PeriodicOrbits, MonodromyCheckComparesTheDoubleMultiplierAtAFoldAsACluster)
   // Both means are 1: the trivial multiplier and the one crossing +1.
   const std::complex<double> mean = 0.5 * (c.integration.multipliers[0] + c.integration.multipliers[1]);
   EXPECT_NEAR(mean.real(), 1.0, 1e-6);
+  // With the trivial multiplier deflated by f(x(0)) (Lust 2001) the
+  // multiplier crossing +1 is simple: the two sets agree to O(d) (measured
+  // 4.8e-9 against the plain eigenvalues' 2.6e-5), and the check agrees
+  // although the plain eigenvalues cannot.
+  EXPECT_GT(c.multiplier_difference, 1e-6) << c.message;
+  EXPECT_LT(c.deflated_difference, 1e-6) << c.message;
+  EXPECT_TRUE(c.agree) << c.message;
 }
 
 TEST(PeriodicOrbits, NeimarkSackerOfTwoOscillators) {

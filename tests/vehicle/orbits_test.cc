@@ -182,6 +182,32 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
   EXPECT_TRUE(second_pd);
 }
 
+// gamma = 15 deg: the subcritical branch's fold of cycles (514.905 N m).
+// Its multiplier 1 is double and defective: the plain eigenvalues of the
+// two monodromies differ by ~sqrt(d) (2.7e-4 measured), far past the 1e-6
+// tolerance, while the matrices agree to 1.0e-9; with the trivial multiplier
+// deflated by the orbit's direction (MonodromyCheck::deflated_difference)
+// they agree to O(d) (6.4e-8 measured).
+TEST(CarOrbits, FoldOfCyclesAtFifteenDegreesAgreesWithCvodeDeflated) {
+  OrbitStudyOptions o;
+  o.from = 500.0;
+  o.to = 520.0;
+  o.steady.seeds = 2;
+  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), 15.0 * M_PI / 180.0, o);
+  const LabelledOrbit* lpc = nullptr;
+  for (const LabelledOrbit& lo : r.labelled)
+    if (lo.label == "LPC") lpc = &lo;
+  ASSERT_NE(lpc, nullptr);
+  ASSERT_TRUE(lpc->checked);
+  // Below the Hopf point (516.1 N m): the branch is subcritical.
+  EXPECT_GT(lpc->point.param, 514.0);
+  EXPECT_LT(lpc->point.param, 516.0);
+  EXPECT_LT(lpc->check.matrix_difference, 1e-6) << lpc->check.message;
+  EXPECT_GT(lpc->check.multiplier_difference, 1e-6) << lpc->check.message;
+  EXPECT_LT(lpc->check.deflated_difference, 1e-6) << lpc->check.message;
+  EXPECT_TRUE(lpc->check.agree) << lpc->check.message;
+}
+
 TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
   const OrbitBranchRun& b = Study10().branches[0];
   const VectorField vf = MakeVectorField(SingleTrack5());

@@ -126,7 +126,17 @@ struct MonodromyCheck {
   // CVODE restarts at zeros of the switching functions (the integration is
   // restarted at every one, so that no step straddles a kink of the field).
   int restarts = 0;
-  bool agree = false;  // both differences <= tol and CVODE succeeded
+  // The same with the trivial multiplier deflated from each matrix by the
+  // orbit's direction f(x(0)) (the trivial eigenvector of the exact
+  // monodromy): its Rayleigh quotient and the eigenvalues of the matrix on
+  // the orthogonal complement. Next to a fold of cycles, where the
+  // multiplier 1 is double and defective, a matrix difference d moves the
+  // plain eigenvalues by ~sqrt(d) and these by O(d) (inf when f(x(0)) is
+  // not available).
+  double deflated_difference = 0.0;
+  // CVODE succeeded, the matrix difference is <= tol, and the multipliers
+  // agree to tol, plainly or deflated.
+  bool agree = false;
   // The same over clusters of nearly equal multipliers (linked within
   // 10 sqrt(matrix_difference) max(1, |mu|)): the largest difference of the
   // clusters' means, relative to max(1, |mean|) (inf if a cluster holds
