@@ -21,7 +21,8 @@
 // points are Gauss-Legendre instead of the car's default Radau IIA; with
 // "tangent", the corrector starts from the tangent predictor instead of the
 // quadratic one (PeriodicOptions::quadratic_predictor); target=N sets
-// PeriodicOptions::target_iterations; with threads=N, N threads share each collocation system's intervals
+// PeriodicOptions::target_iterations; with threads=N, N threads share each
+// collocation system's intervals
 // (PeriodicOptions::threads, default 1: the branch is the same bit for bit,
 // the wall time is what changes, and the CPU time counts all threads).
 #include <chrono>

@@ -953,9 +953,9 @@ class Runner {
             MeshEquidistribution(eng_->sys().Unpack(cur.u, eng_->params())) >= o_.adapt_above) {
           Adapt(&cur);
           have_prev = false;
-        }
-        else
+        } else {
           ++res_->diagnostics.adaptations_skipped;
+        }
       }
       checkpoint();
     }
@@ -1525,11 +1525,11 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
 namespace {
 
 // The largest distance between the multipliers of a and their greedy
-// nearest matches in b, relative to max(1, |mu|) (inf for a non-finite one
-// or sets of unequal size).
+// nearest matches in b, relative to max(1, |mu|) (inf for a non-finite one,
+// empty sets or sets of unequal size).
 double MatchedDifference(const VectorXcd& a, const VectorXcd& b) {
   const int n = static_cast<int>(a.size());
-  if (b.size() != n) return std::numeric_limits<double>::infinity();
+  if (n == 0 || b.size() != n) return std::numeric_limits<double>::infinity();
   std::vector<bool> used(n, false);
   double worst = 0.0;
   for (int i = 0; i < n; ++i) {
