@@ -1564,6 +1564,8 @@ VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
     Eigen::EigenSolver<MatrixXd> es(m22, false);
     if (es.info() != Eigen::Success) return VectorXcd();
     mu.tail(n - 1) = es.eigenvalues();
+    std::stable_sort(mu.data() + 1, mu.data() + n,
+                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
   }
   return mu;
 }
@@ -1789,10 +1791,11 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   {
     VectorXd f0(n);
     const bool have_f = vf.F(orbit.profile.col(0), orbit.params, &f0) == EvalStatus::kOk;
-    c.deflated_difference =
-        have_f ? MatchedDifference(DeflatedMultipliers(c.collocation.monodromy, f0),
-                                   DeflatedMultipliers(m, f0))
-               : std::numeric_limits<double>::infinity();
+    if (have_f) {
+      c.deflated_collocation = DeflatedMultipliers(c.collocation.monodromy, f0);
+      c.deflated_integration = DeflatedMultipliers(m, f0);
+    }
+    c.deflated_difference = MatchedDifference(c.deflated_collocation, c.deflated_integration);
   }
   c.agree = c.matrix_difference <= tol &&
             (c.multiplier_difference <= tol || c.deflated_difference <= tol);

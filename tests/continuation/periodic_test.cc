@@ -579,6 +579,15 @@ TEST(PeriodicOrbits, MonodromyCheckComparesTheDoubleMultiplierAtAFoldAsACluster)
   EXPECT_GT(c.multiplier_difference, 1e-6) << c.message;
   EXPECT_LT(c.deflated_difference, 1e-6) << c.message;
   EXPECT_TRUE(c.agree) << c.message;
+  // Both deflated multipliers of either matrix are the exact 1 (the trivial
+  // one and the one crossing +1 at r^2 = 1/2) to O(d), not ~sqrt(d)
+  // (measured: 1e-14 and 2e-14 for the collocation's, 1.1e-9 and 4.8e-9 for
+  // CVODE's; the bound is the check's tolerance).
+  for (const Eigen::VectorXcd* mu : {&c.deflated_collocation, &c.deflated_integration}) {
+    ASSERT_EQ(mu->size(), 2);
+    EXPECT_LT(std::abs((*mu)[0] - 1.0), 1e-6);
+    EXPECT_LT(std::abs((*mu)[1] - 1.0), 1e-6);
+  }
 }
 
 TEST(PeriodicOrbits, NeimarkSackerOfTwoOscillators) {

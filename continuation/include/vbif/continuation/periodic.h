@@ -134,6 +134,10 @@ struct MonodromyCheck {
   // plain eigenvalues by ~sqrt(d) and these by O(d) (inf when f(x(0)) is
   // not available).
   double deflated_difference = 0.0;
+  // Those deflated multipliers of the collocation's and of CVODE's
+  // monodromy: the trivial one (q1^T M q1) first, then the others by
+  // decreasing modulus (empty where not computed).
+  Eigen::VectorXcd deflated_collocation, deflated_integration;
   // CVODE succeeded, the matrix difference is <= tol, and the multipliers
   // agree to tol, plainly or deflated.
   bool agree = false;
