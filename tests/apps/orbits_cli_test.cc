@@ -88,6 +88,7 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   EXPECT_TRUE(pd);
   const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
   EXPECT_EQ(run["command"], "orbits");
+  EXPECT_TRUE(run["options"]["quadratic_predictor"].get<bool>());
   ASSERT_EQ(run["branches"].size(), 1u);
   EXPECT_NEAR(run["branches"][0]["hopf"]["Md"].get<double>(), 487.514, 2e-3);
   bool g = false;
@@ -104,6 +105,17 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
     EXPECT_GE(mc["multiplier_condition"].get<double>(), 1.0);
     EXPECT_LT(mc["multiplier_condition"].get<double>(), 1e3);
     EXPECT_EQ(mc["limitation"].get<std::string>(), "");
+    // CVODE's multipliers, and both deflated sets (the trivial one first:
+    // q1^T M q1, 1 to the collocation's and CVODE's error on this smooth
+    // orbit, measured ~1e-9), agreeing within the check's tolerance.
+    EXPECT_EQ(mc["cvode_multipliers"].size(), 5u);
+    EXPECT_LT(mc["deflated_difference"].get<double>(), 1e-6);
+    for (const char* side : {"collocation", "cvode"}) {
+      const auto& mu = mc["deflated_multipliers"][side];
+      ASSERT_EQ(mu.size(), 5u) << side;
+      EXPECT_NEAR(mu[0][0].get<double>(), 1.0, 1e-6) << side;
+      EXPECT_EQ(mu[0][1].get<double>(), 0.0) << side;
+    }
     const std::string prof = Slurp(dir + "/" + lo["profile"].get<std::string>());
     EXPECT_EQ(prof.rfind("t [s],tau,v [m/s]", 0), 0u) << prof.substr(0, 200);
     EXPECT_NE(prof.find("Sx_r"), std::string::npos);
