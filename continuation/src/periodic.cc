@@ -1906,7 +1906,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     more << " (CVODE at rtol " << tight.rtol << ": its monodromy moved by " << d.cvode_change
          << " from rtol " << c.cvode_rtol << ")";
     // Into the first clause of the message, before any "; not attainable".
-    const size_t cut = d.message.find(';');
+    const size_t cut = d.message.find("; not attainable");
     d.message.insert(cut == std::string::npos ? d.message.size() : cut, more.str());
     c = std::move(d);
   }

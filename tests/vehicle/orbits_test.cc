@@ -171,6 +171,17 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
       EXPECT_LT(lo.check.cvode_rtol, 1e-11) << lo.check.message;
       EXPECT_GT(lo.check.cvode_change, 0.0) << lo.check.message;
     }
+    // Where CVODE was tightened, the message says so at the end of its
+    // first clause: right before "; not attainable" or at its end.
+    if (lo.check.cvode_change > 0.0) {
+      const std::string& msg = lo.check.message;
+      const size_t at = msg.find(" (CVODE at rtol ");
+      ASSERT_NE(at, std::string::npos) << msg;
+      const size_t close = msg.find(')', at);
+      ASSERT_NE(close, std::string::npos) << msg;
+      EXPECT_TRUE(close + 1 == msg.size() || msg.compare(close + 1, 16, "; not attainable") == 0)
+          << msg;
+    }
     if (lo.check.agree) continue;
     EXPECT_FALSE(lo.check.limitation.empty())
         << lo.label << " at " << lo.point.param << ": " << lo.check.message;
