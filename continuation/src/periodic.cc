@@ -1667,10 +1667,15 @@ namespace {
 // the comparison is then not attainable, and tighter tolerances do not help.
 constexpr double kLeftOrbit = 1e-4;
 
-// CheckMonodromy with one CVODE tolerance, against the collocation's
-// multipliers `collocation` (FloquetMultipliers of the orbit).
+// Segments of the multiple-shooting retry (CheckMonodromy).
+constexpr int kRetrySegments = 64;
+
+// CheckMonodromy with one CVODE tolerance and at least min_segments
+// shooting segments (at most one per mesh interval), against the
+// collocation's multipliers `collocation` (FloquetMultipliers of the orbit).
 MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
-                                const CvodeOptions& cvode, const FloquetResult& collocation) {
+                                const CvodeOptions& cvode, const FloquetResult& collocation,
+                                int min_segments = 1) {
   MonodromyCheck c;
   c.cvode_rtol = cvode.rtol;
   c.collocation = collocation;
@@ -1743,7 +1748,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
   const int nt = orbit.ntst();
   std::vector<MatrixXd> factors;
-  for (int k = 1;; k = std::min(nt, 8 * k)) {
+  for (int k = std::clamp(min_segments, 1, nt);; k = std::min(nt, 8 * k)) {
     factors.assign(k, MatrixXd());
     c.closure = 0.0;
     c.restarts = 0;
@@ -1878,6 +1883,36 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   if (!(tol > 0.0)) Invalid("tol must be > 0");
   const FloquetResult collocation = FloquetMultipliers(vf, orbit, 0);
   MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation);
+  // Into the message's first clause, before any "; not attainable".
+  const auto remark = [](MonodromyCheck* m, const std::string& text) {
+    const size_t cut = m->message.find("; not attainable");
+    m->message.insert(cut == std::string::npos ? m->message.size() : cut, text);
+  };
+  const auto best = [](const MonodromyCheck& m) {
+    return std::min(m.multiplier_difference, m.deflated_difference);
+  };
+  // Multiple shooting where single shooting got round the orbit but does
+  // not agree: from the orbit's states at kRetrySegments mesh points, each
+  // factor integrated from Phi = I (so that CVODE's error is relative to
+  // each factor, not to the transient growth of Phi over the period) and
+  // the multipliers by the product eigensolver. Where the multipliers are
+  // ill-conditioned as eigenvalues of the assembled matrix, this is the
+  // accurate side: the car's PD at 463.512 N m (gamma = 5 deg) differed by
+  // 2.6e-6 with one segment at rtol 1e-13, by 7.3e-10 with 64 at 1e-11. Kept
+  // if it agrees or comes closer.
+  const int retry = std::min(kRetrySegments, orbit.ntst());
+  if (!c.agree && c.integration.ok && c.collocation.ok && c.segments < retry) {
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, retry);
+    if (d.integration.ok && (d.agree || best(d) < best(c))) {
+      std::ostringstream more;
+      more.precision(3);
+      more << " (" << c.segments << (c.segments == 1 ? " segment" : " segments")
+           << ": multiplier difference " << c.multiplier_difference << ", deflated "
+           << c.deflated_difference << ")";
+      remark(&d, more.str());
+      c = std::move(d);
+    }
+  }
   // CVODE's own error: where it got round the orbit and the two still
   // disagree, while the collocation resolves the orbit (its trivial
   // multiplier within tol of 1) or the matrices agree (the multipliers are
@@ -1892,7 +1927,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
        ++k) {
     tight.rtol /= 10.0;
     tight.atol /= 10.0;
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, collocation);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, collocation, c.segments);
     if (!d.integration.ok) break;
     const MatrixXd& m0 = c.integration.monodromy;
     const MatrixXd& m1 = d.integration.monodromy;
@@ -1905,9 +1940,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     more.precision(3);
     more << " (CVODE at rtol " << tight.rtol << ": its monodromy moved by " << d.cvode_change
          << " from rtol " << c.cvode_rtol << ")";
-    // Into the first clause of the message, before any "; not attainable".
-    const size_t cut = d.message.find("; not attainable");
-    d.message.insert(cut == std::string::npos ? d.message.size() : cut, more.str());
+    remark(&d, more.str());
     c = std::move(d);
   }
   return c;

@@ -25,6 +25,7 @@
 #include <cmath>
 #include <complex>
 #include <cstdlib>
+#include <string>
 #include <vector>
 
 namespace vbif::vehicle {
@@ -165,11 +166,29 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
   bool second_pd = false;
   for (const LabelledOrbit& lo : r.labelled) {
     ASSERT_TRUE(lo.checked) << lo.label;
+    // The PD next to the fold of cycles: shooting in 8 segments (its
+    // closure in one is above 1e-8) the multipliers differ by 1.3e-6; the
+    // retry in 64 segments agrees at CVODE's rtol 1e-11 (9.6e-8). Before
+    // that retry it agreed only at rtol 1e-12, by 6.3e-7.
     if (lo.label == "PD" && std::abs(lo.point.param - 488.5177) < 1e-3) {
       second_pd = true;
       EXPECT_TRUE(lo.check.agree) << lo.check.message;
-      EXPECT_LT(lo.check.cvode_rtol, 1e-11) << lo.check.message;
-      EXPECT_GT(lo.check.cvode_change, 0.0) << lo.check.message;
+      EXPECT_EQ(lo.check.segments, 64) << lo.check.message;
+      EXPECT_EQ(lo.check.cvode_rtol, 1e-11) << lo.check.message;
+      EXPECT_NE(lo.check.message.find(" (8 segments: multiplier difference "), std::string::npos)
+          << lo.check.message;
+    }
+    // Where the retry in segments was kept, the message says what the first
+    // run gave, in its first clause.
+    {
+      const std::string& msg = lo.check.message;
+      const size_t at = msg.find(" segments: multiplier difference ");
+      const size_t at1 = msg.find(" segment: multiplier difference ");
+      if (at != std::string::npos || at1 != std::string::npos) {
+        EXPECT_EQ(lo.check.segments, 64) << msg;
+        const size_t limit = msg.find("; not attainable");
+        EXPECT_LT(std::min(at, at1), limit) << msg;
+      }
     }
     // Where CVODE was tightened, the message says so at the end of its
     // first clause: right before "; not attainable" or at its end.
@@ -199,12 +218,19 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
 // tolerance, while the matrices agree to 1.0e-9; with the trivial multiplier
 // deflated by the orbit's direction (MonodromyCheck::deflated_difference)
 // they agree to O(d) (6.4e-8 measured).
+const OrbitStudyResult& Study15() {
+  static const OrbitStudyResult r = [] {
+    OrbitStudyOptions o;
+    o.from = 500.0;
+    o.to = 520.0;
+    o.steady.seeds = 2;
+    return ContinueOrbits5(SingleTrack5(), 15.0 * M_PI / 180.0, o);
+  }();
+  return r;
+}
+
 TEST(CarOrbits, FoldOfCyclesAtFifteenDegreesAgreesWithCvodeDeflated) {
-  OrbitStudyOptions o;
-  o.from = 500.0;
-  o.to = 520.0;
-  o.steady.seeds = 2;
-  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), 15.0 * M_PI / 180.0, o);
+  const OrbitStudyResult& r = Study15();
   const LabelledOrbit* lpc = nullptr;
   for (const LabelledOrbit& lo : r.labelled)
     if (lo.label == "LPC") lpc = &lo;
@@ -217,6 +243,30 @@ TEST(CarOrbits, FoldOfCyclesAtFifteenDegreesAgreesWithCvodeDeflated) {
   EXPECT_GT(lpc->check.multiplier_difference, 1e-6) << lpc->check.message;
   EXPECT_LT(lpc->check.deflated_difference, 1e-6) << lpc->check.message;
   EXPECT_TRUE(lpc->check.agree) << lpc->check.message;
+}
+
+// gamma = 15 deg: the second grazing point (NSM near 515.18 N m, after the
+// PD). Its multipliers are ill-conditioned as eigenvalues of the assembled
+// monodromy (condition number 1.8e4): CVODE's single shooting differs from
+// the collocation by 1.1e-4 even at rtol 1e-13, with the matrices 2e-7
+// apart. Shot in 64 segments from the orbit's mesh points (each factor from
+// Phi = I, the product eigensolver on the factors), it agrees at rtol 1e-11
+// to 1.4e-8. The check's own tolerance is the bound.
+TEST(CarOrbits, GrazingOrbitAtFifteenDegreesAgreesWithCvodeInSegments) {
+  const OrbitStudyResult& r = Study15();
+  const LabelledOrbit* nsm = nullptr;
+  for (const LabelledOrbit& lo : r.labelled)
+    if (lo.label == "NSM" && std::abs(lo.point.param - 515.1816) < 2e-3) nsm = &lo;
+  ASSERT_NE(nsm, nullptr);
+  ASSERT_TRUE(nsm->checked);
+  EXPECT_TRUE(nsm->check.agree) << nsm->check.message;
+  EXPECT_EQ(nsm->check.segments, 64) << nsm->check.message;
+  EXPECT_LT(nsm->check.multiplier_difference, 1e-6) << nsm->check.message;
+  // What one segment gave is in the message, and it did not agree.
+  const std::string key = " (1 segment: multiplier difference ";
+  const size_t at = nsm->check.message.find(key);
+  ASSERT_NE(at, std::string::npos) << nsm->check.message;
+  EXPECT_GT(std::stod(nsm->check.message.substr(at + key.size())), 1e-6) << nsm->check.message;
 }
 
 TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {

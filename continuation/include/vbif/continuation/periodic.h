@@ -176,7 +176,17 @@ struct MonodromyCheck {
   std::string message;
 };
 
-// Where the two disagree, CVODE got round the orbit, and the collocation
+// Where single shooting got round the orbit and does not agree, CVODE's
+// side is computed again by multiple shooting over 64 segments (at most one
+// per mesh interval) from the orbit's states at mesh points, and kept if it
+// agrees or comes closer (the message says what one segment gave): each
+// factor is integrated from Phi = I, so that CVODE's error is relative to
+// each factor rather than to Phi's transient growth over the period, and the
+// product eigensolver keeps the multipliers that are ill-conditioned as
+// eigenvalues of the assembled matrix (the car's PD at 463.512 N m,
+// gamma = 5 deg: 2.6e-6 with one segment even at rtol 1e-13, 7.3e-10 with
+// 64 at 1e-11).
+// Where the two then disagree, CVODE got round the orbit, and the collocation
 // resolves it (its trivial multiplier within tol of 1) or the matrices agree
 // (ill-conditioned multipliers, as next to a fold of cycles), CVODE's side
 // is integrated again at rtol and atol / 10 and then / 100 (not below rtol
