@@ -218,6 +218,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   run["options"] = {{"ntst", p.ntst}, {"ncol", p.ncol}, {"collocation", ToString(p.points)},
                     {"ds", p.ds}, {"ds_min", p.ds_min}, {"ds_max", p.ds_max}, {"max_steps", p.max_steps}, {"adapt_every", p.adapt_every},
                     {"adapt_above", p.adapt_above}, {"quadratic_predictor", p.quadratic_predictor},
+                    {"deflate_trivial", p.deflate_trivial},
                     {"tol_stability", p.tol_stability}, {"trivial_tol", p.trivial_tol},
                     {"product_floquet_above", p.product_floquet_above}, {"refine", refine},
                     {"seeds", seeds}, {"monodromy_tol", so.monodromy_tol}, {"threads", p.threads}};

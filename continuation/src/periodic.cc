@@ -119,6 +119,190 @@ bool NeedsProduct(const FloquetResult& f, double above) {
   return !f.ok || std::abs(f.multipliers[0]) > above || f.trivial_distance > 1e-3;
 }
 
+// The multipliers of a monodromy matrix m with the trivial one deflated
+// (Lust, Improved numerical Floquet multipliers, Int. J. Bifurcation Chaos
+// 11, 2001): with q1 = f(x(0)) / |f(x(0))|, the exact monodromy's trivial
+// eigenvector, completed to an orthonormal basis [q1 Q2], Q^T m Q is block
+// upper triangular up to Q2^T (m q1 - q1), the discretisation's error, so
+// the multipliers are q1^T m q1 (the trivial one) and the eigenvalues of
+// Q2^T m Q2, which that error does not touch. Next to a fold of cycles the
+// multiplier 1 is double and defective: a perturbation d of m moves the
+// eigenvalues of m by ~sqrt(d), these by O(d). Empty for f(x(0)) = 0.
+VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
+  const int n = static_cast<int>(m.rows());
+  if (!(f0.norm() > 0.0) || !m.allFinite()) return VectorXcd();
+  const MatrixXd q = Eigen::HouseholderQR<MatrixXd>(f0).householderQ() * MatrixXd::Identity(n, n);
+  VectorXcd mu(n);
+  mu[0] = q.col(0).dot(m * q.col(0));
+  if (n > 1) {
+    const MatrixXd m22 = q.rightCols(n - 1).transpose() * m * q.rightCols(n - 1);
+    Eigen::EigenSolver<MatrixXd> es(m22, false);
+    if (es.info() != Eigen::Success) return VectorXcd();
+    mu.tail(n - 1) = es.eigenvalues();
+    std::stable_sort(mu.data() + 1, mu.data() + n,
+                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+  }
+  return mu;
+}
+
+// The same per interval for the product eigensolver: with f_j = f(u(t_j))
+// at the mesh points (f_ntst = f_0) and orthonormal bases Q_j = [q_j ...],
+// q_j = f_j / |f_j|, each factor becomes Q_{j+1}^T T_j Q_j, block upper
+// triangular up to its own error (the exact transfer maps f_j to f_{j+1});
+// the trivial multiplier is the product of their (1,1) entries
+// (telescoping to 1 for the exact factors), the others the product
+// eigenvalues of their trailing (n-1) x (n-1) blocks, which keep the
+// relative accuracy of the factors. Empty where an f_j is zero or a factor
+// is not finite.
+// One factor's change of basis: Q_{k+1}^T T Q_k, with Q = I - beta v v^T
+// the Householder reflection whose first column is +-q (v = q + sign(q_1)
+// e_1, beta = 2 / v^T v). Mat: fixed n x n (2..6) or dynamic.
+template <class Mat, class Vec>
+void DeflateFactor(const Mat& t, const Vec& v0, double b0, const Vec& v1, double b1, Mat* out) {
+  Mat x = t;
+  x.noalias() -= b0 * (t * v0) * v0.transpose();         // T Q_k
+  *out = x;
+  out->noalias() -= b1 * v1 * (v1.transpose() * x);      // Q_{k+1}^T (T Q_k), Q symmetric
+}
+
+template <class Mat, class Vec>
+VectorXcd DeflatedProductOf(const std::vector<MatrixXd>& factors, const MatrixXd& f, int n) {
+  const int k_count = static_cast<int>(factors.size());
+  std::vector<Vec> v(k_count + 1, Vec::Zero(n));
+  std::vector<double> beta(k_count + 1, 0.0);
+  for (int k = 0; k < k_count; ++k) {
+    const double norm = f.col(k).norm();
+    if (!(norm > 0.0) || !std::isfinite(norm) || !factors[k].allFinite()) return VectorXcd();
+    v[k] = f.col(k) / norm;
+    v[k][0] += v[k][0] < 0.0 ? -1.0 : 1.0;
+    beta[k] = 2.0 / v[k].squaredNorm();
+  }
+  v[k_count] = v[0];
+  beta[k_count] = beta[0];
+  double lg = 0.0;
+  bool negative = false;
+  std::vector<MatrixXd> blocks(n > 1 ? k_count : 0);
+  Mat t = Mat::Zero(n, n);
+  for (int k = 0; k < k_count; ++k) {
+    DeflateFactor<Mat, Vec>(Mat(factors[k]), v[k], beta[k], v[k + 1], beta[k + 1], &t);
+    if (!(t(0, 0) != 0.0)) return VectorXcd();
+    lg += std::log(std::abs(t(0, 0)));
+    negative = negative != (t(0, 0) < 0.0);
+    if (n > 1) blocks[k] = t.bottomRightCorner(n - 1, n - 1);
+  }
+  VectorXcd mu(n);
+  mu[0] = (negative ? -1.0 : 1.0) * std::exp(std::min(lg, 690.0));
+  if (n > 1) {
+    const ProductEigenvalues pe = PeriodicProductEigenvalues(blocks);
+    mu.tail(n - 1) = pe.values;
+    std::stable_sort(mu.data() + 1, mu.data() + n,
+                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+  }
+  return mu;
+}
+
+VectorXcd DeflatedProductMultipliers(const std::vector<MatrixXd>& factors, const MatrixXd& f) {
+  const int k_count = static_cast<int>(factors.size());
+  if (k_count == 0 || f.cols() != k_count + 1) return VectorXcd();
+  const int n = static_cast<int>(f.rows());
+  switch (n) {
+    case 2: return DeflatedProductOf<Eigen::Matrix2d, Eigen::Vector2d>(factors, f, n);
+    case 3: return DeflatedProductOf<Eigen::Matrix3d, Eigen::Vector3d>(factors, f, n);
+    case 4: return DeflatedProductOf<Eigen::Matrix4d, Eigen::Vector4d>(factors, f, n);
+    case 5:
+      return DeflatedProductOf<Eigen::Matrix<double, 5, 5>, Eigen::Matrix<double, 5, 1>>(factors, f, n);
+    case 6:
+      return DeflatedProductOf<Eigen::Matrix<double, 6, 6>, Eigen::Matrix<double, 6, 1>>(factors, f, n);
+    default: return DeflatedProductOf<MatrixXd, VectorXd>(factors, f, n);
+  }
+}
+
+// ClassifyMultipliers for a set whose first entry is the trivial multiplier
+// (DeflatedMultipliers, DeflatedProductMultipliers): sorted by decreasing
+// modulus, with the trivial one tracked rather than taken as the nearest 1.
+FloquetResult ClassifyDeflated(const VectorXcd& mu, double tol_stability) {
+  FloquetResult r;
+  r.ok = mu.allFinite();
+  const int n = static_cast<int>(mu.size());
+  std::vector<int> order(n);
+  for (int i = 0; i < n; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&mu](int a, int b) { return std::abs(mu[a]) > std::abs(mu[b]); });
+  r.multipliers.resize(n);
+  for (int i = 0; i < n; ++i) {
+    r.multipliers[i] = mu[order[i]];
+    if (order[i] == 0) r.trivial_index = i;
+  }
+  r.trivial_distance = n ? std::abs(mu[0] - 1.0) : 0.0;
+  for (int i = 0; i < n; ++i)
+    if (i != r.trivial_index && std::abs(r.multipliers[i]) > 1.0 + tol_stability) ++r.n_unstable;
+  return r;
+}
+
+// The multipliers of the collocation system's last solve: the pencil's, or
+// the product eigensolver's over the transfer matrices where NeedsProduct
+// (*product set then); with the trivial one deflated (DeflatedMultipliers
+// of the monodromy, or DeflatedProductMultipliers; f_at(k, &f) gives
+// f(u(t_k)) at mesh point k, false where undefined) where two or more
+// plain multipliers lie within kDeflateWithin of 1 (the nearly double 1 of
+// a fold of cycles, split by ~sqrt(d) for a collocation error d: 1.6e-8 on
+// the quintic normal form's fold, 1.5e-5 on the car's at 15 deg) and the
+// deflated trivial one does too. Elsewhere the plain trivial multiplier is
+// off by O(d) as well, and its distance from 1 is the better error
+// indicator: on strongly non-normal monodromies (the car's grazing orbits,
+// |M| up to 1e17) the deflated trivial multiplier, a product of per-interval
+// Rayleigh quotients, stays near 1 where the others are off (1e-10 against
+// a matrix difference of 1e-5 from CVODE's), and where the plain product
+// has lost the trivial multiplier altogether (-2.4e7 and -2e-6 against a
+// deflated 1.00002 and -0.73) it would hide that the orbit's linearisation
+// is not resolved.
+constexpr double kDeflateWithin = 1e-2;
+FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stability, double above,
+                                bool deflate,
+                                const std::function<bool(int, VectorXd*)>& f_at, bool* product) {
+  *product = false;
+  FloquetResult r = ClassifyMultipliers(sys.Multipliers(), tol_stability);
+  std::vector<MatrixXd> factors;
+  if (NeedsProduct(r, above)) {
+    // A singular interval block gives non-finite factors, which the
+    // product eigensolver rejects (invalid_argument): keep the pencil's
+    // multipliers then (their trivial distance flags them).
+    factors = sys.TransferMatrices();
+    bool finite = !factors.empty();
+    for (const MatrixXd& f : factors) finite = finite && f.allFinite();
+    if (finite) {
+      r = ClassifyMultipliers(PeriodicProductEigenvalues(factors).values, tol_stability);
+      *product = true;
+    }
+  }
+  int near_one = 0;
+  for (int i = 0; i < r.multipliers.size(); ++i)
+    if (std::abs(r.multipliers[i] - 1.0) <= kDeflateWithin) ++near_one;
+  if (!deflate || near_one < 2) return r;
+  const int n = sys.n();
+  VectorXcd mu;
+  if (*product) {
+    const int nt = static_cast<int>(factors.size());
+    MatrixXd f(n, nt + 1);
+    VectorXd fk(n);
+    for (int k = 0; k < nt; ++k) {
+      if (!f_at(k, &fk)) return r;
+      f.col(k) = fk;
+    }
+    f.col(nt) = f.col(0);
+    mu = DeflatedProductMultipliers(factors, f);
+  } else {
+    VectorXd f0(n);
+    if (!f_at(0, &f0)) return r;
+    mu = DeflatedMultipliers(sys.Monodromy(), f0);
+  }
+  if (mu.size() != n || !mu.allFinite()) return r;
+  FloquetResult d = ClassifyDeflated(mu, tol_stability);
+  if (!(d.trivial_distance <= kDeflateWithin)) return r;
+  d.message = r.message;
+  return d;
+}
+
 // One point of the continuation: packed unknowns, unit tangent and data.
 struct State {
   VectorXd u, t;
@@ -408,20 +592,18 @@ class Engine {
     s->u = u;
     s->t = t / nt;
     const auto tf = std::chrono::steady_clock::now();
-    s->floquet = ClassifyMultipliers(sys_->Multipliers(), o_.tol_stability);
-    if (NeedsProduct(s->floquet, o_.product_floquet_above)) {
-      // A singular interval block gives non-finite factors, which the
-      // product eigensolver rejects (invalid_argument): keep the pencil's
-      // multipliers then (their trivial distance flags them).
-      const std::vector<MatrixXd> factors = sys_->TransferMatrices();
-      bool finite = !factors.empty();
-      for (const MatrixXd& f : factors) finite = finite && f.allFinite();
-      if (finite) {
-        const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
-        s->floquet = ClassifyMultipliers(pe.values, o_.tol_stability);
-        ++diag_->product_floquet;
-      }
-    }
+    bool product = false;
+    VectorXd params = params_;
+    params[pidx_] = u[nn() + 1];
+    const int ncol = sys_->ncol();
+    s->floquet = SystemMultipliers(
+        *sys_, o_.tol_stability, o_.product_floquet_above, o_.deflate_trivial,
+        [&](int k, VectorXd* f) {
+          return vf_.F(u.segment(static_cast<Eigen::Index>(k) * ncol * sys_->n(), sys_->n()), params,
+                       f) == EvalStatus::kOk;
+        },
+        &product);
+    if (product) ++diag_->product_floquet;
     diag_->floquet_time +=
         std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
     s->pd = PdTest(s->floquet.multipliers);
@@ -1478,7 +1660,7 @@ FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double to
 }
 
 FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
-                                 int param_index, double tol_stability) {
+                                 int param_index, double tol_stability, bool deflate_trivial) {
   try {
     orbit.Validate(vf.dim(), vf.num_params());
   } catch (const std::invalid_argument& e) {
@@ -1510,13 +1692,14 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
     r.message = "singular collocation system";
     return r;
   }
-  r = ClassifyMultipliers(sys.Multipliers(), tol_stability);
-  if (NeedsProduct(r, 1e3)) {
-    const std::vector<MatrixXd> factors = sys.TransferMatrices();
-    bool finite = !factors.empty();
-    for (const MatrixXd& f : factors) finite = finite && f.allFinite();
-    if (finite) r = ClassifyMultipliers(PeriodicProductEigenvalues(factors).values, tol_stability);
-  }
+  bool product = false;
+  r = SystemMultipliers(
+      sys, tol_stability, 1e3, deflate_trivial,
+      [&](int k, VectorXd* f) {
+        return vf.F(orbit.profile.col(static_cast<Eigen::Index>(k) * orbit.ncol), orbit.params, f) ==
+               EvalStatus::kOk;
+      },
+      &product);
   r.monodromy = sys.Monodromy();
   r.message = r.ok ? "ok" : "non-finite multipliers";
   return r;
@@ -1542,32 +1725,6 @@ double MatchedDifference(const VectorXcd& a, const VectorXcd& b) {
     worst = std::max(worst, bd / std::max(1.0, std::abs(a[i])));
   }
   return worst;
-}
-
-// The multipliers of a monodromy matrix m with the trivial one deflated
-// (Lust, Improved numerical Floquet multipliers, Int. J. Bifurcation Chaos
-// 11, 2001): with q1 = f(x(0)) / |f(x(0))|, the exact monodromy's trivial
-// eigenvector, completed to an orthonormal basis [q1 Q2], Q^T m Q is block
-// upper triangular up to Q2^T (m q1 - q1), the discretisation's error, so
-// the multipliers are q1^T m q1 (the trivial one) and the eigenvalues of
-// Q2^T m Q2, which that error does not touch. Next to a fold of cycles the
-// multiplier 1 is double and defective: a perturbation d of m moves the
-// eigenvalues of m by ~sqrt(d), these by O(d). Empty for f(x(0)) = 0.
-VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
-  const int n = static_cast<int>(m.rows());
-  if (!(f0.norm() > 0.0) || !m.allFinite()) return VectorXcd();
-  const MatrixXd q = Eigen::HouseholderQR<MatrixXd>(f0).householderQ() * MatrixXd::Identity(n, n);
-  VectorXcd mu(n);
-  mu[0] = q.col(0).dot(m * q.col(0));
-  if (n > 1) {
-    const MatrixXd m22 = q.rightCols(n - 1).transpose() * m * q.rightCols(n - 1);
-    Eigen::EigenSolver<MatrixXd> es(m22, false);
-    if (es.info() != Eigen::Success) return VectorXcd();
-    mu.tail(n - 1) = es.eigenvalues();
-    std::stable_sort(mu.data() + 1, mu.data() + n,
-                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
-  }
-  return mu;
 }
 
 // The largest difference between the means of matched clusters of the two
@@ -1881,7 +2038,9 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
                               const CvodeOptions& cvode) {
   if (!(tol > 0.0)) Invalid("tol must be > 0");
-  const FloquetResult collocation = FloquetMultipliers(vf, orbit, 0);
+  // The plain eigenvalues, as CVODE's (the deflated ones of both are
+  // compared as well).
+  const FloquetResult collocation = FloquetMultipliers(vf, orbit, 0, 1e-6, false);
   MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation);
   // Into the message's first clause, before any "; not attainable".
   const auto remark = [](MonodromyCheck* m, const std::string& text) {

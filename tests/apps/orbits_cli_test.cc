@@ -89,6 +89,7 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
   EXPECT_EQ(run["command"], "orbits");
   EXPECT_TRUE(run["options"]["quadratic_predictor"].get<bool>());
+  EXPECT_TRUE(run["options"]["deflate_trivial"].get<bool>());
   ASSERT_EQ(run["branches"].size(), 1u);
   EXPECT_NEAR(run["branches"][0]["hopf"]["Md"].get<double>(), 487.514, 2e-3);
   bool g = false;

@@ -470,7 +470,8 @@ TEST(PeriodicOrbits, AdaptedMeshHasPointsOnTheSwitchingCrossings) {
 // (r^2 = 1) down in mu through the fold of cycles, stopped on the inner
 // branch before it reaches the (subcritical) Hopf point at mu = 0, where
 // the amplitude vanishes.
-PeriodicResult QuinticThroughTheFold(const VectorField& vf, double trivial_tol = 1e-2) {
+PeriodicResult QuinticThroughTheFold(const VectorField& vf, double trivial_tol = 1e-2,
+                                     bool deflate_trivial = true) {
   PeriodicOrbit start;
   start.mesh = UniformMesh(40);
   start.ncol = 4;
@@ -489,6 +490,7 @@ PeriodicResult QuinticThroughTheFold(const VectorField& vf, double trivial_tol =
   o.p_max = 0.1;
   o.max_steps = 60;
   o.trivial_tol = trivial_tol;
+  o.deflate_trivial = deflate_trivial;
   return ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
 }
 
@@ -519,16 +521,15 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   EXPECT_EQ(r.branch.points.back().n_unstable, 1);
 }
 
-// At the located fold the double multiplier 1 is split by ~sqrt(d) (d: the
-// error of the collocation monodromy; measured 1.6e-8 here) while the
-// orbits either side have their trivial multipliers within 1e-8 of 1. With
-// trivial_tol = 1e-8 the fold's own trivial multiplier fails it, the steps
-// across it are retried, and on the last attempt the mean of the pair (off
-// by O(d)) reports it, at the exact mu = -1/4. (Before, it was dropped as
-// unexplained.)
+// Without the deflation (deflate_trivial = false), at the located fold the
+// double multiplier 1 is split by ~sqrt(d) (d: the error of the collocation
+// monodromy; measured 1.6e-8 here) while the orbits either side have their
+// trivial multipliers within 1e-8 of 1. With trivial_tol = 1e-8 the fold's
+// own trivial multiplier fails it, and the mean of the pair (off by O(d))
+// reports it, at the exact mu = -1/4.
 TEST(PeriodicOrbits, FoldOfCyclesIsJudgedByTheMeanOfItsDoubleMultiplier) {
   const VectorField vf = MakeVectorField(QuinticNormalForm{});
-  const PeriodicResult r = QuinticThroughTheFold(vf, 1e-8);
+  const PeriodicResult r = QuinticThroughTheFold(vf, 1e-8, false);
   EXPECT_EQ(r.status, ContinuationStatus::kObserverStopped) << r.message;
   const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
   ASSERT_NE(lpc, nullptr) << (r.diagnostics.unexplained.empty() ? r.message
@@ -547,6 +548,39 @@ TEST(PeriodicOrbits, FoldOfCyclesIsJudgedByTheMeanOfItsDoubleMultiplier) {
   EXPECT_EQ(r.diagnostics.unexplained_retries, 0);
   EXPECT_TRUE(r.diagnostics.unexplained.empty())
       << (r.diagnostics.unexplained.empty() ? "" : r.diagnostics.unexplained[0]);
+}
+
+// With the trivial multiplier deflated (the default), the same fold's
+// multipliers are the deflated trivial one and the fold's, both real and
+// both 1 to O(d) rather than split by ~sqrt(d): no split pair to judge, the
+// fold's own trivial multiplier passes trivial_tol = 1e-8. The exact
+// multipliers there are 1 (trivial) and exp(2 r^2 (1 - 2 r^2) T) = 1 at
+// r^2 = 1/2. Measured: 1 + 1.1e-14 and 1 - 1.3e-14 (the plain pair: 1 +-
+// 1.6e-8).
+TEST(PeriodicOrbits, FoldOfCyclesHasBothMultipliersAtOneWithTheTrivialOneDeflated) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  const PeriodicResult r = QuinticThroughTheFold(vf, 1e-8);
+  EXPECT_EQ(r.status, ContinuationStatus::kObserverStopped) << r.message;
+  const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
+  ASSERT_NE(lpc, nullptr) << (r.diagnostics.unexplained.empty() ? r.message
+                                                                 : r.diagnostics.unexplained[0]);
+  const auto& mu = lpc->point.multipliers;
+  ASSERT_EQ(mu.size(), 2);
+  // Both 1 to the collocation's error (~1e-12 at ntst = 40).
+  EXPECT_LT(std::abs(mu[0] - 1.0), 1e-12);
+  EXPECT_LT(std::abs(mu[1] - 1.0), 1e-12);
+  EXPECT_LT(lpc->point.trivial_distance, 1e-12);
+  // The plain eigenvalues of the same orbit split by ~sqrt(d).
+  const FloquetResult plain = FloquetMultipliers(vf, lpc->point.orbit, 0, 1e-6, false);
+  ASSERT_EQ(plain.multipliers.size(), 2);
+  EXPECT_GT(std::abs(plain.multipliers[0] - 1.0), 1e-9);
+  EXPECT_GT(std::abs(plain.multipliers[1] - 1.0), 1e-9);
+  EXPECT_NEAR(lpc->point.param, -0.25, 1e-9);
+  EXPECT_EQ(lpc->n_unstable_before, 0);
+  EXPECT_EQ(lpc->n_unstable_after, 1);
+  EXPECT_EQ(lpc->message.find("split"), std::string::npos) << lpc->message;
+  EXPECT_EQ(r.diagnostics.unexplained_retries, 0);
+  EXPECT_TRUE(r.diagnostics.unexplained.empty());
 }
 
 // At the fold of cycles the multiplier 1 is double and defective (a Jordan

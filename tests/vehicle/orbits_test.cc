@@ -214,10 +214,14 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
 
 // gamma = 15 deg: the subcritical branch's fold of cycles (514.905 N m).
 // Its multiplier 1 is double and defective: the plain eigenvalues of the
-// two monodromies differ by ~sqrt(d) (2.7e-4 measured), far past the 1e-6
-// tolerance, while the matrices agree to 1.0e-9; with the trivial multiplier
+// two monodromies differ by ~sqrt(d) (1.8e-4 measured), far past the 1e-6
+// tolerance, while the matrices agree to 2.9e-10; with the trivial multiplier
 // deflated by the orbit's direction (MonodromyCheck::deflated_difference)
-// they agree to O(d) (6.4e-8 measured).
+// they agree to O(d) (1.9e-8 measured). The multipliers reported for the
+// orbit are the deflated ones (PeriodicOptions::deflate_trivial): the
+// trivial one and the fold's, 1 + 2.1e-11 and 1 + 8.5e-9 (plain: 1 +-
+// 1.5e-5 i), so the labelled orbit's trivial distance meets the refinement
+// goal (1e-7) on 240 intervals rather than never (1920 before).
 const OrbitStudyResult& Study15() {
   static const OrbitStudyResult r = [] {
     OrbitStudyOptions o;
@@ -243,6 +247,12 @@ TEST(CarOrbits, FoldOfCyclesAtFifteenDegreesAgreesWithCvodeDeflated) {
   EXPECT_GT(lpc->check.multiplier_difference, 1e-6) << lpc->check.message;
   EXPECT_LT(lpc->check.deflated_difference, 1e-6) << lpc->check.message;
   EXPECT_TRUE(lpc->check.agree) << lpc->check.message;
+  // Both multipliers at the fold are 1 to the refinement goal.
+  int at_one = 0;
+  for (const auto& mu : lpc->point.multipliers) at_one += std::abs(mu - 1.0) < 1e-7;
+  EXPECT_EQ(at_one, 2);
+  EXPECT_LT(lpc->point.trivial_distance, 1e-7);
+  EXPECT_EQ(lpc->point.n_unstable, 0);
 }
 
 // gamma = 15 deg: the second grazing point (NSM near 515.18 N m, after the

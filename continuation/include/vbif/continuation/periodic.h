@@ -64,7 +64,8 @@ struct FloquetResult {
   Eigen::MatrixXd monodromy;
   // The multipliers, sorted by decreasing modulus.
   Eigen::VectorXcd multipliers;
-  // Index of the trivial multiplier (nearest 1) and |mu_trivial - 1|.
+  // Index of the trivial multiplier (the deflated one, or else the one
+  // nearest 1) and |mu_trivial - 1|.
   int trivial_index = -1;
   double trivial_distance = 0.0;
   // Non-trivial multipliers with |mu| > 1 + tol_stability.
@@ -73,10 +74,13 @@ struct FloquetResult {
 
 // Multipliers from the collocation system at a solution `orbit` (its mesh,
 // ncol, period and params; param_index only selects the border column and
-// does not affect the result). Throws std::invalid_argument on an orbit
-// inconsistent with vf ("orbit.<field>"), or on param_index out of range.
+// does not affect the result), with the trivial one deflated unless
+// deflate_trivial is false (PeriodicOptions::deflate_trivial). Throws
+// std::invalid_argument on an orbit inconsistent with vf ("orbit.<field>"),
+// or on param_index out of range.
 FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
-                                 int param_index = 0, double tol_stability = 1e-6);
+                                 int param_index = 0, double tol_stability = 1e-6,
+                                 bool deflate_trivial = true);
 
 // Eigenvalues of a product P = M_{K-1} ... M_0 of n x n factors without
 // forming P (which loses every eigenvalue below eps |mu_max| once the moduli
@@ -317,6 +321,24 @@ struct PeriodicOptions {
   // pencil's largest modulus exceeds this or it lost the trivial multiplier
   // (|mu_trivial - 1| > 1e-3).
   double product_floquet_above = 1e3;
+  // The trivial multiplier deflated from the reported multipliers (Lust,
+  // Improved numerical Floquet multipliers, IJBC 11, 2001): the exact
+  // monodromy maps the orbit's direction f(u(0)) to itself, so in an
+  // orthonormal basis [q1 Q2] with q1 = f(u(0)) / |f(u(0))| it is block upper
+  // triangular; the discretisation's error d fills in Q2^T M q1. The
+  // multipliers are then taken as q1^T M q1 (the trivial one) and the
+  // eigenvalues of Q2^T M Q2, which that error does not touch; with the
+  // product eigensolver, per interval from f(u(t_j)) (Q_{j+1}^T T_j Q_j). At a
+  // fold of cycles, where the multiplier 1 is double and defective, the
+  // plain eigenvalues split by ~sqrt(d) (1 +- 1.5e-5 i at the car's LPC at
+  // gamma = 15 deg) and these move by O(d). Only where that is the case:
+  // two or more plain multipliers within 1e-2 of 1 (and the deflated trivial
+  // one too). Elsewhere the plain eigenvalues are reported; their trivial
+  // distance is the error indicator (trivial_tol, mesh adaptation), which
+  // the deflated trivial multiplier is not: on strongly non-normal
+  // monodromies it stays near 1 where the others are off. false: the plain
+  // eigenvalues everywhere.
+  bool deflate_trivial = true;
   // An orbit whose trivial multiplier is farther than this from 1 has
   // unreliable multipliers (the stiff or fast segments of the orbit are
   // under-resolved, or the product is too ill-conditioned): its stability is
