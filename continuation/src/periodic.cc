@@ -119,6 +119,8 @@ bool NeedsProduct(const FloquetResult& f, double above) {
   return !f.ok || std::abs(f.multipliers[0]) > above || f.trivial_distance > 1e-3;
 }
 
+}  // namespace
+
 // The multipliers of a monodromy matrix m with the trivial one deflated
 // (Lust, Improved numerical Floquet multipliers, Int. J. Bifurcation Chaos
 // 11, 2001): with q1 = f(x(0)) / |f(x(0))|, the exact monodromy's trivial
@@ -157,6 +159,8 @@ VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
 // One factor's change of basis: Q_{k+1}^T T Q_k, with Q = I - beta v v^T
 // the Householder reflection whose first column is +-q (v = q + sign(q_1)
 // e_1, beta = 2 / v^T v). Mat: fixed n x n (2..6) or dynamic.
+namespace {
+
 template <class Mat, class Vec>
 void DeflateFactor(const Mat& t, const Vec& v0, double b0, const Vec& v1, double b1, Mat* out) {
   Mat x = t;
@@ -201,6 +205,8 @@ VectorXcd DeflatedProductOf(const std::vector<MatrixXd>& factors, const MatrixXd
   return mu;
 }
 
+}  // namespace
+
 VectorXcd DeflatedProductMultipliers(const std::vector<MatrixXd>& factors, const MatrixXd& f) {
   const int k_count = static_cast<int>(factors.size());
   if (k_count == 0 || f.cols() != k_count + 1) return VectorXcd();
@@ -216,6 +222,8 @@ VectorXcd DeflatedProductMultipliers(const std::vector<MatrixXd>& factors, const
     default: return DeflatedProductOf<MatrixXd, VectorXd>(factors, f, n);
   }
 }
+
+namespace {
 
 // ClassifyMultipliers for a set whose first entry is the trivial multiplier
 // (DeflatedMultipliers, DeflatedProductMultipliers): sorted by decreasing

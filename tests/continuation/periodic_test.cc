@@ -26,11 +26,14 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <algorithm>
 
 #include <cmath>
 #include <complex>
 #include <memory>
 #include <numbers>
+#include <random>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -581,6 +584,104 @@ TEST(PeriodicOrbits, FoldOfCyclesHasBothMultipliersAtOneWithTheTrivialOneDeflate
   EXPECT_EQ(lpc->message.find("split"), std::string::npos) << lpc->message;
   EXPECT_EQ(r.diagnostics.unexplained_retries, 0);
   EXPECT_TRUE(r.diagnostics.unexplained.empty());
+}
+
+// The deflation per interval (DeflatedProductMultipliers: each transfer
+// matrix in the bases of f(u(t_j)) and f(u(t_{j+1}))) at the same fold:
+// its two multipliers are 1 to the same O(d) as with the monodromy
+// deflated (DeflatedMultipliers), against the plain pair's ~sqrt(d).
+TEST(PeriodicOrbits, FoldOfCyclesDeflatedPerInterval) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  const PeriodicResult r = QuinticThroughTheFold(vf);
+  const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
+  ASSERT_NE(lpc, nullptr) << r.message;
+  const PeriodicOrbit& o = lpc->point.orbit;
+  CollocationSystem sys(vf, 0, o.mesh, o.ncol, o.points);
+  const VectorXd u = sys.Pack(o);
+  ASSERT_EQ(sys.Linearize(u, o.params), EvalStatus::kOk);
+  Eigen::MatrixXd border = Eigen::MatrixXd::Zero(2, sys.size());
+  VectorXd prow, du;
+  sys.IntegralRow(u.head(sys.size() - 2), true, &prow);
+  border.row(0).head(sys.size() - 2) = prow.transpose();
+  border(1, sys.size() - 2) = 1.0;  // T fixed (p is singular at the fold)
+  ASSERT_TRUE(sys.Solve(border, Eigen::Vector2d::Zero(), true, &du));
+  const std::vector<Eigen::MatrixXd> factors = sys.TransferMatrices();
+  Eigen::MatrixXd f(2, o.ntst() + 1);
+  for (int j = 0; j < o.ntst(); ++j) {
+    VectorXd fj(2);
+    ASSERT_EQ(vf.F(o.profile.col(j * o.ncol), o.params, &fj), EvalStatus::kOk);
+    f.col(j) = fj;
+  }
+  f.col(o.ntst()) = f.col(0);
+  const Eigen::VectorXcd per_interval = DeflatedProductMultipliers(factors, f);
+  const Eigen::VectorXcd whole = DeflatedMultipliers(sys.Monodromy(), f.col(0));
+  ASSERT_EQ(per_interval.size(), 2);
+  ASSERT_EQ(whole.size(), 2);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_LT(std::abs(per_interval[i] - 1.0), 1e-12) << per_interval.transpose();
+    EXPECT_LT(std::abs(per_interval[i] - whole[i]), 1e-12);
+  }
+}
+
+// DeflatedProductMultipliers on factors of known structure: T_j = Q_{j+1}
+// [[a_j, b_j], [0, D_j]] Q_j^T with Q_j orthogonal, first column f_j / |f_j|
+// (so T_j maps f_j along f_{j+1}), a_j with product 1, D_j = diag(10, 0.1,
+// 2) rotated by a 2 x 2 block: the product's multipliers are exactly 1 and
+// 1e20, 1e-20, 2^20. The deflated ones keep every one to 1e-12 relative;
+// the eigenvalues of the assembled product lose the one at 1e-20 (below
+// eps x 1e20).
+TEST(PeriodicOrbits, DeflatedProductMultipliersOfKnownFactors) {
+  const int n = 4, k_count = 20;
+  std::mt19937 gen(7);
+  std::normal_distribution<double> nd;
+  Eigen::MatrixXd f(n, k_count + 1);
+  for (int j = 0; j < k_count; ++j)
+    for (int i = 0; i < n; ++i) f(i, j) = nd(gen);
+  f.col(k_count) = f.col(0);
+  std::vector<Eigen::MatrixXd> q(k_count + 1);
+  for (int j = 0; j < k_count; ++j) {
+    Eigen::MatrixXd m(n, n);
+    m.col(0) = f.col(j);
+    for (int c = 1; c < n; ++c)
+      for (int i = 0; i < n; ++i) m(i, c) = nd(gen);
+    Eigen::MatrixXd qj = Eigen::HouseholderQR<Eigen::MatrixXd>(m).householderQ();
+    if (qj.col(0).dot(f.col(j)) < 0.0) qj.col(0) *= -1.0;
+    q[j] = qj;
+  }
+  q[k_count] = q[0];
+  std::vector<Eigen::MatrixXd> factors(k_count);
+  Eigen::MatrixXd product = Eigen::MatrixXd::Identity(n, n);
+  for (int j = 0; j < k_count; ++j) {
+    Eigen::MatrixXd b = Eigen::MatrixXd::Zero(n, n);
+    // a_j alternates 2 and 1/2 (product 1); D_j: a random 2 x 2 similarity of diag(10, 0.1), and 2.
+    b(0, 0) = j % 2 ? 0.5 : 2.0;
+    for (int c = 1; c < n; ++c) b(0, c) = nd(gen);
+    // Rotations that close over the K factors (R_K = R_0), so that the
+    // blocks' product is R_0 diag(1e20, 1e-20) R_0^T.
+    const double th = 2.0 * std::numbers::pi * j / k_count;
+    const double th1 = 2.0 * std::numbers::pi * (j + 1) / k_count;
+    Eigen::Matrix2d rot;
+    rot << std::cos(th), -std::sin(th), std::sin(th), std::cos(th);
+    Eigen::Matrix2d rot1;
+    rot1 << std::cos(th1), -std::sin(th1), std::sin(th1), std::cos(th1);
+    b.block(1, 1, 2, 2) = rot1 * Eigen::Vector2d(10.0, 0.1).asDiagonal() * rot.transpose();
+    b(3, 3) = 2.0;
+    factors[j] = q[j + 1] * b * q[j].transpose();
+    product = factors[j] * product;
+  }
+  const Eigen::VectorXcd mu = DeflatedProductMultipliers(factors, f);
+  ASSERT_EQ(mu.size(), n);
+  EXPECT_NEAR(mu[0].real(), 1.0, 1e-12);
+  std::vector<double> rest = {std::abs(mu[1]), std::abs(mu[2]), std::abs(mu[3])};
+  std::sort(rest.begin(), rest.end());
+  EXPECT_NEAR(rest[0] / 1e-20, 1.0, 1e-12);
+  EXPECT_NEAR(rest[1] / std::pow(2.0, 20), 1.0, 1e-12);
+  EXPECT_NEAR(rest[2] / 1e20, 1.0, 1e-12);
+  // The assembled product's smallest eigenvalue is noise of ~eps x 1e20.
+  Eigen::EigenSolver<Eigen::MatrixXd> es(product, false);
+  double smallest = 1e300;
+  for (int i = 0; i < n; ++i) smallest = std::min(smallest, std::abs(es.eigenvalues()[i]));
+  EXPECT_GT(std::abs(smallest / 1e-20 - 1.0), 1e-3);
 }
 
 // At the fold of cycles the multiplier 1 is double and defective (a Jordan

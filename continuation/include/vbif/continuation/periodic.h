@@ -16,7 +16,9 @@
 //
 // Floquet multipliers come from the condensed collocation Jacobian at every
 // accepted point (collocation.h; Lust 2001). The trivial multiplier is the
-// one nearest 1; n_unstable counts the others with |mu| > 1 + tol_stability.
+// one nearest 1, or, where two lie near 1 (a fold of cycles), the one
+// deflated by the orbit's direction (PeriodicOptions::deflate_trivial);
+// n_unstable counts the others with |mu| > 1 + tol_stability.
 // Test functions (sign changes between consecutive points, located by the
 // Illinois variant of regula falsi on the arclength, every trial re-corrected):
 //  - PD:  prod_i (mu_i + 1) / (|mu_i| + 1) (det(M + I), scaled so that every
@@ -102,6 +104,22 @@ struct ProductEigenvalues {
 // or inconsistent factor.
 ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>& factors,
                                               int max_cycles = 300, double tol = 1e-13);
+
+// The multipliers of a monodromy matrix with the trivial one deflated (Lust,
+// IJBC 11, 2001): with q1 = f0 / |f0| (f0 = f(u(0)), the exact monodromy's
+// trivial eigenvector) completed to an orthonormal basis [q1 Q2], the
+// trivial multiplier q1^T M q1 first, then the eigenvalues of Q2^T M Q2 by
+// decreasing modulus. Empty for f0 = 0 or a non-finite matrix.
+Eigen::VectorXcd DeflatedMultipliers(const Eigen::MatrixXd& monodromy, const Eigen::VectorXd& f0);
+// The same for the product T_{K-1} ... T_0 of transfer matrices, per factor:
+// f (n x (K+1)) holds f(u(t_j)) at the factors' end points (f.col(K) =
+// f.col(0)); each factor in the bases of f_j and f_{j+1} is block upper
+// triangular up to its error; the trivial multiplier is the product of the
+// (1,1) entries, the others the PeriodicProductEigenvalues of the trailing
+// blocks (keeping multipliers spread over many decades). Empty where an f_j
+// is zero or a factor is not finite.
+Eigen::VectorXcd DeflatedProductMultipliers(const std::vector<Eigen::MatrixXd>& factors,
+                                            const Eigen::MatrixXd& f);
 
 // Classifies multipliers (sorting, trivial one, n_unstable) into a result.
 FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability);
