@@ -147,20 +147,11 @@ VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
   return mu;
 }
 
-// The same per interval for the product eigensolver: with f_j = f(u(t_j))
-// at the mesh points (f_ntst = f_0) and orthonormal bases Q_j = [q_j ...],
-// q_j = f_j / |f_j|, each factor becomes Q_{j+1}^T T_j Q_j, block upper
-// triangular up to its own error (the exact transfer maps f_j to f_{j+1});
-// the trivial multiplier is the product of their (1,1) entries
-// (telescoping to 1 for the exact factors), the others the product
-// eigenvalues of their trailing (n-1) x (n-1) blocks, which keep the
-// relative accuracy of the factors. Empty where an f_j is zero or a factor
-// is not finite.
+namespace {
+
 // One factor's change of basis: Q_{k+1}^T T Q_k, with Q = I - beta v v^T
 // the Householder reflection whose first column is +-q (v = q + sign(q_1)
 // e_1, beta = 2 / v^T v). Mat: fixed n x n (2..6) or dynamic.
-namespace {
-
 template <class Mat, class Vec>
 void DeflateFactor(const Mat& t, const Vec& v0, double b0, const Vec& v1, double b1, Mat* out) {
   Mat x = t;
@@ -207,6 +198,15 @@ VectorXcd DeflatedProductOf(const std::vector<MatrixXd>& factors, const MatrixXd
 
 }  // namespace
 
+// The same per interval for the product eigensolver: with f_j = f(u(t_j))
+// at the mesh points (f_ntst = f_0) and orthonormal bases Q_j = [q_j ...],
+// q_j = f_j / |f_j|, each factor becomes Q_{j+1}^T T_j Q_j, block upper
+// triangular up to its own error (the exact transfer maps f_j to f_{j+1});
+// the trivial multiplier is the product of their (1,1) entries
+// (telescoping to 1 for the exact factors; the reflections' signs cancel
+// since Q_ntst = Q_0), the others the product eigenvalues of their
+// trailing (n-1) x (n-1) blocks, which keep the relative accuracy of the
+// factors. Empty where an f_j is zero or a factor is not finite.
 VectorXcd DeflatedProductMultipliers(const std::vector<MatrixXd>& factors, const MatrixXd& f) {
   const int k_count = static_cast<int>(factors.size());
   if (k_count == 0 || f.cols() != k_count + 1) return VectorXcd();
