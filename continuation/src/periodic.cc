@@ -307,7 +307,6 @@ FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stabili
   if (mu.size() != n || !mu.allFinite()) return r;
   FloquetResult d = ClassifyDeflated(mu, tol_stability);
   if (!(d.trivial_distance <= kDeflateWithin)) return r;
-  d.message = r.message;
   return d;
 }
 
