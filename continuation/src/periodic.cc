@@ -119,6 +119,29 @@ bool NeedsProduct(const FloquetResult& f, double above) {
   return !f.ok || std::abs(f.multipliers[0]) > above || f.trivial_distance > 1e-3;
 }
 
+// The Householder reflection Q = I - beta v v^T whose first column is +-f /
+// |f| (v = f / |f| + sign(f_1) e_1, beta = 2 / v^T v). false for f zero or
+// not finite.
+template <class Vec>
+bool Reflector(const Eigen::Ref<const VectorXd>& f, Vec* v, double* beta) {
+  const double norm = f.norm();
+  if (!(norm > 0.0) || !std::isfinite(norm)) return false;
+  *v = f / norm;
+  (*v)[0] += (*v)[0] < 0.0 ? -1.0 : 1.0;
+  *beta = 2.0 / v->squaredNorm();
+  return true;
+}
+
+// One factor's change of basis: Q_{k+1}^T T Q_k with the reflections
+// (v0, b0) and (v1, b1) of Reflector. Mat: fixed n x n (2..6) or dynamic.
+template <class Mat, class Vec>
+void DeflateFactor(const Mat& t, const Vec& v0, double b0, const Vec& v1, double b1, Mat* out) {
+  Mat x = t;
+  x.noalias() -= b0 * (t * v0) * v0.transpose();     // T Q_k
+  *out = x;
+  out->noalias() -= b1 * v1 * (v1.transpose() * x);  // Q_{k+1}^T (T Q_k), Q symmetric
+}
+
 }  // namespace
 
 // The multipliers of a monodromy matrix m with the trivial one deflated
@@ -132,13 +155,15 @@ bool NeedsProduct(const FloquetResult& f, double above) {
 // eigenvalues of m by ~sqrt(d), these by O(d). Empty for f(x(0)) = 0.
 VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
   const int n = static_cast<int>(m.rows());
-  if (!(f0.norm() > 0.0) || !m.allFinite()) return VectorXcd();
-  const MatrixXd q = Eigen::HouseholderQR<MatrixXd>(f0).householderQ() * MatrixXd::Identity(n, n);
+  VectorXd v;
+  double beta = 0.0;
+  if (!m.allFinite() || !Reflector(f0, &v, &beta)) return VectorXcd();
+  MatrixXd t;
+  DeflateFactor<MatrixXd, VectorXd>(m, v, beta, v, beta, &t);
   VectorXcd mu(n);
-  mu[0] = q.col(0).dot(m * q.col(0));
+  mu[0] = t(0, 0);
   if (n > 1) {
-    const MatrixXd m22 = q.rightCols(n - 1).transpose() * m * q.rightCols(n - 1);
-    Eigen::EigenSolver<MatrixXd> es(m22, false);
+    Eigen::EigenSolver<MatrixXd> es(t.bottomRightCorner(n - 1, n - 1), false);
     if (es.info() != Eigen::Success) return VectorXcd();
     mu.tail(n - 1) = es.eigenvalues();
     std::stable_sort(mu.data() + 1, mu.data() + n,
@@ -149,29 +174,13 @@ VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
 
 namespace {
 
-// One factor's change of basis: Q_{k+1}^T T Q_k, with Q = I - beta v v^T
-// the Householder reflection whose first column is +-q (v = q + sign(q_1)
-// e_1, beta = 2 / v^T v). Mat: fixed n x n (2..6) or dynamic.
-template <class Mat, class Vec>
-void DeflateFactor(const Mat& t, const Vec& v0, double b0, const Vec& v1, double b1, Mat* out) {
-  Mat x = t;
-  x.noalias() -= b0 * (t * v0) * v0.transpose();         // T Q_k
-  *out = x;
-  out->noalias() -= b1 * v1 * (v1.transpose() * x);      // Q_{k+1}^T (T Q_k), Q symmetric
-}
-
 template <class Mat, class Vec>
 VectorXcd DeflatedProductOf(const std::vector<MatrixXd>& factors, const MatrixXd& f, int n) {
   const int k_count = static_cast<int>(factors.size());
   std::vector<Vec> v(k_count + 1, Vec::Zero(n));
   std::vector<double> beta(k_count + 1, 0.0);
-  for (int k = 0; k < k_count; ++k) {
-    const double norm = f.col(k).norm();
-    if (!(norm > 0.0) || !std::isfinite(norm) || !factors[k].allFinite()) return VectorXcd();
-    v[k] = f.col(k) / norm;
-    v[k][0] += v[k][0] < 0.0 ? -1.0 : 1.0;
-    beta[k] = 2.0 / v[k].squaredNorm();
-  }
+  for (int k = 0; k < k_count; ++k)
+    if (!factors[k].allFinite() || !Reflector(f.col(k), &v[k], &beta[k])) return VectorXcd();
   v[k_count] = v[0];
   beta[k_count] = beta[0];
   double lg = 0.0;

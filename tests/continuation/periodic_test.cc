@@ -586,6 +586,25 @@ TEST(PeriodicOrbits, FoldOfCyclesHasBothMultipliersAtOneWithTheTrivialOneDeflate
   EXPECT_TRUE(r.diagnostics.unexplained.empty());
 }
 
+// Away from a fold (one multiplier near 1) the multipliers are the plain
+// ones, bit for bit: the deflated trivial multiplier is no error indicator
+// there (PeriodicOptions::deflate_trivial), so the plain set and its
+// trivial distance are kept. The quintic branch's first orbit (mu = 0, r =
+// 1: multipliers 1 and exp(-8 pi / 1.2)).
+TEST(PeriodicOrbits, MultipliersAwayFromAFoldAreThePlainOnes) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  const PeriodicResult r = QuinticThroughTheFold(vf);
+  ASSERT_FALSE(r.branch.points.empty());
+  const PeriodicOrbit& o = r.branch.points.front().orbit;
+  const FloquetResult deflated = FloquetMultipliers(vf, o, 0, 1e-6, true);
+  const FloquetResult plain = FloquetMultipliers(vf, o, 0, 1e-6, false);
+  ASSERT_EQ(deflated.multipliers.size(), 2);
+  ASSERT_EQ(plain.multipliers.size(), 2);
+  EXPECT_LT(std::abs(plain.multipliers[1]), 0.5);  // one multiplier near 1 only
+  for (int i = 0; i < 2; ++i) EXPECT_EQ(deflated.multipliers[i], plain.multipliers[i]);
+  EXPECT_EQ(deflated.trivial_distance, plain.trivial_distance);
+}
+
 // The deflation per interval (DeflatedProductMultipliers: each transfer
 // matrix in the bases of f(u(t_j)) and f(u(t_{j+1}))) at the same fold:
 // its two multipliers are 1 to the same O(d) as with the monodromy

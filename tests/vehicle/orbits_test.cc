@@ -98,7 +98,7 @@ TEST(CarOrbits, SupercriticalHopfThenPeriodDoublingThenGrazingJump) {
 
 TEST(CarOrbits, LabelledOrbitsAgreeWithCvodeMonodromy) {
   const OrbitStudyResult& r = Study10();
-  bool saw_g = false, saw_pd = false;
+  bool saw_g = false, saw_pd = false, saw_nsm = false;
   for (const LabelledOrbit& lo : r.labelled) {
     if (lo.label == "Md=487.7") {
       saw_g = true;
@@ -114,9 +114,22 @@ TEST(CarOrbits, LabelledOrbitsAgreeWithCvodeMonodromy) {
       ASSERT_TRUE(lo.checked);
       EXPECT_TRUE(lo.check.agree) << lo.check.message;
     }
+    // The rear tire's grazing (NSM 488.51326): a strongly non-normal
+    // monodromy, refined on 480 intervals by its plain trivial multiplier
+    // (4.5e-8) and agreeing to 2.6e-7. Deflating its trivial multiplier,
+    // which stays near 1 where the others are off, stopped the refinement
+    // early in a trial (fig9bg path: 240 intervals, 4.8e-5 apart); the
+    // deflation is therefore kept to folds (PeriodicOptions::deflate_trivial).
+    if (lo.label == "NSM" && std::abs(lo.point.param - 488.5132648) < 3e-7) {
+      saw_nsm = true;
+      ASSERT_TRUE(lo.checked);
+      EXPECT_GE(lo.point.orbit.ntst(), 480);
+      EXPECT_TRUE(lo.check.agree) << lo.check.message;
+    }
   }
   EXPECT_TRUE(saw_g);
   EXPECT_TRUE(saw_pd);
+  EXPECT_TRUE(saw_nsm);
 }
 
 // Orbit H (541.5 N m): both tires saturate along it and the front wheel
