@@ -1,0 +1,600 @@
+// Floquet multipliers of collocated periodic orbits (the pencil of the
+// condensed system, the periodic product eigensolver over its transfer
+// matrices, the trivial multiplier deflated at folds of cycles) and the
+// check against CVODE's variational monodromy (periodic.h). Apart from
+// periodic.cc (the engine) and product_eigen.cc (the product eigensolver's
+// fixed-size kernels), so that the three compile in parallel.
+#include "vbif/continuation/periodic.h"
+
+#include "periodic_internal.h"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/QR>
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <functional>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace vbif {
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXcd;
+using Eigen::VectorXd;
+using Complex = std::complex<double>;
+
+using internal::Invalid;
+
+// The single pencil (A*, -B*) is accurate while the multipliers' moduli stay
+// within a few decades of 1; beyond, or when it has lost the trivial
+// multiplier, the product eigensolver takes over.
+bool NeedsProduct(const FloquetResult& f, double above) {
+  if (f.multipliers.size() == 0) return false;
+  return !f.ok || std::abs(f.multipliers[0]) > above || f.trivial_distance > 1e-3;
+}
+
+// ClassifyMultipliers for a set whose first entry is the trivial multiplier
+// (DeflatedMultipliers, DeflatedProductMultipliers): sorted by decreasing
+// modulus, with the trivial one tracked rather than taken as the nearest 1.
+FloquetResult ClassifyDeflated(const VectorXcd& mu, double tol_stability) {
+  FloquetResult r;
+  r.ok = mu.allFinite();
+  const int n = static_cast<int>(mu.size());
+  std::vector<int> order(n);
+  for (int i = 0; i < n; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&mu](int a, int b) { return std::abs(mu[a]) > std::abs(mu[b]); });
+  r.multipliers.resize(n);
+  for (int i = 0; i < n; ++i) {
+    r.multipliers[i] = mu[order[i]];
+    if (order[i] == 0) r.trivial_index = i;
+  }
+  r.trivial_distance = n ? std::abs(mu[0] - 1.0) : 0.0;
+  for (int i = 0; i < n; ++i)
+    if (i != r.trivial_index && std::abs(r.multipliers[i]) > 1.0 + tol_stability) ++r.n_unstable;
+  return r;
+}
+
+}  // namespace
+
+namespace internal {
+
+// The multipliers of the collocation system's last solve: the pencil's, or
+// the product eigensolver's over the transfer matrices where NeedsProduct
+// (*product set then); with the trivial one deflated (DeflatedMultipliers
+// of the monodromy, or DeflatedProductMultipliers; f_at(k, &f) gives
+// f(u(t_k)) at mesh point k, false where undefined) where two or more
+// plain multipliers lie within kDeflateWithin of 1 (the nearly double 1 of
+// a fold of cycles, split by ~sqrt(d) for a collocation error d: 1.6e-8 on
+// the quintic normal form's fold, 1.5e-5 on the car's at 15 deg) and the
+// deflated trivial one does too. Elsewhere the plain trivial multiplier is
+// off by O(d) as well, and its distance from 1 is the better error
+// indicator: on strongly non-normal monodromies (the car's grazing orbits,
+// |M| up to 1e17) the deflated trivial multiplier, a product of per-interval
+// Rayleigh quotients, stays near 1 where the others are off (1e-10 against
+// a matrix difference of 1e-5 from CVODE's), and where the plain product
+// has lost the trivial multiplier altogether (-2.4e7 and -2e-6 against a
+// deflated 1.00002 and -0.73) it would hide that the orbit's linearisation
+// is not resolved.
+constexpr double kDeflateWithin = 1e-2;
+FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stability, double above,
+                                bool deflate,
+                                const std::function<bool(int, VectorXd*)>& f_at, bool* product) {
+  *product = false;
+  FloquetResult r = ClassifyMultipliers(sys.Multipliers(), tol_stability);
+  std::vector<MatrixXd> factors;
+  if (NeedsProduct(r, above)) {
+    // A singular interval block gives non-finite factors, which the
+    // product eigensolver rejects (invalid_argument): keep the pencil's
+    // multipliers then (their trivial distance flags them).
+    factors = sys.TransferMatrices();
+    bool finite = !factors.empty();
+    for (const MatrixXd& f : factors) finite = finite && f.allFinite();
+    if (finite) {
+      r = ClassifyMultipliers(PeriodicProductEigenvalues(factors).values, tol_stability);
+      *product = true;
+    }
+  }
+  int near_one = 0;
+  for (int i = 0; i < r.multipliers.size(); ++i)
+    if (std::abs(r.multipliers[i] - 1.0) <= kDeflateWithin) ++near_one;
+  if (!deflate || near_one < 2) return r;
+  const int n = sys.n();
+  VectorXcd mu;
+  if (*product) {
+    const int nt = static_cast<int>(factors.size());
+    MatrixXd f(n, nt + 1);
+    VectorXd fk(n);
+    for (int k = 0; k < nt; ++k) {
+      if (!f_at(k, &fk)) return r;
+      f.col(k) = fk;
+    }
+    f.col(nt) = f.col(0);
+    mu = DeflatedProductMultipliers(factors, f);
+  } else {
+    VectorXd f0(n);
+    if (!f_at(0, &f0)) return r;
+    mu = DeflatedMultipliers(sys.Monodromy(), f0);
+  }
+  if (mu.size() != n || !mu.allFinite()) return r;
+  FloquetResult d = ClassifyDeflated(mu, tol_stability);
+  if (!(d.trivial_distance <= kDeflateWithin)) return r;
+  return d;
+}
+
+OrbitFactor FactorAtOrbit(CollocationSystem& sys, const VectorXd& u, const VectorXd& params,
+                          bool or_period) {
+  if (sys.Linearize(u, params) != EvalStatus::kOk) return OrbitFactor::kUndefined;
+  MatrixXd border = MatrixXd::Zero(2, sys.size());
+  VectorXd prow, du;
+  sys.IntegralRow(u.head(sys.size() - 2), true, &prow);
+  border.row(0).head(sys.size() - 2) = prow.transpose();
+  border(1, sys.size() - 1) = 1.0;
+  if (sys.Solve(border, Eigen::Vector2d::Zero(), true, &du)) return OrbitFactor::kOk;
+  if (!or_period) return OrbitFactor::kFailed;
+  border(1, sys.size() - 1) = 0.0;
+  border(1, sys.size() - 2) = 1.0;
+  return sys.Solve(border, Eigen::Vector2d::Zero(), true, &du) ? OrbitFactor::kOk
+                                                                : OrbitFactor::kFailed;
+}
+
+}  // namespace internal
+
+FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability) {
+  FloquetResult r;
+  r.ok = multipliers.allFinite();
+  std::vector<Complex> mu(multipliers.data(), multipliers.data() + multipliers.size());
+  std::stable_sort(mu.begin(), mu.end(),
+                   [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+  r.multipliers = Eigen::Map<const VectorXcd>(mu.data(), static_cast<int>(mu.size()));
+  double best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < static_cast<int>(mu.size()); ++i) {
+    const double d = std::abs(mu[i] - 1.0);
+    if (d < best) best = d, r.trivial_index = i;
+  }
+  r.trivial_distance = mu.empty() ? 0.0 : best;
+  for (int i = 0; i < static_cast<int>(mu.size()); ++i)
+    if (i != r.trivial_index && std::abs(mu[i]) > 1.0 + tol_stability) ++r.n_unstable;
+  return r;
+}
+
+FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
+                                 int param_index, double tol_stability, bool deflate_trivial) {
+  try {
+    orbit.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    Invalid(std::string("orbit.") + e.what());
+  }
+  if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
+  CollocationSystem sys(vf, param_index, orbit.mesh, orbit.ncol, orbit.points);
+  const VectorXd u = sys.Pack(orbit);
+  FloquetResult r;
+  switch (internal::FactorAtOrbit(sys, u, orbit.params, true)) {
+    case internal::OrbitFactor::kOk: break;
+    case internal::OrbitFactor::kUndefined:
+      r.message = "the vector field is undefined on the orbit";
+      return r;
+    case internal::OrbitFactor::kFailed:
+      r.message = "singular collocation system";
+      return r;
+  }
+  bool product = false;
+  r = internal::SystemMultipliers(
+      sys, tol_stability, 1e3, deflate_trivial,
+      [&](int k, VectorXd* f) {
+        return vf.F(orbit.profile.col(static_cast<Eigen::Index>(k) * orbit.ncol), orbit.params, f) ==
+               EvalStatus::kOk;
+      },
+      &product);
+  r.monodromy = sys.Monodromy();
+  r.message = r.ok ? "ok" : "non-finite multipliers";
+  return r;
+}
+
+namespace {
+
+// The largest distance between the multipliers of a and their greedy
+// nearest matches in b, relative to max(1, |mu|) (inf for a non-finite one,
+// empty sets or sets of unequal size).
+double MatchedDifference(const VectorXcd& a, const VectorXcd& b) {
+  const int n = static_cast<int>(a.size());
+  if (n == 0 || b.size() != n) return std::numeric_limits<double>::infinity();
+  std::vector<bool> used(n, false);
+  double worst = 0.0;
+  for (int i = 0; i < n; ++i) {
+    int bj = -1;
+    double bd = std::numeric_limits<double>::infinity();
+    for (int j = 0; j < n; ++j)
+      if (!used[j] && std::abs(a[i] - b[j]) < bd) bd = std::abs(a[i] - b[j]), bj = j;
+    if (bj < 0) return std::numeric_limits<double>::infinity();  // non-finite: no match
+    used[bj] = true;
+    worst = std::max(worst, bd / std::max(1.0, std::abs(a[i])));
+  }
+  return worst;
+}
+
+// The largest difference between the means of matched clusters of the two
+// sets of multipliers, relative to max(1, |mean|). A cluster: multipliers
+// of both sets linked by distances below 10 sqrt(d) max(1, |mu|) (d: the
+// relative matrix difference; a defective multiplier splits by ~sqrt(d)).
+// The mean of a cluster is as well-conditioned as the matrix (O(d); Kato,
+// Perturbation Theory for Linear Operators, II-§1.2), its members are not.
+// inf if a cluster holds unequal numbers from the two sets; *largest: the
+// largest cluster's size per set.
+double ClusterDifference(const VectorXcd& a, const VectorXcd& b, double d, int* largest) {
+  const int n = static_cast<int>(a.size());
+  *largest = 0;
+  if (b.size() != n || n == 0) return std::numeric_limits<double>::infinity();
+  std::vector<Complex> mu(2 * n);
+  for (int i = 0; i < n; ++i) mu[i] = a[i], mu[n + i] = b[i];
+  for (const Complex& z : mu)
+    if (!std::isfinite(z.real()) || !std::isfinite(z.imag())) return std::numeric_limits<double>::infinity();
+  const double r = 10.0 * std::sqrt(std::max(d, 1e-16));
+  // Single linkage by union-find.
+  std::vector<int> parent(2 * n);
+  for (int i = 0; i < 2 * n; ++i) parent[i] = i;
+  const auto find = [&](int i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  for (int i = 0; i < 2 * n; ++i)
+    for (int j = i + 1; j < 2 * n; ++j)
+      if (std::abs(mu[i] - mu[j]) <= r * std::max({1.0, std::abs(mu[i]), std::abs(mu[j])}))
+        parent[find(i)] = find(j);
+  double worst = 0.0;
+  for (int root = 0; root < 2 * n; ++root) {
+    if (find(root) != root) continue;
+    Complex sa = 0.0, sb = 0.0;
+    int na = 0, nb = 0;
+    for (int i = 0; i < 2 * n; ++i) {
+      if (find(i) != root) continue;
+      if (i < n)
+        sa += mu[i], ++na;
+      else
+        sb += mu[i], ++nb;
+    }
+    if (na != nb) return std::numeric_limits<double>::infinity();
+    *largest = std::max(*largest, na);
+    const Complex ma = sa / static_cast<double>(na), mb = sb / static_cast<double>(nb);
+    worst = std::max(worst, std::abs(ma - mb) / std::max(1.0, std::abs(mb)));
+  }
+  return worst;
+}
+
+// Why an integrator's steps can collapse on an orbit: where the field's
+// Jacobian peaks along it near tau_fail (the largest |J_x|_F at the nodes
+// within 1 % of the period, or at the integrator's last state x_fail, above
+// 1e3 times the median over the nodes), the orbit passes
+// (nearly) through a point where the field is not Lipschitz (the car: a tire
+// sticking on its wheel as the wheel turns back, |J| ~ stiffness / |r
+// Omega|). Empty otherwise.
+std::string SingularStretch(const VectorField& vf, const PeriodicOrbit& orbit, double tau_fail,
+                            const VectorXd& x_fail) {
+  const int n = vf.dim(), nodes = orbit.num_nodes();
+  VectorXd f(n);
+  MatrixXd jx(n, n);
+  std::vector<double> norms;
+  double near = 0.0;
+  for (int k = 0; k + 1 < nodes; ++k) {
+    if (vf.Jacobian(orbit.profile.col(k), orbit.params, &f, &jx) != EvalStatus::kOk) continue;
+    const double j = jx.norm();
+    norms.push_back(j);
+    const double d = std::abs(orbit.NodeTime(k) - tau_fail);
+    if (std::min(d, 1.0 - d) <= 0.01) near = std::max(near, j);
+  }
+  const bool defined = vf.Jacobian(x_fail, orbit.params, &f, &jx) == EvalStatus::kOk;
+  const double at_fail = defined ? jx.norm() : std::numeric_limits<double>::infinity();
+  if (norms.empty()) return "";
+  std::nth_element(norms.begin(), norms.begin() + norms.size() / 2, norms.end());
+  const double median = norms[norms.size() / 2];
+  const double peak = std::max(near, at_fail);
+  if (!(peak > 1e3 * median)) return "";
+  std::ostringstream m;
+  m << "the field's Jacobian along the orbit peaks near tau = " << tau_fail << " (|J| up to "
+    << near << " at the collocation nodes there and ";
+  if (defined)
+    m << at_fail;
+  else
+    m << "undefined";
+  m << " at the state where CVODE stopped, against a median of " << median
+    << " over the orbit): the orbit passes (nearly) through a point where the field is not "
+       "Lipschitz, and CVODE cannot integrate its variational equations through it";
+  return m.str();
+}
+
+}  // namespace
+
+namespace {
+
+// CVODE left the orbit when its closure exceeds this times max(1, |u|):
+// the comparison is then not attainable, and tighter tolerances do not help.
+constexpr double kLeftOrbit = 1e-4;
+
+// Segments of the multiple-shooting retry (CheckMonodromy).
+constexpr int kRetrySegments = 64;
+
+// CheckMonodromy with one CVODE tolerance and at least min_segments
+// shooting segments (at most one per mesh interval), against the
+// collocation's multipliers `collocation` (FloquetMultipliers of the orbit).
+MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
+                                const CvodeOptions& cvode, const FloquetResult& collocation,
+                                int min_segments = 1) {
+  MonodromyCheck c;
+  c.cvode_rtol = cvode.rtol;
+  c.collocation = collocation;
+  const int n = vf.dim();
+  const double period = orbit.period;
+  const VectorXd params = orbit.params;
+  OdeProblem prob;
+  prob.rhs = [&vf, n, period, params](double, const VectorXd& y, VectorXd* dy) {
+    VectorXd f(n);
+    MatrixXd jx(n, n);
+    const VectorXd x = y.head(n);
+    if (vf.Jacobian(x, params, &f, &jx, nullptr) != EvalStatus::kOk) return EvalStatus::kUndefined;
+    dy->head(n) = period * f;
+    const Eigen::Map<const MatrixXd> phi(y.data() + n, n, n);
+    Eigen::Map<MatrixXd>(dy->data() + n, n, n) = period * jx * phi;
+    return EvalStatus::kOk;
+  };
+  // Restarted at every zero of a switching function: across a kink of the
+  // field the BDF history (and its error estimate) would straddle two smooth
+  // pieces; from the restart every step lies in one of them.
+  const int ns = vf.num_switching();
+  if (ns > 0) {
+    prob.num_roots = ns;
+    prob.roots = [&vf, n, params](double, const VectorXd& y, VectorXd* g) {
+      vf.Switching(y.head(n), params, g);
+    };
+  }
+  CvodeIntegrator integrator;
+  // One segment [t0, t1] from the orbit's state x0 with Phi = I: *phi its
+  // monodromy, *closure ||x(t1) - u(t1)||_inf; false with c.message set.
+  long steps_left = cvode.max_steps;
+  const auto segment = [&](double t0, double t1, MatrixXd* phi, double* closure) {
+    VectorXd y(n + n * n);
+    y.head(n) = orbit.Evaluate(t0);
+    if (t0 == 0.0) y.head(n) = orbit.profile.col(0);
+    Eigen::Map<MatrixXd>(y.data() + n, n, n).setIdentity();
+    CvodeOptions co = cvode;
+    co.stop_at_root = true;
+    double t = t0;
+    while (true) {
+      co.max_steps = std::max(1L, steps_left);
+      const CvodeResult cr = integrator.Integrate(prob, t, y, t1, {}, co);
+      if (!cr.ok()) {
+        c.message = "CVODE failed: " + cr.message;
+        c.limitation = SingularStretch(vf, orbit, cr.t, cr.x.head(n));
+        if (!c.limitation.empty()) c.message += "; not attainable: " + c.limitation;
+        return false;
+      }
+      steps_left -= cr.num_steps;
+      y = cr.x;
+      if (cr.status == CvodeStatus::kSuccess || !(cr.t < t1)) break;
+      ++c.restarts;
+      if (c.restarts > 10000 || steps_left <= 0) {
+        c.message = "CVODE failed: too many switching restarts";
+        return false;
+      }
+      t = cr.t;
+    }
+    const VectorXd end = t1 == 1.0 ? VectorXd(orbit.profile.col(0)) : orbit.Evaluate(t1);
+    *closure = (y.head(n) - end).lpNorm<Eigen::Infinity>();
+    *phi = Eigen::Map<const MatrixXd>(y.data() + n, n, n);
+    return true;
+  };
+  // Single shooting over the period; where CVODE leaves the orbit (a
+  // strongly unstable one amplifies the start's error beyond 1e-8 of the
+  // state's scale), multiple shooting: 8, 64, ... segments starting from the
+  // orbit at mesh points, whose monodromies multiply to M (its multipliers
+  // by the periodic product eigensolver, which keeps the small ones
+  // accurate next to a large one).
+  const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
+  const int nt = orbit.ntst();
+  std::vector<MatrixXd> factors;
+  for (int k = std::clamp(min_segments, 1, nt);; k = std::min(nt, 8 * k)) {
+    factors.assign(k, MatrixXd());
+    c.closure = 0.0;
+    c.restarts = 0;
+    c.segments = k;
+    steps_left = cvode.max_steps;
+    for (int q = 0; q < k; ++q) {
+      double closure = 0.0;
+      const double t0 = q == 0 ? 0.0 : orbit.mesh[(q * nt) / k];
+      const double t1 = q == k - 1 ? 1.0 : orbit.mesh[((q + 1) * nt) / k];
+      // A failure (CVODE's steps collapsing on a stiff or singular stretch)
+      // is not cured by more segments: reported as it is.
+      if (!segment(t0, t1, &factors[q], &closure)) return c;
+      c.closure = std::max(c.closure, closure);
+    }
+    if (c.closure <= 1e-8 * scale || k == nt) break;
+  }
+  MatrixXd m = factors[0];
+  for (size_t q = 1; q < factors.size(); ++q) m = factors[q] * m;
+  if (factors.size() == 1) {
+    Eigen::EigenSolver<MatrixXd> es(m, false);
+    c.integration = ClassifyMultipliers(es.eigenvalues(), 1e-6);
+    c.integration.ok = es.info() == Eigen::Success;
+  } else {
+    // The periodic QR iteration does not converge on a (nearly) double
+    // multiplier of a Jordan block (next to a fold of cycles), where the
+    // moduli are not spread either: then the eigenvalues of M itself.
+    const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
+    if (pe.converged) {
+      c.integration = ClassifyMultipliers(pe.values, 1e-6);
+      c.integration.ok = true;
+    } else {
+      Eigen::EigenSolver<MatrixXd> es(m, false);
+      c.integration = ClassifyMultipliers(es.eigenvalues(), 1e-6);
+      c.integration.ok = es.info() == Eigen::Success;
+    }
+  }
+  c.integration.monodromy = m;
+  if (!c.collocation.ok || !c.integration.ok) {
+    c.message = "multipliers not available: " + c.collocation.message;
+    return c;
+  }
+  c.matrix_difference = (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
+                        std::max(1.0, m.cwiseAbs().maxCoeff());
+  c.multiplier_difference = MatchedDifference(c.collocation.multipliers, c.integration.multipliers);
+  {
+    VectorXd f0(n);
+    const bool have_f = vf.F(orbit.profile.col(0), orbit.params, &f0) == EvalStatus::kOk;
+    if (have_f) {
+      c.deflated_collocation = DeflatedMultipliers(c.collocation.monodromy, f0);
+      c.deflated_integration = DeflatedMultipliers(m, f0);
+    }
+    c.deflated_difference = MatchedDifference(c.deflated_collocation, c.deflated_integration);
+  }
+  c.agree = c.matrix_difference <= tol &&
+            (c.multiplier_difference <= tol || c.deflated_difference <= tol);
+  c.cluster_difference = ClusterDifference(c.collocation.multipliers, c.integration.multipliers,
+                                           c.matrix_difference, &c.largest_cluster);
+  // Eigenvalue condition numbers of CVODE's monodromy (||x|| ||y|| / |y^H x|
+  // from the right eigenvectors V and the rows of V^-1), over the multipliers
+  // above 1e-8 of the largest (the superstable ones differ by O(1e-15) anyway).
+  {
+    Eigen::EigenSolver<MatrixXd> ev(m, true);
+    const Eigen::MatrixXcd v = ev.eigenvectors();
+    Eigen::FullPivLU<Eigen::MatrixXcd> lu(v);
+    const double top = ev.eigenvalues().cwiseAbs().maxCoeff();
+    if (lu.isInvertible()) {
+      const Eigen::MatrixXcd w = lu.inverse();
+      for (int i = 0; i < n; ++i)
+        if (std::abs(ev.eigenvalues()[i]) >= 1e-8 * top)
+          c.multiplier_condition = std::max(c.multiplier_condition, v.col(i).norm() * w.row(i).norm());
+    } else {
+      c.multiplier_condition = std::numeric_limits<double>::infinity();
+    }
+  }
+  const double mu_max = c.collocation.multipliers.size() ? std::abs(c.collocation.multipliers[0]) : 0.0;
+  std::ostringstream lim;
+  if (c.closure > kLeftOrbit * scale) {
+    lim << "CVODE left the orbit (closure " << c.closure << " over each of " << c.segments
+        << " segments): the start's error is amplified beyond the tolerance (collocation |mu| up to "
+        << mu_max << ", trivial multiplier off by " << c.collocation.trivial_distance
+        << "): a strongly unstable or unresolved orbit";
+  } else if (!c.agree && c.matrix_difference <= tol &&
+             c.multiplier_difference <= std::max(c.multiplier_condition * c.matrix_difference,
+                                                 std::sqrt(c.matrix_difference))) {
+    lim << "the multipliers are ill-conditioned (condition number " << c.multiplier_condition
+        << "): next to a fold of cycles the multiplier 1 is nearly double (a Jordan block), where a "
+           "matrix difference d moves the multipliers by up to ~sqrt(d)";
+    if (c.largest_cluster > 1)
+      lim << "; the means of the clusters of nearly equal multipliers, which d moves by O(d), "
+          << (c.cluster_difference <= tol ? "agree" : "differ") << " to " << c.cluster_difference;
+  } else if (!c.agree && c.matrix_difference > tol && c.collocation.trivial_distance > 0.1 * tol &&
+             c.closure <= 0.01 * c.matrix_difference &&
+             c.matrix_difference <= 10.0 * c.collocation.trivial_distance &&
+             c.multiplier_difference <= std::max(1.0, c.multiplier_condition) * c.matrix_difference) {
+    // The collocation's own error, by its trivial multiplier (exactly 1 for
+    // the exact orbit), is of the order of the tolerance, and the matrices
+    // differ by no more than 10 times it (CVODE's side closes far below).
+    lim << "the collocation resolves this orbit to ~" << c.collocation.trivial_distance
+        << " only (its trivial multiplier's distance from 1, on " << orbit.ntst()
+        << " intervals): the monodromy matrices differ by " << c.matrix_difference
+        << ", within 10 times that, the multipliers by " << c.multiplier_difference
+        << " (condition number " << c.multiplier_condition << ")";
+  } else if (!c.agree && c.multiplier_condition * c.matrix_difference >= c.multiplier_difference &&
+             c.multiplier_condition > 1e3) {
+    lim << "multipliers ill-conditioned (condition number " << c.multiplier_condition
+        << "): the multiplier difference is within condition number x matrix difference";
+    if (c.largest_cluster > 1)
+      lim << "; the means of the clusters of nearly equal multipliers "
+          << (c.cluster_difference <= tol ? "agree" : "differ") << " to " << c.cluster_difference;
+  } else if (!c.agree && c.collocation.trivial_distance > tol) {
+    // Checked after the conditioning: at a fold of cycles both methods'
+    // trivial multipliers are off by ~sqrt(error), a Jordan block.
+    lim << "the collocation does not resolve this orbit: its trivial multiplier is off by "
+        << c.collocation.trivial_distance << " (CVODE's by " << c.integration.trivial_distance
+        << "), so its multipliers cannot agree to " << tol;
+  }
+  c.limitation = lim.str();
+  std::ostringstream msg;
+  msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
+      << ", multiplier difference " << c.multiplier_difference << ", with the trivial one deflated "
+      << c.deflated_difference << " (tol " << tol << "), CVODE closure " << c.closure;
+  if (c.segments > 1) msg << " (multiple shooting, " << c.segments << " segments)";
+  if (!c.limitation.empty()) msg << "; not attainable: " << c.limitation;
+  c.message = msg.str();
+  return c;
+}
+
+}  // namespace
+
+MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
+                              const CvodeOptions& cvode) {
+  if (!(tol > 0.0)) Invalid("tol must be > 0");
+  // The plain eigenvalues, as CVODE's (the deflated ones of both are
+  // compared as well).
+  const FloquetResult collocation = FloquetMultipliers(vf, orbit, 0, 1e-6, false);
+  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation);
+  // Into the message's first clause, before any "; not attainable".
+  const auto remark = [](MonodromyCheck* m, const std::string& text) {
+    const size_t cut = m->message.find("; not attainable");
+    m->message.insert(cut == std::string::npos ? m->message.size() : cut, text);
+  };
+  const auto best = [](const MonodromyCheck& m) {
+    return std::min(m.multiplier_difference, m.deflated_difference);
+  };
+  // Multiple shooting where single shooting got round the orbit but does
+  // not agree: from the orbit's states at kRetrySegments mesh points, each
+  // factor integrated from Phi = I (so that CVODE's error is relative to
+  // each factor, not to the transient growth of Phi over the period) and
+  // the multipliers by the product eigensolver. Where the multipliers are
+  // ill-conditioned as eigenvalues of the assembled matrix, this is the
+  // accurate side: the car's PD at 463.512 N m (gamma = 5 deg) differed by
+  // 2.6e-6 with one segment at rtol 1e-13, by 7.3e-10 with 64 at 1e-11. Kept
+  // if it agrees or comes closer.
+  const int retry = std::min(kRetrySegments, orbit.ntst());
+  if (!c.agree && c.integration.ok && c.collocation.ok && c.segments < retry) {
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, retry);
+    if (d.integration.ok && (d.agree || best(d) < best(c))) {
+      std::ostringstream more;
+      more.precision(3);
+      more << " (" << c.segments << (c.segments == 1 ? " segment" : " segments")
+           << ": multiplier difference " << c.multiplier_difference << ", deflated "
+           << c.deflated_difference << ")";
+      remark(&d, more.str());
+      c = std::move(d);
+    }
+  }
+  // CVODE's own error: where it got round the orbit and the two still
+  // disagree, while the collocation resolves the orbit (its trivial
+  // multiplier within tol of 1) or the matrices agree (the multipliers are
+  // ill-conditioned, as next to a fold of cycles, where the trivial one is
+  // split by ~sqrt(d)): tighter tolerances, while CVODE succeeds and its
+  // matrix converges, the first run that agrees ending it.
+  const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
+  CvodeOptions tight = cvode;
+  for (int k = 0; k < 2 && !c.agree && c.integration.ok && c.collocation.ok &&
+                  (c.collocation.trivial_distance <= tol || c.matrix_difference <= tol) &&
+                  c.closure <= kLeftOrbit * scale && tight.rtol >= 1e-12 * (1.0 - 1e-9);
+       ++k) {
+    tight.rtol /= 10.0;
+    tight.atol /= 10.0;
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, collocation, c.segments);
+    if (!d.integration.ok) break;
+    const MatrixXd& m0 = c.integration.monodromy;
+    const MatrixXd& m1 = d.integration.monodromy;
+    d.cvode_change = (m1 - m0).cwiseAbs().maxCoeff() / std::max(1.0, m1.cwiseAbs().maxCoeff());
+    // CVODE no longer converging with its tolerance (roundoff: at the car's
+    // fold of cycles at 488.5177 N m its matrix moved by 9.7e-8 from 1e-11 to
+    // 1e-12 and by 2.3e-7 from 1e-12 to 1e-13): the run before is kept.
+    if (k > 0 && d.cvode_change >= c.cvode_change) break;
+    std::ostringstream more;
+    more.precision(3);
+    more << " (CVODE at rtol " << tight.rtol << ": its monodromy moved by " << d.cvode_change
+         << " from rtol " << c.cvode_rtol << ")";
+    remark(&d, more.str());
+    c = std::move(d);
+  }
+  return c;
+}
+
+}  // namespace vbif

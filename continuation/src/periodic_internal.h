@@ -1,0 +1,41 @@
+// Internal to vbif_continuation: what the periodic-orbit sources
+// (periodic.cc, the engine; floquet.cc; product_eigen.cc; periodic_mesh.cc)
+// share besides the public API of periodic.h.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <stdexcept>
+#include <string>
+
+#include "vbif/continuation/collocation.h"
+#include "vbif/continuation/periodic.h"
+
+namespace vbif::internal {
+
+// The std::invalid_argument of the public functions' input checks.
+[[noreturn]] inline void Invalid(const std::string& what) { throw std::invalid_argument(what); }
+
+// The multipliers of the collocation system's last solve (floquet.cc): the
+// pencil's or, where they need it (above: the product_floquet_above of
+// PeriodicOptions), the product eigensolver's, with the trivial one deflated
+// at a fold of cycles when deflate; f_at(k, &f) gives f(u(t_k)) at mesh
+// point k (false where undefined); *product says whether the product
+// eigensolver was used.
+FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stability, double above,
+                                bool deflate,
+                                const std::function<bool(int, Eigen::VectorXd*)>& f_at,
+                                bool* product);
+
+// Linearises sys at the packed orbit u (floquet.cc) and solves the
+// homogeneous system bordered by the phase row against u and the row fixing
+// p, or where that is singular (a fold of cycles) and or_period, the row
+// fixing T: then sys holds the condensed factors at u (Monodromy,
+// Multipliers, TransferMatrices, EigenFunction), which do not depend on the
+// border. kUndefined where the field is undefined on the orbit, kFailed
+// where the system is singular.
+enum class OrbitFactor { kOk, kUndefined, kFailed };
+OrbitFactor FactorAtOrbit(CollocationSystem& sys, const Eigen::VectorXd& u,
+                          const Eigen::VectorXd& params, bool or_period);
+
+}  // namespace vbif::internal

@@ -1,0 +1,258 @@
+// Linear algebra of matrix products for the Floquet multipliers
+// (periodic.h): the eigenvalues of a product by periodic QR (treppen)
+// iteration (Lust, IJBC 11 (2001)) and the deflation of the trivial
+// multiplier by Householder reflections of the orbit's direction, with
+// fixed-size kernels for n = 2..6. Its own translation unit: the fixed-size
+// instantiations are most of the library's compile time, and they build
+// in parallel with the rest.
+#include "vbif/continuation/periodic.h"
+
+#include "periodic_internal.h"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace vbif {
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXcd;
+using Eigen::VectorXd;
+using Complex = std::complex<double>;
+
+using internal::Invalid;
+
+// The Householder reflection Q = I - beta v v^T whose first column is +-f /
+// |f| (v = f / |f| + sign(f_1) e_1, beta = 2 / v^T v). false for f zero or
+// not finite.
+template <class Vec>
+bool Reflector(const Eigen::Ref<const VectorXd>& f, Vec* v, double* beta) {
+  const double norm = f.norm();
+  if (!(norm > 0.0) || !std::isfinite(norm)) return false;
+  *v = f / norm;
+  (*v)[0] += (*v)[0] < 0.0 ? -1.0 : 1.0;
+  *beta = 2.0 / v->squaredNorm();
+  return true;
+}
+
+// One factor's change of basis: Q_{k+1}^T T Q_k with the reflections
+// (v0, b0) and (v1, b1) of Reflector. Mat: fixed n x n (2..6) or dynamic.
+template <class Mat, class Vec>
+void DeflateFactor(const Mat& t, const Vec& v0, double b0, const Vec& v1, double b1, Mat* out) {
+  Mat x = t;
+  x.noalias() -= b0 * (t * v0) * v0.transpose();     // T Q_k
+  *out = x;
+  out->noalias() -= b1 * v1 * (v1.transpose() * x);  // Q_{k+1}^T (T Q_k), Q symmetric
+}
+
+}  // namespace
+
+// The multipliers of a monodromy matrix m with the trivial one deflated
+// (Lust, Improved numerical Floquet multipliers, Int. J. Bifurcation Chaos
+// 11, 2001): with q1 = f(x(0)) / |f(x(0))|, the exact monodromy's trivial
+// eigenvector, completed to an orthonormal basis [q1 Q2], Q^T m Q is block
+// upper triangular up to Q2^T (m q1 - q1), the discretisation's error, so
+// the multipliers are q1^T m q1 (the trivial one) and the eigenvalues of
+// Q2^T m Q2, which that error does not touch. Next to a fold of cycles the
+// multiplier 1 is double and defective: a perturbation d of m moves the
+// eigenvalues of m by ~sqrt(d), these by O(d). Empty for f(x(0)) = 0.
+VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
+  const int n = static_cast<int>(m.rows());
+  VectorXd v;
+  double beta = 0.0;
+  if (!m.allFinite() || !Reflector(f0, &v, &beta)) return VectorXcd();
+  MatrixXd t;
+  DeflateFactor<MatrixXd, VectorXd>(m, v, beta, v, beta, &t);
+  VectorXcd mu(n);
+  mu[0] = t(0, 0);
+  if (n > 1) {
+    Eigen::EigenSolver<MatrixXd> es(t.bottomRightCorner(n - 1, n - 1), false);
+    if (es.info() != Eigen::Success) return VectorXcd();
+    mu.tail(n - 1) = es.eigenvalues();
+    std::stable_sort(mu.data() + 1, mu.data() + n,
+                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+  }
+  return mu;
+}
+
+namespace {
+
+template <class Mat, class Vec>
+VectorXcd DeflatedProductOf(const std::vector<MatrixXd>& factors, const MatrixXd& f, int n) {
+  const int k_count = static_cast<int>(factors.size());
+  std::vector<Vec> v(k_count + 1, Vec::Zero(n));
+  std::vector<double> beta(k_count + 1, 0.0);
+  for (int k = 0; k < k_count; ++k)
+    if (!factors[k].allFinite() || !Reflector(f.col(k), &v[k], &beta[k])) return VectorXcd();
+  v[k_count] = v[0];
+  beta[k_count] = beta[0];
+  double lg = 0.0;
+  bool negative = false;
+  std::vector<MatrixXd> blocks(n > 1 ? k_count : 0);
+  Mat t = Mat::Zero(n, n);
+  for (int k = 0; k < k_count; ++k) {
+    DeflateFactor<Mat, Vec>(Mat(factors[k]), v[k], beta[k], v[k + 1], beta[k + 1], &t);
+    if (!(t(0, 0) != 0.0)) return VectorXcd();
+    lg += std::log(std::abs(t(0, 0)));
+    negative = negative != (t(0, 0) < 0.0);
+    if (n > 1) blocks[k] = t.bottomRightCorner(n - 1, n - 1);
+  }
+  VectorXcd mu(n);
+  mu[0] = (negative ? -1.0 : 1.0) * std::exp(std::min(lg, 690.0));
+  if (n > 1) {
+    const ProductEigenvalues pe = PeriodicProductEigenvalues(blocks);
+    mu.tail(n - 1) = pe.values;
+    std::stable_sort(mu.data() + 1, mu.data() + n,
+                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+  }
+  return mu;
+}
+
+}  // namespace
+
+// The same per interval for the product eigensolver: with f_j = f(u(t_j))
+// at the mesh points (f_ntst = f_0) and orthonormal bases Q_j = [q_j ...],
+// q_j = f_j / |f_j|, each factor becomes Q_{j+1}^T T_j Q_j, block upper
+// triangular up to its own error (the exact transfer maps f_j to f_{j+1});
+// the trivial multiplier is the product of their (1,1) entries
+// (telescoping to 1 for the exact factors; the reflections' signs cancel
+// since Q_ntst = Q_0), the others the product eigenvalues of their
+// trailing (n-1) x (n-1) blocks, which keep the relative accuracy of the
+// factors. Empty where an f_j is zero or a factor is not finite.
+VectorXcd DeflatedProductMultipliers(const std::vector<MatrixXd>& factors, const MatrixXd& f) {
+  const int k_count = static_cast<int>(factors.size());
+  if (k_count == 0 || f.cols() != k_count + 1) return VectorXcd();
+  const int n = static_cast<int>(f.rows());
+  switch (n) {
+    case 2: return DeflatedProductOf<Eigen::Matrix2d, Eigen::Vector2d>(factors, f, n);
+    case 3: return DeflatedProductOf<Eigen::Matrix3d, Eigen::Vector3d>(factors, f, n);
+    case 4: return DeflatedProductOf<Eigen::Matrix4d, Eigen::Vector4d>(factors, f, n);
+    case 5:
+      return DeflatedProductOf<Eigen::Matrix<double, 5, 5>, Eigen::Matrix<double, 5, 1>>(factors, f, n);
+    case 6:
+      return DeflatedProductOf<Eigen::Matrix<double, 6, 6>, Eigen::Matrix<double, 6, 1>>(factors, f, n);
+    default: return DeflatedProductOf<MatrixXd, VectorXd>(factors, f, n);
+  }
+}
+
+namespace {
+
+// PeriodicProductEigenvalues for n x n factors, Mat fixed at n (2..6) or
+// dynamic: with fixed sizes Eigen's products and QR of these small
+// matrices are unrolled and allocate nothing (the car's 5 x 5 factors of
+// an ntst-80 orbit: 215 us a call with MatrixXd).
+template <class Mat>
+ProductEigenvalues ProductEigenvaluesOf(const std::vector<Eigen::MatrixXd>& factors, int n,
+                                        int max_cycles, double tol) {
+  const int k_count = static_cast<int>(factors.size());
+  ProductEigenvalues out;
+  Mat q0 = Mat::Identity(n, n), q = Mat::Zero(n, n), z = Mat::Zero(n, n), f = Mat::Zero(n, n);
+  std::vector<Mat> r(k_count, Mat::Zero(n, n));
+  Mat w = Mat::Zero(n, n);
+  // Block structure of W: start[i] = true where a block starts.
+  std::vector<int> bsize(n, 1);
+  const auto structure = [&](double thr, bool* ok) {
+    *ok = true;
+    for (int j = 0; j < n; ++j)
+      for (int i = j + 2; i < n; ++i)
+        if (std::abs(w(i, j)) > thr) *ok = false;
+    std::fill(bsize.begin(), bsize.end(), 0);
+    for (int i = 0; i < n;) {
+      if (i + 1 < n && std::abs(w(i + 1, i)) > thr) {
+        if (i + 2 < n && std::abs(w(i + 2, i + 1)) > thr) *ok = false;
+        bsize[i] = 2;
+        i += 2;
+      } else {
+        bsize[i] = 1;
+        i += 1;
+      }
+    }
+  };
+  // One QR object and identity for all factors and cycles (no allocation
+  // per factor beyond the product with Q).
+  Eigen::HouseholderQR<Mat> qr(n, n);
+  const Mat ident = Mat::Identity(n, n);
+  for (int cycle = 1; cycle <= max_cycles; ++cycle) {
+    q = q0;
+    for (int k = 0; k < k_count; ++k) {
+      f = factors[k];
+      z.noalias() = f * q;
+      qr.compute(z);
+      q = qr.householderQ() * ident;
+      r[k] = qr.matrixQR().template triangularView<Eigen::Upper>();
+      for (int i = 0; i < n; ++i)
+        if (r[k](i, i) < 0.0) r[k].row(i) *= -1.0, q.col(i) *= -1.0;
+    }
+    w.noalias() = q0.transpose() * q;
+    bool ok = false;
+    structure(tol, &ok);
+    out.cycles = cycle;
+    if (ok) {
+      out.converged = true;
+      break;
+    }
+    if (cycle < max_cycles) q0 = q;
+  }
+  if (!out.converged) {
+    bool ok = false;
+    structure(std::sqrt(tol), &ok);
+  }
+  out.values.resize(n);
+  for (int i = 0; i < n;) {
+    if (bsize[i] == 1) {
+      double lg = 0.0;
+      bool zero = false;
+      for (int k = 0; k < k_count; ++k) {
+        if (!(r[k](i, i) > 0.0)) zero = true;
+        else lg += std::log(r[k](i, i));
+      }
+      const double mag = zero ? 0.0 : std::exp(std::min(lg, 690.0));
+      out.values[i] = Complex((w(i, i) < 0.0 ? -1.0 : 1.0) * mag, 0.0);
+      i += 1;
+    } else {
+      Eigen::Matrix2d b = Eigen::Matrix2d::Identity();
+      double lg = 0.0;
+      for (int k = 0; k < k_count; ++k) {
+        b = r[k].template block<2, 2>(i, i) * b;
+        const double sc = b.cwiseAbs().maxCoeff();
+        if (!(sc > 0.0)) break;
+        b /= sc;
+        lg += std::log(sc);
+      }
+      const Eigen::Matrix2d wb = w.template block<2, 2>(i, i) * b;
+      Eigen::EigenSolver<Eigen::Matrix2d> es(wb, false);
+      const double scale = std::exp(std::min(lg, 690.0));
+      out.values[i] = es.eigenvalues()[0] * scale;
+      out.values[i + 1] = es.eigenvalues()[1] * scale;
+      i += 2;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>& factors,
+                                              int max_cycles, double tol) {
+  if (factors.empty()) Invalid("factors must not be empty");
+  const int n = static_cast<int>(factors[0].rows());
+  for (const MatrixXd& f : factors)
+    if (f.rows() != n || f.cols() != n || !f.allFinite())
+      Invalid("factors must be finite n x n matrices of one size");
+  switch (n) {
+    case 2: return ProductEigenvaluesOf<Eigen::Matrix<double, 2, 2>>(factors, n, max_cycles, tol);
+    case 3: return ProductEigenvaluesOf<Eigen::Matrix<double, 3, 3>>(factors, n, max_cycles, tol);
+    case 4: return ProductEigenvaluesOf<Eigen::Matrix<double, 4, 4>>(factors, n, max_cycles, tol);
+    case 5: return ProductEigenvaluesOf<Eigen::Matrix<double, 5, 5>>(factors, n, max_cycles, tol);
+    case 6: return ProductEigenvaluesOf<Eigen::Matrix<double, 6, 6>>(factors, n, max_cycles, tol);
+    default: return ProductEigenvaluesOf<MatrixXd>(factors, n, max_cycles, tol);
+  }
+}
+
+}  // namespace vbif
