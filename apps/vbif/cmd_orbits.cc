@@ -190,6 +190,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"segments", lo.check.segments},
                               {"restarts", lo.check.restarts},
                               {"multiplier_condition", Jnum(lo.check.multiplier_condition)},
+                              {"product_condition", Jnum(lo.check.product_condition)},
                               {"cluster_difference", Jnum(lo.check.cluster_difference)},
                               {"deflated_difference", Jnum(lo.check.deflated_difference)},
                               {"cvode_multipliers", Mults(lo.check.integration.multipliers)},

@@ -594,6 +594,26 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     remark(&d, more.str());
     c = std::move(d);
   }
+  // The conditioning of M as the product of the collocation's transfer
+  // matrices: where the two disagree, whether errors of the factors can be
+  // what differs.
+  {
+    CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
+    if (internal::FactorAtOrbit(sys, sys.Pack(orbit), orbit.params, true) ==
+        internal::OrbitFactor::kOk) {
+      const std::vector<MatrixXd> t = sys.TransferMatrices();
+      bool finite = true;
+      for (const MatrixXd& f : t) finite = finite && f.allFinite();
+      if (finite) c.product_condition = ProductCondition(t);
+    }
+  }
+  if (!c.agree && !std::isnan(c.product_condition)) {
+    std::ostringstream more;
+    more.precision(3);
+    more << "; the collocation's transfer matrices multiply to M with condition number "
+         << c.product_condition << " (max_j |T_K-1 ... T_j+1| |T_j ... T_0| / |M|)";
+    c.message += more.str();
+  }
   return c;
 }
 

@@ -11,9 +11,11 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -253,6 +255,44 @@ ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>
     case 6: return ProductEigenvaluesOf<Eigen::Matrix<double, 6, 6>>(factors, n, max_cycles, tol);
     default: return ProductEigenvaluesOf<MatrixXd>(factors, n, max_cycles, tol);
   }
+}
+
+double ProductCondition(const std::vector<MatrixXd>& factors) {
+  if (factors.empty()) Invalid("factors must not be empty");
+  const Eigen::Index n = factors[0].rows();
+  for (const MatrixXd& f : factors)
+    if (f.rows() != n || f.cols() != n) Invalid("factors must be n x n matrices of one size");
+  const int k = static_cast<int>(factors.size());
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const auto norm2 = [](const MatrixXd& a) {
+    return Eigen::JacobiSVD<MatrixXd>(a).singularValues()(0);
+  };
+  // log |F_j ... F_0| (pre[j]) and log |F_{K-1} ... F_j| (suf[j]), each
+  // partial product kept at norm 1 with its log-scale carried apart.
+  std::vector<double> pre(k), suf(k + 1, 0.0);
+  MatrixXd p = MatrixXd::Identity(n, n);
+  double lg = 0.0;
+  for (int j = 0; j < k; ++j) {
+    p = factors[j] * p;
+    const double s = norm2(p);
+    if (!(s > 0.0) || !std::isfinite(s)) return kInf;
+    p /= s;
+    lg += std::log(s);
+    pre[j] = lg;
+  }
+  p.setIdentity();
+  lg = 0.0;
+  for (int j = k - 1; j >= 1; --j) {
+    p = p * factors[j];
+    const double s = norm2(p);
+    if (!(s > 0.0) || !std::isfinite(s)) return kInf;
+    p /= s;
+    lg += std::log(s);
+    suf[j] = lg;
+  }
+  double worst = pre[k - 1];  // the split after the last factor: |P| itself
+  for (int j = 0; j + 1 < k; ++j) worst = std::max(worst, suf[j + 1] + pre[j]);
+  return std::exp(worst - pre[k - 1]);
 }
 
 }  // namespace vbif

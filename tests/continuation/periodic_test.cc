@@ -27,6 +27,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
+#include <Eigen/SVD>
 #include <algorithm>
 
 #include <cmath>
@@ -701,6 +702,49 @@ TEST(PeriodicOrbits, DeflatedProductMultipliersOfKnownFactors) {
   double smallest = 1e300;
   for (int i = 0; i < n; ++i) smallest = std::min(smallest, std::abs(es.eigenvalues()[i]));
   EXPECT_GT(std::abs(smallest / 1e-20 - 1.0), 1e-3);
+}
+
+// ProductCondition against its definition, max_j |F_K-1..F_j+1| |F_j..F_0|
+// / |P| in spectral norms, on factors where it is known in closed form and
+// on random ones (formed directly, their partial products far from
+// overflow). Tolerance 1e-12: the rescaled and the direct products differ
+// by roundoff, ~1e-15 relative over these few factors.
+TEST(PeriodicOrbits, ProductConditionOfKnownFactors) {
+  // diag(1e6, 1) then diag(1e-6, 1): P = I, and the split between them
+  // gives |F_1| |F_0| = 1 x 1e6.
+  const std::vector<Eigen::MatrixXd> pair = {Eigen::Vector2d(1e6, 1.0).asDiagonal().toDenseMatrix(),
+                                             Eigen::Vector2d(1e-6, 1.0).asDiagonal().toDenseMatrix()};
+  EXPECT_NEAR(ProductCondition(pair) / 1e6, 1.0, 1e-12);
+  // One factor: no split.
+  EXPECT_DOUBLE_EQ(ProductCondition({pair[0]}), 1.0);
+  // 40 factors 1e10 I: P = 1e400 I overflows a double, the ratio is 1 (the
+  // partial products are rescaled).
+  const std::vector<Eigen::MatrixXd> big(40, 1e10 * Eigen::MatrixXd::Identity(3, 3));
+  EXPECT_NEAR(ProductCondition(big), 1.0, 1e-12);
+  // A zero product: no conditioning to speak of.
+  EXPECT_TRUE(std::isinf(ProductCondition({pair[0], Eigen::MatrixXd::Zero(2, 2)})));
+  // Random 4 x 4 factors, against the products formed directly.
+  std::mt19937 gen(11);
+  std::normal_distribution<double> nd;
+  std::vector<Eigen::MatrixXd> f(12, Eigen::MatrixXd(4, 4));
+  for (Eigen::MatrixXd& m : f)
+    for (int i = 0; i < 16; ++i) m.data()[i] = nd(gen);
+  const auto norm2 = [](const Eigen::MatrixXd& a) {
+    return Eigen::JacobiSVD<Eigen::MatrixXd>(a).singularValues()(0);
+  };
+  Eigen::MatrixXd p = Eigen::MatrixXd::Identity(4, 4);
+  for (const Eigen::MatrixXd& m : f) p = m * p;
+  double worst = 1.0;
+  for (size_t j = 0; j + 1 < f.size(); ++j) {
+    Eigen::MatrixXd pre = Eigen::MatrixXd::Identity(4, 4), suf = pre;
+    for (size_t i = 0; i <= j; ++i) pre = f[i] * pre;
+    for (size_t i = j + 1; i < f.size(); ++i) suf = f[i] * suf;
+    worst = std::max(worst, norm2(suf) * norm2(pre) / norm2(p));
+  }
+  EXPECT_GT(worst, 1.5);  // the random factors do not commute
+  EXPECT_NEAR(ProductCondition(f) / worst, 1.0, 1e-12);
+  EXPECT_THROW(ProductCondition({}), std::invalid_argument);
+  EXPECT_THROW(ProductCondition({pair[0], Eigen::MatrixXd::Identity(3, 3)}), std::invalid_argument);
 }
 
 // At the fold of cycles the multiplier 1 is double and defective (a Jordan

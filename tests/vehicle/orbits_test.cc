@@ -204,15 +204,15 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
       }
     }
     // Where CVODE was tightened, the message says so at the end of its
-    // first clause: right before "; not attainable" or at its end.
+    // first clause: right before the next clause ("; not attainable", or
+    // the product's condition number) or at its end.
     if (lo.check.cvode_change > 0.0) {
       const std::string& msg = lo.check.message;
       const size_t at = msg.find(" (CVODE at rtol ");
       ASSERT_NE(at, std::string::npos) << msg;
       const size_t close = msg.find(')', at);
       ASSERT_NE(close, std::string::npos) << msg;
-      EXPECT_TRUE(close + 1 == msg.size() || msg.compare(close + 1, 16, "; not attainable") == 0)
-          << msg;
+      EXPECT_TRUE(close + 1 == msg.size() || msg.compare(close + 1, 2, "; ") == 0) << msg;
     }
     if (lo.check.agree) continue;
     EXPECT_FALSE(lo.check.limitation.empty())
@@ -223,6 +223,39 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
     }
   }
   EXPECT_TRUE(second_pd);
+}
+
+// Why the front tire's grazing orbit (the NSM at 488.5133 N m, 10 deg)
+// cannot agree with CVODE while its neighbours do: its monodromy is an
+// ill-conditioned product of the intervals' transfer matrices, the flow
+// over tau ~ 0.4..1 growing ~1e12 times against |M| ~ 21 (ProductCondition
+// 7.6e11 measured here and on the fig9bg study's path),
+// so per-interval errors of the stiff wheel modes (~1e-3: Radau IIA's
+// stability function at h T lambda ~ -4) are amplified past any tolerance;
+// on the car's orbits that agree it is 29 to 2.2e8 (G: 342 here). The
+// bounds sit a decade or more from the measured values.
+TEST(CarOrbits, TheFrontTireGrazingOrbitIsAnIllConditionedProduct) {
+  const OrbitStudyResult& r = Study10();
+  const LabelledOrbit* front = nullptr;
+  const LabelledOrbit* g = nullptr;
+  for (const LabelledOrbit& lo : r.labelled) {
+    if (lo.label == "Md=487.7") g = &lo;
+    if (lo.special_point < 0) continue;
+    const OrbitSpecialPoint& sp = r.branches[lo.branch].result.branch.special_points[lo.special_point];
+    if (sp.test_name == "graze_max:adhesion_front") front = &lo;
+  }
+  ASSERT_NE(front, nullptr);
+  ASSERT_NE(g, nullptr);
+  ASSERT_TRUE(front->checked && g->checked);
+  EXPECT_GT(front->check.product_condition, 1e10) << front->check.message;
+  EXPECT_LT(g->check.product_condition, 1e4) << g->check.message;
+  EXPECT_TRUE(g->check.agree) << g->check.message;
+  // A check that disagrees says how ill-conditioned the product is.
+  if (!front->check.agree) {
+    EXPECT_NE(front->check.message.find("transfer matrices multiply to M with condition number"),
+              std::string::npos)
+        << front->check.message;
+  }
 }
 
 // gamma = 15 deg: the subcritical branch's fold of cycles (514.905 N m).

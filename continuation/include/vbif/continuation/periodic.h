@@ -105,6 +105,18 @@ struct ProductEigenvalues {
 ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>& factors,
                                               int max_cycles = 300, double tol = 1e-13);
 
+// How much the product P = F_{K-1} ... F_0 of n x n factors amplifies
+// their errors: max over the splits j of |F_{K-1} ... F_{j+1}| |F_j ... F_0|
+// / |P| (spectral norms; >= 1, and 1 for K = 1), computed with rescaled
+// partial products so that nothing overflows; inf where P or a partial
+// product is zero or not finite. A relative error e in F_j moves P by up to
+// that times e relative. On the car's labelled orbits that agree with
+// CVODE, 29 to 3.4e6 (2.2e8 at the rear tire's grazing orbit at 488.51326
+// N m, gamma = 10 deg); 7.6e11 at the front tire's (README).
+// Throws std::invalid_argument ("factors") on an empty list or factors
+// that are not n x n of one size.
+double ProductCondition(const std::vector<Eigen::MatrixXd>& factors);
+
 // The multipliers of a monodromy matrix with the trivial one deflated (Lust,
 // IJBC 11, 2001): with q1 = f0 / |f0| (f0 = f(u(0)), the exact monodromy's
 // trivial eigenvector) completed to an orthonormal basis [q1 Q2], the
@@ -175,6 +187,14 @@ struct MonodromyCheck {
   // Largest eigenvalue condition number of CVODE's monodromy (over the
   // multipliers above 1e-8 of the largest; inf for a defective matrix).
   double multiplier_condition = 0.0;
+  // How ill-conditioned the monodromy is as the product of the collocation's
+  // transfer matrices T_j over the mesh intervals (TransferMatrices):
+  // ProductCondition of them. A relative error e in one factor (the
+  // discretisation's, or CVODE's over a segment) moves M by up to ~kappa e
+  // relative (norm-wise: a multiplier far below |M| can be much more
+  // sensitive); the message of a check that disagrees reports it (NaN where
+  // the collocation system could not be factored).
+  double product_condition = std::numeric_limits<double>::quiet_NaN();
   // CVODE's relative tolerance in the run compared (cvode.rtol, or tighter:
   // CheckMonodromy), and where it was tightened, how far CVODE's monodromy
   // moved from the run at 10 times it (max_ij |dM| / max(1, max_ij |M|);
