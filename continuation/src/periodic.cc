@@ -112,7 +112,6 @@ double RefinedExtremum(const std::vector<double>& y, bool minimum) {
   return minimum ? std::min(v, y0) : std::max(v, y0);
 }
 
-
 // One point of the continuation: packed unknowns, unit tangent and data.
 struct State {
   VectorXd u, t;
@@ -953,7 +952,6 @@ class Runner {
     }
   }
 
-
  private:
   void Stop(ContinuationStatus st, const std::string& msg,
             std::chrono::steady_clock::time_point t0) {
@@ -1336,7 +1334,6 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   return true;
 }
 
-
 PeriodicOrbit OrbitFromHopf(const HopfResult& hopf, double amplitude, int ntst, int ncol,
                             CollocationPoints points) {
   if (hopf.status != HopfStatus::kConverged || !(hopf.omega > 0.0) ||
@@ -1450,7 +1447,6 @@ PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialP
   if (r.status == ContinuationStatus::kStartFailed) r.status = ContinuationStatus::kBranchSwitchFailed;
   return r;
 }
-
 
 OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
                              const PeriodicOptions& options, OrbitConstraint constraint) {
