@@ -39,10 +39,9 @@ bool NeedsProduct(const FloquetResult& f, double above) {
   return !f.ok || std::abs(f.multipliers[0]) > above || f.trivial_distance > 1e-3;
 }
 
-// ClassifyMultipliers for a set whose first entry is the trivial multiplier
-// (DeflatedMultipliers, DeflatedProductMultipliers): sorted by decreasing
-// modulus, with the trivial one tracked rather than taken as the nearest 1.
-FloquetResult ClassifyDeflated(const VectorXcd& mu, double tol_stability) {
+}  // namespace
+
+FloquetResult ClassifyDeflatedMultipliers(const VectorXcd& mu, double tol_stability) {
   FloquetResult r;
   r.ok = mu.allFinite();
   const int n = static_cast<int>(mu.size());
@@ -60,8 +59,6 @@ FloquetResult ClassifyDeflated(const VectorXcd& mu, double tol_stability) {
     if (i != r.trivial_index && std::abs(r.multipliers[i]) > 1.0 + tol_stability) ++r.n_unstable;
   return r;
 }
-
-}  // namespace
 
 namespace internal {
 
@@ -123,7 +120,7 @@ FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stabili
     mu = DeflatedMultipliers(sys.Monodromy(), f0);
   }
   if (mu.size() != n || !mu.allFinite()) return r;
-  FloquetResult d = ClassifyDeflated(mu, tol_stability);
+  FloquetResult d = ClassifyDeflatedMultipliers(mu, tol_stability);
   if (!(d.trivial_distance <= kDeflateWithin)) return r;
   return d;
 }
@@ -322,9 +319,11 @@ constexpr int kRetrySegments = 64;
 // CheckMonodromy with one CVODE tolerance and at least min_segments
 // shooting segments (at most one per mesh interval), against the
 // collocation's multipliers `collocation` (FloquetMultipliers of the orbit).
+// transfer: the collocation's transfer matrices at the orbit (empty where
+// not available), for the comparison per segment.
 MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
                                 const CvodeOptions& cvode, const FloquetResult& collocation,
-                                int min_segments = 1) {
+                                const std::vector<MatrixXd>& transfer, int min_segments = 1) {
   MonodromyCheck c;
   c.cvode_rtol = cvode.rtol;
   c.collocation = collocation;
@@ -453,6 +452,43 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   }
   c.agree = c.matrix_difference <= tol &&
             (c.multiplier_difference <= tol || c.deflated_difference <= tol);
+  // Per segment: the collocation's transfer matrices over each segment
+  // against CVODE's factors, and both products' multipliers deflated per
+  // segment (Lust 2001), which keep the factors' accuracy where the
+  // assembled monodromy is an ill-conditioned product.
+  if (factors.size() > 1 && static_cast<int>(transfer.size()) == nt) {
+    const int k = static_cast<int>(factors.size());
+    std::vector<MatrixXd> grouped(k);
+    MatrixXd fs(n, k + 1);
+    VectorXd fq(n);
+    bool have_f = true;
+    c.segment_difference = 0.0;
+    for (int q = 0; q < k; ++q) {
+      const int j0 = (q * nt) / k, j1 = ((q + 1) * nt) / k;
+      MatrixXd p = MatrixXd::Identity(n, n);
+      for (int j = j0; j < j1; ++j) p = transfer[j] * p;
+      const double d = (p - factors[q]).cwiseAbs().maxCoeff() /
+                       std::max(1.0, factors[q].cwiseAbs().maxCoeff());
+      c.segment_difference = std::max(c.segment_difference, d);
+      grouped[q] = std::move(p);
+      have_f = have_f && vf.F(orbit.profile.col(static_cast<Eigen::Index>(j0) * orbit.ncol),
+                              orbit.params, &fq) == EvalStatus::kOk;
+      if (have_f) fs.col(q) = fq;
+    }
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    if (!std::isfinite(c.segment_difference)) c.segment_difference = kInf;
+    if (have_f) {
+      fs.col(k) = fs.col(0);
+      c.segment_deflated_collocation = DeflatedProductMultipliers(grouped, fs);
+      c.segment_deflated_integration = DeflatedProductMultipliers(factors, fs);
+      c.segment_deflated_difference =
+          c.segment_deflated_collocation.size() == n && c.segment_deflated_integration.size() == n
+              ? MatchedDifference(c.segment_deflated_collocation, c.segment_deflated_integration)
+              : kInf;
+    }
+    if (!c.agree && c.segment_difference <= tol && c.segment_deflated_difference <= tol)
+      c.agree = c.agree_per_segment = true;
+  }
   c.cluster_difference = ClusterDifference(c.collocation.multipliers, c.integration.multipliers,
                                            c.matrix_difference, &c.largest_cluster);
   // Eigenvalue condition numbers of CVODE's monodromy (||x|| ||y|| / |y^H x|
@@ -519,7 +555,14 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
       << ", multiplier difference " << c.multiplier_difference << ", with the trivial one deflated "
       << c.deflated_difference << " (tol " << tol << "), CVODE closure " << c.closure;
-  if (c.segments > 1) msg << " (multiple shooting, " << c.segments << " segments)";
+  if (c.segments > 1) {
+    msg << " (multiple shooting, " << c.segments << " segments";
+    if (!std::isnan(c.segment_difference))
+      msg << "; per segment: factors " << c.segment_difference
+          << ", multipliers with the trivial one deflated per segment "
+          << c.segment_deflated_difference;
+    msg << ")";
+  }
   if (!c.limitation.empty()) msg << "; not attainable: " << c.limitation;
   c.message = msg.str();
   return c;
@@ -533,7 +576,19 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   // The plain eigenvalues, as CVODE's (the deflated ones of both are
   // compared as well).
   const FloquetResult collocation = FloquetMultipliers(vf, orbit, 0, 1e-6, false);
-  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation);
+  // The collocation's transfer matrices (for the comparison per segment and
+  // the product's conditioning; empty where not finite).
+  std::vector<MatrixXd> transfer;
+  {
+    CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
+    if (internal::FactorAtOrbit(sys, sys.Pack(orbit), orbit.params, true) ==
+        internal::OrbitFactor::kOk) {
+      transfer = sys.TransferMatrices();
+      for (const MatrixXd& f : transfer)
+        if (!f.allFinite()) transfer.clear();
+    }
+  }
+  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, transfer);
   // Into the message's first clause, before any "; not attainable".
   const auto remark = [](MonodromyCheck* m, const std::string& text) {
     const size_t cut = m->message.find("; not attainable");
@@ -553,7 +608,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   // if it agrees or comes closer.
   const int retry = std::min(kRetrySegments, orbit.ntst());
   if (!c.agree && c.integration.ok && c.collocation.ok && c.segments < retry) {
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, retry);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, transfer, retry);
     if (d.integration.ok && (d.agree || best(d) < best(c))) {
       std::ostringstream more;
       more.precision(3);
@@ -578,7 +633,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
        ++k) {
     tight.rtol /= 10.0;
     tight.atol /= 10.0;
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, collocation, c.segments);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, collocation, transfer, c.segments);
     if (!d.integration.ok) break;
     const MatrixXd& m0 = c.integration.monodromy;
     const MatrixXd& m1 = d.integration.monodromy;
@@ -597,16 +652,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   // The conditioning of M as the product of the collocation's transfer
   // matrices: where the two disagree, whether errors of the factors can be
   // what differs.
-  {
-    CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
-    if (internal::FactorAtOrbit(sys, sys.Pack(orbit), orbit.params, true) ==
-        internal::OrbitFactor::kOk) {
-      const std::vector<MatrixXd> t = sys.TransferMatrices();
-      bool finite = true;
-      for (const MatrixXd& f : t) finite = finite && f.allFinite();
-      if (finite) c.product_condition = ProductCondition(t);
-    }
-  }
+  if (!transfer.empty()) c.product_condition = ProductCondition(transfer);
   if (!c.agree && !std::isnan(c.product_condition)) {
     std::ostringstream more;
     more.precision(3);

@@ -180,16 +180,24 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
   for (const LabelledOrbit& lo : r.labelled) {
     ASSERT_TRUE(lo.checked) << lo.label;
     // The PD next to the fold of cycles: shooting in 8 segments (its
-    // closure in one is above 1e-8) the multipliers differ by 1.3e-6; the
-    // retry in 64 segments agrees at CVODE's rtol 1e-11 (9.6e-8). Before
-    // that retry it agreed only at rtol 1e-12, by 6.3e-7.
+    // closure in one is above 1e-8) the assembled matrices' multipliers
+    // differ by 1.3e-6, but the segments' factors agree (8e-10 on the fig9bg
+    // path) and so do the multipliers deflated per segment (2e-7), at
+    // CVODE's rtol 1e-11. (Before the comparison per segment, the retry in
+    // 64 segments agreed to 9.6e-8; before that retry, only rtol 1e-12 did,
+    // by 6.3e-7.)
     if (lo.label == "PD" && std::abs(lo.point.param - 488.5177) < 1e-3) {
       second_pd = true;
       EXPECT_TRUE(lo.check.agree) << lo.check.message;
-      EXPECT_EQ(lo.check.segments, 64) << lo.check.message;
+      EXPECT_TRUE(lo.check.agree_per_segment) << lo.check.message;
+      EXPECT_EQ(lo.check.segments, 8) << lo.check.message;
+      EXPECT_LE(lo.check.segment_difference, kTol) << lo.check.message;
+      EXPECT_LE(lo.check.segment_deflated_difference, kTol) << lo.check.message;
+      EXPECT_GT(lo.check.multiplier_difference, kTol) << lo.check.message;
       EXPECT_EQ(lo.check.cvode_rtol, 1e-11) << lo.check.message;
-      EXPECT_NE(lo.check.message.find(" (8 segments: multiplier difference "), std::string::npos)
-          << lo.check.message;
+      // The reported multipliers are the deflated ones: -1 and the trivial 1.
+      EXPECT_TRUE(lo.deflated_per_segment);
+      EXPECT_NEAR(lo.point.trivial_distance, 0.0, 1e-9);
     }
     // Where the retry in segments was kept, the message says what the first
     // run gave, in its first clause.
@@ -225,9 +233,10 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
   EXPECT_TRUE(second_pd);
 }
 
-// Why the front tire's grazing orbit (the NSM at 488.5133 N m, 10 deg)
-// cannot agree with CVODE while its neighbours do: its monodromy is an
-// ill-conditioned product of the intervals' transfer matrices, the flow
+// Why the assembled monodromies of the front tire's grazing orbit (the NSM
+// at 488.5133 N m, 10 deg) cannot agree with CVODE's while its neighbours'
+// do, and how they are compared instead: it is an ill-conditioned product
+// of the intervals' transfer matrices, the flow
 // over tau ~ 0.4..1 growing ~1e12 times against |M| ~ 21 (ProductCondition
 // 7.6e11 measured here and on the fig9bg study's path),
 // so per-interval errors of the stiff wheel modes (~1e-3: Radau IIA's
@@ -250,12 +259,21 @@ TEST(CarOrbits, TheFrontTireGrazingOrbitIsAnIllConditionedProduct) {
   EXPECT_GT(front->check.product_condition, 1e10) << front->check.message;
   EXPECT_LT(g->check.product_condition, 1e4) << g->check.message;
   EXPECT_TRUE(g->check.agree) << g->check.message;
-  // A check that disagrees says how ill-conditioned the product is.
-  if (!front->check.agree) {
-    EXPECT_NE(front->check.message.find("transfer matrices multiply to M with condition number"),
-              std::string::npos)
-        << front->check.message;
-  }
+  EXPECT_FALSE(g->check.agree_per_segment) << g->check.message;
+  // The assembled monodromies differ (their error is ~kappa eps |M|), but
+  // compared per shooting segment the factors agree and so do the
+  // multipliers with the trivial one deflated per segment: 1 and ~4e-13
+  // (the plain product's: 1 + 8e-4 and 1.6e-6). Those are reported.
+  EXPECT_GT(front->check.matrix_difference, 1e-6) << front->check.message;
+  EXPECT_TRUE(front->check.agree) << front->check.message;
+  EXPECT_TRUE(front->check.agree_per_segment) << front->check.message;
+  EXPECT_LE(front->check.segment_difference, 1e-6) << front->check.message;
+  EXPECT_LE(front->check.segment_deflated_difference, 1e-6) << front->check.message;
+  EXPECT_TRUE(front->deflated_per_segment);
+  ASSERT_EQ(front->point.multipliers.size(), 5);
+  EXPECT_LT(front->point.trivial_distance, 1e-7);
+  EXPECT_EQ(front->point.n_unstable, 0);
+  EXPECT_LT(std::abs(front->point.multipliers[1]), 1e-9);
 }
 
 // gamma = 15 deg: the subcritical branch's fold of cycles (514.905 N m).

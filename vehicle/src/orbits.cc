@@ -250,6 +250,21 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
     if (options.check_monodromy && o.profile.cols() > 0) {
       lo.check = CheckMonodromy(vf, o, options.monodromy_tol);
       lo.checked = true;
+      // Where only the comparison per shooting segment agrees (an
+      // ill-conditioned or strongly non-normal product), the collocation's
+      // multipliers deflated per segment are the ones CVODE confirms: they
+      // are reported (on the car's 5 deg NSMs at 463.5209 N m the plain
+      // ones lose the trivial multiplier and one of them its stability).
+      if (lo.check.agree_per_segment) {
+        const FloquetResult d =
+            ClassifyDeflatedMultipliers(lo.check.segment_deflated_collocation, po.tol_stability);
+        lo.point.multipliers = d.multipliers;
+        lo.point.trivial_distance = d.trivial_distance;
+        lo.point.n_unstable = d.n_unstable;
+        lo.point.stable = d.n_unstable == 0;
+        lo.point.multipliers_reliable = d.trivial_distance <= po.trivial_tol;
+        lo.deflated_per_segment = true;
+      }
     }
   }
   res.check_seconds = Seconds(t0);

@@ -135,6 +135,11 @@ Eigen::VectorXcd DeflatedProductMultipliers(const std::vector<Eigen::MatrixXd>& 
 
 // Classifies multipliers (sorting, trivial one, n_unstable) into a result.
 FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability);
+// The same for a set whose first entry is the trivial multiplier
+// (DeflatedMultipliers, DeflatedProductMultipliers): sorted by decreasing
+// modulus, the trivial one tracked (trivial_index) rather than taken as the
+// one nearest 1.
+FloquetResult ClassifyDeflatedMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability);
 
 // Independent check: the monodromy by CVODE on the variational equation
 // x' = T f(x, p), Phi' = T J_x(x, p) Phi, Phi(0) = I, over tau in [0, 1]
@@ -168,12 +173,33 @@ struct MonodromyCheck {
   // plain eigenvalues by ~sqrt(d) and these by O(d) (inf when f(x(0)) is
   // not available).
   double deflated_difference = 0.0;
+  // With multiple shooting (segments > 1), the comparison per segment: the
+  // collocation's transfer matrices multiplied over each shooting segment
+  // against CVODE's factor of it (the largest max_ij |C_q - Phi_q| /
+  // max(1, max_ij |Phi_q|)), and the multipliers of the two products with
+  // the trivial one deflated per segment (DeflatedProductMultipliers with
+  // f(u) at the segments' starts: the trivial one a product of Rayleigh
+  // quotients, the others the product eigenvalues of the trailing blocks),
+  // greedy matched as multiplier_difference. Where the monodromy is an
+  // ill-conditioned product (product_condition ~1e12), the assembled
+  // matrices carry errors of ~product_condition x eps x |M| whichever way
+  // they are computed, while the factors and these multipliers keep the
+  // factors' accuracy: the car's front-tire grazing orbit at 488.51327 N m
+  // (gamma = 10 deg) has matrices 3e-3 apart and factors 4e-10 apart
+  // (README). NaN (and empty) with one segment.
+  double segment_difference = std::numeric_limits<double>::quiet_NaN();
+  double segment_deflated_difference = std::numeric_limits<double>::quiet_NaN();
+  Eigen::VectorXcd segment_deflated_collocation, segment_deflated_integration;
+  // agree holds by the comparison per segment only (the assembled matrices
+  // or their eigenvalues differ by more than tol).
+  bool agree_per_segment = false;
   // Those deflated multipliers of the collocation's and of CVODE's
   // monodromy: the trivial one (q1^T M q1) first, then the others by
   // decreasing modulus (empty where not computed).
   Eigen::VectorXcd deflated_collocation, deflated_integration;
   // CVODE succeeded, the matrix difference is <= tol, and the multipliers
-  // agree to tol, plainly or deflated.
+  // agree to tol, plainly or deflated; or, with multiple shooting, the
+  // segments' factors and the multipliers deflated per segment agree to tol.
   bool agree = false;
   // The same over clusters of nearly equal multipliers (linked within
   // 10 sqrt(matrix_difference) max(1, |mu|)): the largest difference of the

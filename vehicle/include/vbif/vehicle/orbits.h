@@ -73,6 +73,9 @@ struct LabelledOrbit {
   bool rear_saturates = false, front_saturates = false;
   MonodromyCheck check;
   bool checked = false;
+  // point's multipliers are the check's segment_deflated_collocation (the
+  // check agrees per shooting segment only), not the branch's plain ones.
+  bool deflated_per_segment = false;
 };
 
 struct OrbitBranchRun {
