@@ -274,6 +274,11 @@ TEST(CarOrbits, TheFrontTireGrazingOrbitIsAnIllConditionedProduct) {
   EXPECT_LT(front->point.trivial_distance, 1e-7);
   EXPECT_EQ(front->point.n_unstable, 0);
   EXPECT_LT(std::abs(front->point.multipliers[1]), 1e-9);
+  // Its message says so, with the plain multipliers it replaces.
+  EXPECT_NE(front->message.find("multipliers deflated per shooting segment, as CVODE confirms them; "
+                                "the plain ones"),
+            std::string::npos)
+      << front->message;
 }
 
 // gamma = 15 deg: the subcritical branch's fold of cycles (514.905 N m).

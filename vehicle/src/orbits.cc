@@ -258,6 +258,17 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       if (lo.check.agree_per_segment) {
         const FloquetResult d =
             ClassifyDeflatedMultipliers(lo.check.segment_deflated_collocation, po.tol_stability);
+        std::ostringstream why;
+        why.precision(4);
+        why << "multipliers deflated per shooting segment, as CVODE confirms them; the plain ones"
+               " (as the branch computes them):";
+        for (Eigen::Index i = 0; i < std::min<Eigen::Index>(3, lo.point.multipliers.size()); ++i)
+          why << ' ' << lo.point.multipliers[i].real()
+              << (lo.point.multipliers[i].imag() < 0.0 ? "-" : "+")
+              << std::abs(lo.point.multipliers[i].imag()) << 'i';
+        why << " (trivial multiplier off by " << lo.point.trivial_distance << ", n_unstable "
+            << lo.point.n_unstable << ")";
+        lo.message = lo.message.empty() ? why.str() : lo.message + "; " + why.str();
         lo.point.multipliers = d.multipliers;
         lo.point.trivial_distance = d.trivial_distance;
         lo.point.n_unstable = d.n_unstable;
