@@ -184,9 +184,10 @@ struct MonodromyCheck {
   // ill-conditioned product (product_condition ~1e12), the assembled
   // matrices carry errors of ~product_condition x eps x |M| whichever way
   // they are computed, while the factors and these multipliers keep the
-  // factors' accuracy: the car's front-tire grazing orbit at 488.51327 N m
-  // (gamma = 10 deg) has matrices 3e-3 apart and factors 4e-10 apart
-  // (README). NaN (and empty) with one segment.
+  // factors' accuracy: on the car's front-tire grazing orbit at 488.51327
+  // N m (gamma = 10 deg) the matrices are 3e-3 apart and the factors 4e-10
+  // on 64 segments, 4.5 and 1e-7 on the check's 8 (README). NaN (and empty)
+  // with one segment.
   double segment_difference = std::numeric_limits<double>::quiet_NaN();
   double segment_deflated_difference = std::numeric_limits<double>::quiet_NaN();
   Eigen::VectorXcd segment_deflated_collocation, segment_deflated_integration;
