@@ -277,6 +277,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     Print(os, "orbit %s (branch %d): Md = %.6f  T = %.5f  %s  tires: rear %s, front %s", lo.label.c_str(),
           lo.branch + 1, lo.point.param, lo.point.period, lo.point.stable ? "stable" : "unstable",
           lo.rear_saturates ? "saturates" : "inside", lo.front_saturates ? "saturates" : "inside");
+    if (!lo.message.empty()) Print(os, "  %s", lo.message.c_str());
     if (lo.checked) Print(os, "  CVODE: %s", lo.check.message.c_str());
     Print(os, "\n");
   }
