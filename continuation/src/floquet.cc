@@ -161,18 +161,15 @@ FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double to
   return r;
 }
 
-FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
-                                 int param_index, double tol_stability, bool deflate_trivial) {
-  try {
-    orbit.Validate(vf.dim(), vf.num_params());
-  } catch (const std::invalid_argument& e) {
-    Invalid(std::string("orbit.") + e.what());
-  }
-  if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
-  CollocationSystem sys(vf, param_index, orbit.mesh, orbit.ncol, orbit.points);
-  const VectorXd u = sys.Pack(orbit);
+namespace {
+
+// FloquetMultipliers with the collocation system of the orbit (param_index
+// valid) built and factored at it by the caller, who may use it further
+// (its transfer matrices: CheckMonodromy).
+FloquetResult FloquetOfSystem(const VectorField& vf, const PeriodicOrbit& orbit,
+                              CollocationSystem* sys, double tol_stability, bool deflate_trivial) {
   FloquetResult r;
-  switch (internal::FactorAtOrbit(sys, u, orbit.params, true)) {
+  switch (internal::FactorAtOrbit(*sys, sys->Pack(orbit), orbit.params, true)) {
     case internal::OrbitFactor::kOk: break;
     case internal::OrbitFactor::kUndefined:
       r.message = "the vector field is undefined on the orbit";
@@ -183,15 +180,33 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
   }
   bool product = false;
   r = internal::SystemMultipliers(
-      sys, tol_stability, 1e3, deflate_trivial,
+      *sys, tol_stability, 1e3, deflate_trivial,
       [&](int k, VectorXd* f) {
         return vf.F(orbit.profile.col(static_cast<Eigen::Index>(k) * orbit.ncol), orbit.params, f) ==
                EvalStatus::kOk;
       },
       &product);
-  r.monodromy = sys.Monodromy();
+  r.monodromy = sys->Monodromy();
   r.message = r.ok ? "ok" : "non-finite multipliers";
   return r;
+}
+
+void ValidateOrbit(const VectorField& vf, const PeriodicOrbit& orbit) {
+  try {
+    orbit.Validate(vf.dim(), vf.num_params());
+  } catch (const std::invalid_argument& e) {
+    Invalid(std::string("orbit.") + e.what());
+  }
+}
+
+}  // namespace
+
+FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
+                                 int param_index, double tol_stability, bool deflate_trivial) {
+  ValidateOrbit(vf, orbit);
+  if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
+  CollocationSystem sys(vf, param_index, orbit.mesh, orbit.ncol, orbit.points);
+  return FloquetOfSystem(vf, orbit, &sys, tol_stability, deflate_trivial);
 }
 
 namespace {
@@ -575,18 +590,17 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   if (!(tol > 0.0)) Invalid("tol must be > 0");
   // The plain eigenvalues, as CVODE's (the deflated ones of both are
   // compared as well).
-  const FloquetResult collocation = FloquetMultipliers(vf, orbit, 0, 1e-6, false);
-  // The collocation's transfer matrices (for the comparison per segment and
-  // the product's conditioning; empty where not finite).
+  ValidateOrbit(vf, orbit);
+  CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
+  const FloquetResult collocation = FloquetOfSystem(vf, orbit, &sys, 1e-6, false);
+  // The collocation's transfer matrices, from the same factorisation (for
+  // the comparison per segment and the product's conditioning; empty where
+  // not available or not finite).
   std::vector<MatrixXd> transfer;
-  {
-    CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
-    if (internal::FactorAtOrbit(sys, sys.Pack(orbit), orbit.params, true) ==
-        internal::OrbitFactor::kOk) {
-      transfer = sys.TransferMatrices();
-      for (const MatrixXd& f : transfer)
-        if (!f.allFinite()) transfer.clear();
-    }
+  if (collocation.monodromy.size() > 0) {  // the system was factored at the orbit
+    transfer = sys.TransferMatrices();
+    for (const MatrixXd& f : transfer)
+      if (!f.allFinite()) transfer.clear();
   }
   MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, transfer);
   // Into the message's first clause, before any "; not attainable".

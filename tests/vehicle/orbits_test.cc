@@ -568,6 +568,52 @@ TEST(CarOrbits, Gamma5BranchClimbsThroughTheStandstillToLargeStableOrbits) {
   EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
 }
 
+// The labelled orbits of the 5 deg branch's near-vertical segment at
+// 463.5209 N m (four grazings within 1e-7 N m; T = 76 to 95 s). On two
+// (T = 90 and 95 s, |M| ~5e18 and 6e16) the plain multipliers lose the
+// trivial one (off by 1), and on the second they even say unstable
+// (6.1e16, -7e-24, ...). Compared per shooting segment (64), the factors
+// agree with CVODE's to 1.6e-9 and 1.2e-9 and the multipliers deflated per
+// segment to 3e-9 and 1.1e-10: 1, -1.07e17, ... and 1, -4.6e-7, ...; the
+// second orbit is stable. Those are reported (their trivial multiplier,
+// a product of Rayleigh quotients, within 1e-13 and 5e-12 of 1: the bound
+// 1e-9 keeps three decades). On the other two CVODE fails at the front
+// tire's standstill, where the field is not Lipschitz: not attainable.
+TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
+  OrbitStudyOptions so;
+  so.from = 460.0;
+  so.to = 470.0;
+  so.steady.seeds = 2;
+  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), 5.0 * M_PI / 180.0, so);
+  int per_segment = 0, standstill = 0;
+  bool stable_long = false;
+  for (const LabelledOrbit& lo : r.labelled) {
+    if (lo.label != "NSM" || std::abs(lo.point.param - 463.5209) > 1e-4) continue;
+    ASSERT_TRUE(lo.checked);
+    if (lo.check.agree_per_segment) {
+      ++per_segment;
+      EXPECT_TRUE(lo.check.agree);
+      EXPECT_GT(lo.check.matrix_difference, 1e-6) << lo.check.message;
+      EXPECT_LE(lo.check.segment_difference, 1e-6) << lo.check.message;
+      EXPECT_LE(lo.check.segment_deflated_difference, 1e-6) << lo.check.message;
+      EXPECT_TRUE(lo.deflated_per_segment);
+      EXPECT_LT(lo.point.trivial_distance, 1e-9) << lo.message;
+      if (lo.point.period > 94.0) {
+        stable_long = lo.point.stable;
+        // The plain multipliers, in the message, said otherwise.
+        EXPECT_NE(lo.message.find("n_unstable 1)"), std::string::npos) << lo.message;
+      }
+    } else {
+      EXPECT_FALSE(lo.check.agree) << lo.check.message;
+      EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
+      ++standstill;
+    }
+  }
+  EXPECT_EQ(per_segment, 2);
+  EXPECT_EQ(standstill, 2);
+  EXPECT_TRUE(stable_long);
+}
+
 // A failed corrector step re-adapts the mesh before it retries: the branch
 // as bench_orbits_car starts it (the Hopf point of the 480-550 N m study),
 // with a first step 1.1 times the default, stopped at 544.62 N m without
