@@ -268,28 +268,24 @@ double ProductCondition(const std::vector<MatrixXd>& factors) {
     return Eigen::JacobiSVD<MatrixXd>(a).singularValues()(0);
   };
   // log |F_j ... F_0| (pre[j]) and log |F_{K-1} ... F_j| (suf[j]), each
-  // partial product kept at norm 1 with its log-scale carried apart.
+  // partial product kept at norm 1 with its log-scale carried apart; false
+  // where one is zero or not finite.
   std::vector<double> pre(k), suf(k + 1, 0.0);
-  MatrixXd p = MatrixXd::Identity(n, n);
-  double lg = 0.0;
-  for (int j = 0; j < k; ++j) {
-    p = factors[j] * p;
-    const double s = norm2(p);
-    if (!(s > 0.0) || !std::isfinite(s)) return kInf;
-    p /= s;
-    lg += std::log(s);
-    pre[j] = lg;
-  }
-  p.setIdentity();
-  lg = 0.0;
-  for (int j = k - 1; j >= 1; --j) {
-    p = p * factors[j];
-    const double s = norm2(p);
-    if (!(s > 0.0) || !std::isfinite(s)) return kInf;
-    p /= s;
-    lg += std::log(s);
-    suf[j] = lg;
-  }
+  const auto accumulate = [&](bool prefix, std::vector<double>* logs) {
+    MatrixXd p = MatrixXd::Identity(n, n);
+    double lg = 0.0;
+    for (int i = 0; i < (prefix ? k : k - 1); ++i) {
+      const int j = prefix ? i : k - 1 - i;
+      p = prefix ? MatrixXd(factors[j] * p) : MatrixXd(p * factors[j]);
+      const double s = norm2(p);
+      if (!(s > 0.0) || !std::isfinite(s)) return false;
+      p /= s;
+      lg += std::log(s);
+      (*logs)[j] = lg;
+    }
+    return true;
+  };
+  if (!accumulate(true, &pre) || !accumulate(false, &suf)) return kInf;
   double worst = pre[k - 1];  // the split after the last factor: |P| itself
   for (int j = 0; j + 1 < k; ++j) worst = std::max(worst, suf[j + 1] + pre[j]);
   return std::exp(worst - pre[k - 1]);
