@@ -6,8 +6,9 @@
 reads IN/gamma_5, IN/gamma_10, IN/gamma_15 (each with orbits-<k>.csv, special_points.json
 and run.json, as the fig9bg step of scripts/reproduce-paper.sh writes them) and draws, per steering angle, the
 amplitude of v, (v_max - v_min) / 2, against Md: the full range (b, d, f) and a zoom near the
-Hopf point (c, e, g). The paper's code: green solid stable orbits, red dashed unstable (gray
-dotted: multipliers not reliable, trivial multiplier lost, stability unknown), olive
+Hopf point (c, e, g). The paper's code: green solid stable orbits, red dashed unstable (dotted:
+multipliers not reliable, the trivial multiplier lost; green or red by the estimate with it
+deflated per interval, n_unstable_deflated, gray where there is none), olive
 star the Hopf point (amplitude 0), light-blue diamonds period doubling (PD), teal pentagons
 folds of cycles (LPC), gray dashed vertical lines the nonsmooth (grazing) points. Labelled orbits
 (run.json "labelled" with a value label, e.g. G and H) are black dots. Writes OUT/fig9bg.png.
@@ -21,6 +22,7 @@ import sys
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.lines  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 
 GREEN = "#1a9641"
@@ -56,12 +58,25 @@ def segments(md, amp, state):
 
 
 # Line styles by state: stable, unstable, and multipliers not reliable (the
-# trivial multiplier farther than trivial_tol from 1: stability unknown).
+# trivial multiplier farther than trivial_tol from 1), dotted in the colour
+# of the estimate with the trivial multiplier deflated per interval
+# (n_unstable_deflated), gray without one.
 STYLE = {
     "stable": dict(color=GREEN, lw=2.0, ls="-"),
     "unstable": dict(color=RED, lw=1.0, ls="--"),
     "unreliable": dict(color=GRAY, lw=1.0, ls=":"),
+    "estimated stable": dict(color=GREEN, lw=1.5, ls=":"),
+    "estimated unstable": dict(color=RED, lw=1.5, ls=":"),
 }
+
+
+def point_state(r):
+    if r.get("multipliers_reliable", "1") != "0":
+        return "stable" if int(r["stable"]) else "unstable"
+    est = float(r.get("n_unstable_deflated", "nan") or "nan")
+    if est != est:  # nan: no estimate
+        return "unreliable"
+    return "estimated stable" if est == 0 else "estimated unstable"
 
 
 def draw(ax, folder, zoom):
@@ -74,10 +89,7 @@ def draw(ax, folder, zoom):
         rows = read_csv(os.path.join(folder, f"orbits-{k}.csv"))
         md = column(rows, "Md")
         amp = [(b - a) / 2 for a, b in zip(column(rows, "v_min"), column(rows, "v_max"))]
-        state = [
-            "unreliable" if r.get("multipliers_reliable", "1") == "0" else
-            ("stable" if int(r["stable"]) else "unstable") for r in rows
-        ]
+        state = [point_state(r) for r in rows]
         curves.append((md, amp))
         for x, y, st in segments(md, amp, state):
             ax.plot(x, y, **STYLE[st])
@@ -128,6 +140,9 @@ def fig9bg(inp, out):
     for row, folder in enumerate(folders):
         draw(axes[row][0], folder, zoom=False)
         draw(axes[row][1], folder, zoom=True)
+    handles = [matplotlib.lines.Line2D([], [], **STYLE[k]) for k in STYLE]
+    axes[0][0].legend(handles, [k.replace("unreliable", "stability unknown") for k in STYLE],
+                      fontsize=7, loc="upper left")
     fig.tight_layout()
     os.makedirs(out, exist_ok=True)
     path = os.path.join(out, "fig9bg.png")

@@ -267,6 +267,18 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
         Print(os, "  (where an orbit passes a tire's standstill the passage depends on the path:"
                   " another --ntst or --ds may get through; README, vbif orbits)\n");
     }
+    int unreliable = 0, est_stable = 0, est_unstable = 0;
+    for (const OrbitPoint& pt : pts) {
+      if (pt.multipliers_reliable) continue;
+      ++unreliable;
+      if (pt.n_unstable_deflated == 0) ++est_stable;
+      if (pt.n_unstable_deflated > 0) ++est_unstable;
+    }
+    if (unreliable > 0)
+      Print(os, "  %d point(s) with the trivial multiplier lost (multipliers_reliable 0);"
+                " estimated with it deflated per interval: %d stable, %d unstable, %d undefined"
+                " (n_unstable_deflated)\n",
+            unreliable, est_stable, est_unstable, unreliable - est_stable - est_unstable);
     for (const std::string& bt : b.result.diagnostics.backtracks)
       Print(os, "  backtracked: %s\n", bt.c_str());
     if (!b.result.diagnostics.unexplained.empty())

@@ -80,9 +80,37 @@ namespace internal {
 // deflated 1.00002 and -0.73) it would hide that the orbit's linearisation
 // is not resolved.
 constexpr double kDeflateWithin = 1e-2;
+
+namespace {
+
+// DeflatedProductMultipliers of the transfer matrices with f(u(t_k)) at
+// their mesh points (f_at as for SystemMultipliers); empty where an f is
+// undefined.
+VectorXcd IntervalDeflated(const std::vector<MatrixXd>& factors, int n,
+                           const std::function<bool(int, VectorXd*)>& f_at) {
+  const int nt = static_cast<int>(factors.size());
+  MatrixXd f(n, nt + 1);
+  VectorXd fk(n);
+  for (int k = 0; k < nt; ++k) {
+    if (!f_at(k, &fk)) return VectorXcd();
+    f.col(k) = fk;
+  }
+  f.col(nt) = f.col(0);
+  return DeflatedProductMultipliers(factors, f);
+}
+
+bool AllFinite(const std::vector<MatrixXd>& factors) {
+  bool finite = !factors.empty();
+  for (const MatrixXd& f : factors) finite = finite && f.allFinite();
+  return finite;
+}
+
+}  // namespace
+
 FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stability, double above,
                                 bool deflate,
-                                const std::function<bool(int, VectorXd*)>& f_at, bool* product) {
+                                const std::function<bool(int, VectorXd*)>& f_at, bool* product,
+                                double estimate_above, FloquetResult* estimate) {
   *product = false;
   FloquetResult r = ClassifyMultipliers(sys.Multipliers(), tol_stability);
   std::vector<MatrixXd> factors;
@@ -91,38 +119,47 @@ FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stabili
     // product eigensolver rejects (invalid_argument): keep the pencil's
     // multipliers then (their trivial distance flags them).
     factors = sys.TransferMatrices();
-    bool finite = !factors.empty();
-    for (const MatrixXd& f : factors) finite = finite && f.allFinite();
-    if (finite) {
+    if (AllFinite(factors)) {
       r = ClassifyMultipliers(PeriodicProductEigenvalues(factors).values, tol_stability);
       *product = true;
     }
   }
+  const int n = sys.n();
+  // The estimate where the trivial multiplier is lost: the trivial one
+  // first, then the others by decreasing modulus.
+  auto with_estimate = [&](const FloquetResult& res) {
+    if (estimate == nullptr) return res;
+    *estimate = FloquetResult();
+    if (!(res.trivial_distance > estimate_above)) return res;
+    if (factors.empty()) factors = sys.TransferMatrices();
+    if (!AllFinite(factors)) return res;
+    const VectorXcd mu = IntervalDeflated(factors, n, f_at);
+    if (mu.size() != n || !mu.allFinite()) return res;
+    FloquetResult e = ClassifyDeflatedMultipliers(mu, tol_stability);
+    e.multipliers = mu;
+    std::stable_sort(e.multipliers.begin() + 1, e.multipliers.end(),
+                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+    e.trivial_index = 0;
+    e.message = "deflated per interval";
+    *estimate = e;
+    return res;
+  };
   int near_one = 0;
   for (int i = 0; i < r.multipliers.size(); ++i)
     if (std::abs(r.multipliers[i] - 1.0) <= kDeflateWithin) ++near_one;
-  if (!deflate || near_one < 2) return r;
-  const int n = sys.n();
+  if (!deflate || near_one < 2) return with_estimate(r);
   VectorXcd mu;
   if (*product) {
-    const int nt = static_cast<int>(factors.size());
-    MatrixXd f(n, nt + 1);
-    VectorXd fk(n);
-    for (int k = 0; k < nt; ++k) {
-      if (!f_at(k, &fk)) return r;
-      f.col(k) = fk;
-    }
-    f.col(nt) = f.col(0);
-    mu = DeflatedProductMultipliers(factors, f);
+    mu = IntervalDeflated(factors, n, f_at);
   } else {
     VectorXd f0(n);
-    if (!f_at(0, &f0)) return r;
+    if (!f_at(0, &f0)) return with_estimate(r);
     mu = DeflatedMultipliers(sys.Monodromy(), f0);
   }
-  if (mu.size() != n || !mu.allFinite()) return r;
+  if (mu.size() != n || !mu.allFinite()) return with_estimate(r);
   FloquetResult d = ClassifyDeflatedMultipliers(mu, tol_stability);
-  if (!(d.trivial_distance <= kDeflateWithin)) return r;
-  return d;
+  if (!(d.trivial_distance <= kDeflateWithin)) return with_estimate(r);
+  return with_estimate(d);
 }
 
 OrbitFactor FactorAtOrbit(CollocationSystem& sys, const VectorXd& u, const VectorXd& params,

@@ -16,6 +16,12 @@ using internal::CsvHeader;
 using internal::CsvNumber;
 using internal::JsonNumber;
 
+// The largest modulus of the non-trivial multipliers of the estimate
+// (OrbitPoint::multipliers_deflated: the trivial one first); 0 for n = 1.
+double DeflatedMaxAbs(const OrbitPoint& pt) {
+  return pt.multipliers_deflated.size() > 1 ? std::abs(pt.multipliers_deflated[1]) : 0.0;
+}
+
 }  // namespace
 
 std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& time_unit) {
@@ -31,7 +37,8 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
     os << "," << CsvField(CsvHeader("h_" + h.name + "_min", h.unit)) << ","
        << CsvField(CsvHeader("h_" + h.name + "_max", h.unit));
   for (size_t k = 1; k <= n; ++k) os << ",mu" << k << "_re,mu" << k << "_im,mu" << k << "_abs";
-  os << ",trivial_distance,multipliers_reliable,n_unstable,stable,type,ds,newton_iterations\n";
+  os << ",trivial_distance,multipliers_reliable,n_unstable,stable,type,ds,newton_iterations"
+     << ",n_unstable_deflated,mu_deflated_max_abs\n";
   for (const OrbitPoint& pt : branch.points) {
     if (pt.params.size() != Eigen::Index(np) || pt.x_min.size() != Eigen::Index(n) ||
         pt.x_max.size() != Eigen::Index(n) || pt.multipliers.size() != Eigen::Index(n) ||
@@ -48,7 +55,12 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
          << CsvNumber(std::abs(pt.multipliers[i]));
     os << "," << CsvNumber(pt.trivial_distance) << "," << (pt.multipliers_reliable ? 1 : 0) << ","
        << pt.n_unstable << "," << (pt.stable ? 1 : 0) << "," << ToString(pt.type) << ","
-       << CsvNumber(pt.ds) << "," << pt.newton_iterations << "\n";
+       << CsvNumber(pt.ds) << "," << pt.newton_iterations << ",";
+    if (pt.n_unstable_deflated >= 0)
+      os << pt.n_unstable_deflated << "," << CsvNumber(DeflatedMaxAbs(pt));
+    else
+      os << "nan,nan";
+    os << "\n";
   }
   return os.str();
 }
@@ -84,6 +96,10 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
       data["period"] = JsonNumber(pt.period);
       data["amplitude"] = JsonNumber(pt.amplitude);
       data["trivial_distance"] = JsonNumber(pt.trivial_distance);
+      if (pt.n_unstable_deflated >= 0) {
+        data["n_unstable_deflated"] = pt.n_unstable_deflated;
+        data["mu_deflated_max_abs"] = JsonNumber(DeflatedMaxAbs(pt));
+      }
       data["test_value"] = JsonNumber(sp.test_value);
       j["data"] = data;
       j["bracket"] = {JsonNumber(sp.param_lo), JsonNumber(sp.param_hi)};

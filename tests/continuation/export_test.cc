@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "vbif/continuation/export.h"
+#include "vbif/continuation/periodic_export.h"
 
 namespace vbif {
 namespace {
@@ -85,6 +86,59 @@ TEST(SpecialPointsJson, SchemaOfTheDesign) {
   EXPECT_EQ(j[0]["bracket"][0].get<double>(), 1.2);
   EXPECT_EQ(j[0]["status"], "converged");
   EXPECT_EQ(j[0]["delta_unstable"], 1);
+}
+
+// An orbit branch of two points, the second with its trivial multiplier
+// lost and the estimate deflated per interval (OrbitPoint::multipliers_deflated):
+// its columns and special-point data carry the estimate, the first's "nan".
+TEST(PeriodicBranchCsv, EstimateColumnsOnlyWhereTheMultipliersAreNotReliable) {
+  PeriodicBranch b;
+  b.param_index = 0;
+  b.state_names = {{"x", "m", ""}, {"y", "-", ""}};
+  b.param_names = {{"Md", "N m", ""}};
+  for (int i = 0; i < 2; ++i) {
+    OrbitPoint p;
+    p.step = i;
+    p.params = Eigen::VectorXd::Constant(1, 1.0 + i);
+    p.param = p.params[0];
+    p.period = 2.0;
+    p.x_min = Eigen::Vector2d(-1.0, -1.0);
+    p.x_max = Eigen::Vector2d(1.0, 1.0);
+    p.multipliers = Eigen::Vector2cd(1.0, 0.25);
+    p.switching_min.resize(0);
+    p.switching_max.resize(0);
+    if (i == 1) {
+      p.multipliers = Eigen::Vector2cd(-3.0e7, 2.0e-6);
+      p.trivial_distance = 1.0;
+      p.multipliers_reliable = false;
+      p.n_unstable = 1;
+      p.stable = false;
+      p.multipliers_deflated = Eigen::Vector2cd(1.0001, -0.75);
+      p.n_unstable_deflated = 0;
+    }
+    b.points.push_back(p);
+  }
+  std::istringstream is(PeriodicBranchCsv(b));
+  std::string header, row0, row1;
+  std::getline(is, header);
+  std::getline(is, row0);
+  std::getline(is, row1);
+  const std::string tail = ",ds,newton_iterations,n_unstable_deflated,mu_deflated_max_abs";
+  ASSERT_GE(header.size(), tail.size());
+  EXPECT_EQ(header.substr(header.size() - tail.size()), tail) << header;
+  EXPECT_EQ(row0.substr(row0.size() - 8), ",nan,nan") << row0;
+  EXPECT_EQ(row1.substr(row1.size() - 7), ",0,0.75") << row1;
+  OrbitSpecialPoint sp;
+  sp.type = PointType::kNonsmooth;
+  sp.point = b.points[1];
+  b.special_points.push_back(sp);
+  sp.point = b.points[0];
+  b.special_points.push_back(sp);
+  const auto j = nlohmann::json::parse(OrbitSpecialPointsJson({&b}));
+  ASSERT_EQ(j.size(), 2u);
+  EXPECT_EQ(j[0]["data"]["n_unstable_deflated"], 0);
+  EXPECT_EQ(j[0]["data"]["mu_deflated_max_abs"].get<double>(), 0.75);
+  EXPECT_FALSE(j[1]["data"].contains("n_unstable_deflated"));
 }
 
 }  // namespace

@@ -568,6 +568,75 @@ TEST(CarOrbits, Gamma5BranchClimbsThroughTheStandstillToLargeStableOrbits) {
   EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
 }
 
+// Where the plain product has lost the trivial multiplier (the branch's
+// orbits on the steep segments after the grazing points, gamma = 10 deg at
+// 488.5133 N m and 15 deg at 515.18 N m, ntst 80), the branch reports the
+// estimate of OrbitPoint::multipliers_deflated beside the plain multipliers.
+// Independent reference: CVODE's factors over the same mesh intervals from
+// the orbit's states there (CheckMonodromy's multiple shooting), deflated
+// the same way (segment_deflated_integration). On about a dozen orbits
+// sampled evenly from those segments, the two n_unstable agree. The
+// dominant non-trivial moduli run from 7e8 down to 1e-16, and each estimate
+// is within a factor 10 of CVODE's wherever either modulus is >= 1e-2
+// (measured: up to 3.2 on this sample, 5 on a denser one, 0.054 against
+// 0.28; below 1e-2 both are far inside the unit circle and lose their
+// relative accuracy). The factors themselves
+// differ by up to 0.6 relative (segment_difference): the orbits are not
+// resolved at ntst 80 (trivial multiplier lost), which is why the estimate
+// is reported apart and drives nothing. The plain n_unstable is 1 on most
+// of the orbits that both say are stable.
+TEST(CarOrbits, DeflatedEstimateOnTheSteepSegmentIsCvodes) {
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  int compared = 0, plain_differs = 0, unstable = 0, stable = 0;
+  double max_ratio = 0.0;  // largest |log10(estimate / CVODE's)| of the moduli >= 1e-2
+  for (const OrbitStudyResult* r : {&Study10(), &Study15()}) {
+    ASSERT_FALSE(r->branches.empty());
+    std::vector<const OrbitPoint*> lost;
+    for (const OrbitPoint& pt : r->branches[0].result.branch.points) {
+      if (pt.multipliers_reliable) {
+        EXPECT_EQ(pt.n_unstable_deflated, -1);
+        EXPECT_EQ(pt.multipliers_deflated.size(), 0);
+        continue;
+      }
+      lost.push_back(&pt);
+    }
+    ASSERT_GE(lost.size(), 12u);
+    const size_t every = lost.size() / 6;
+    for (size_t k = 0; k < lost.size(); k += every) {
+      const OrbitPoint& pt = *lost[k];
+      ASSERT_EQ(pt.multipliers_deflated.size(), 5) << "Md " << pt.param;
+      ASSERT_GE(pt.n_unstable_deflated, 0);
+      // The trivial one first, then the others by decreasing modulus.
+      for (int i = 2; i < 5; ++i)
+        EXPECT_GE(std::abs(pt.multipliers_deflated[i - 1]), std::abs(pt.multipliers_deflated[i]));
+      const MonodromyCheck c = CheckMonodromy(vf, pt.orbit, 1e-6);
+      if (c.segment_deflated_integration.size() != 5) continue;  // CVODE did not get round
+      ++compared;
+      const FloquetResult cv = ClassifyDeflatedMultipliers(c.segment_deflated_integration, 1e-6);
+      EXPECT_EQ(pt.n_unstable_deflated, cv.n_unstable)
+          << "Md " << pt.param << " T " << pt.period << ": " << c.message;
+      double cv_max = 0.0;
+      for (int i = 0; i < 5; ++i)
+        if (i != cv.trivial_index) cv_max = std::max(cv_max, std::abs(cv.multipliers[i]));
+      const double est_max = std::abs(pt.multipliers_deflated[1]);
+      if (std::max(est_max, cv_max) >= 1e-2) {
+        max_ratio = std::max(max_ratio, std::abs(std::log10(est_max / cv_max)));
+        EXPECT_LT(std::abs(std::log10(est_max / cv_max)), 1.0)
+            << "Md " << pt.param << " T " << pt.period << ": " << est_max << " vs " << cv_max;
+      }
+      plain_differs += pt.n_unstable != cv.n_unstable;
+      (cv.n_unstable > 0 ? unstable : stable) += 1;
+    }
+  }
+  // Enough orbits compared, on both sides of the unit circle.
+  EXPECT_GE(compared, 10);
+  EXPECT_GE(unstable, 2);
+  EXPECT_GE(stable, 2);
+  RecordProperty("plain_n_unstable_differs", plain_differs);
+  RecordProperty("compared", compared);
+  RecordProperty("max_modulus_log10_ratio", std::to_string(max_ratio));
+}
+
 // The labelled orbits of the 5 deg branch's near-vertical segment at
 // 463.5209 N m (four grazings within 1e-7 N m; T = 76 to 95 s). On two
 // (T = 90 and 95 s, |M| ~5e18 and 6e16) the plain multipliers lose the

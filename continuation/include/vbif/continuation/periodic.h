@@ -485,6 +485,25 @@ struct OrbitPoint {
   bool stable = true;
   // trivial_distance <= trivial_tol (see PeriodicOptions).
   bool multipliers_reliable = true;
+  // Where the multipliers are not reliable, a separate estimate of the
+  // stability: the multipliers with the trivial one deflated per mesh
+  // interval (DeflatedProductMultipliers of the transfer matrices with
+  // f(u(t_j)) at the mesh points), the trivial one first, then the others by
+  // decreasing modulus, and the number of those above 1 + tol_stability.
+  // Where the plain product has lost the trivial multiplier, the per-interval
+  // deflation keeps each factor's own error: on the car's steep segments
+  // (gamma = 10 and 15 deg, ntst 80) its n_unstable is CVODE's, from its
+  // factors over the same intervals deflated alike, on every sampled orbit
+  // CVODE integrates, and the plain one is not on half of them (test
+  // CarOrbits.DeflatedEstimateOnTheSteepSegmentIsCvodes; README). It is an
+  // estimate: the deflated trivial multiplier stays near 1 even where the
+  // orbit is not resolved, so it is no error indicator, and the factors
+  // themselves can be a few per cent off there (the moduli by a factor of
+  // ~3): it never enters the detection, the step control or the mesh
+  // adaptation. Empty and -1 where the multipliers are reliable, or where
+  // the estimate is not defined (a non-finite factor, f undefined or zero).
+  Eigen::VectorXcd multipliers_deflated;
+  int n_unstable_deflated = -1;
   // Per switching function: min and max over the orbit.
   Eigen::VectorXd switching_min, switching_max;
   // Test functions at the point.

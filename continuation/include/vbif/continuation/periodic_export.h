@@ -24,7 +24,10 @@ namespace vbif {
 // a state's name), the multipliers sorted by decreasing modulus
 // as "mu<k>_re", "mu<k>_im", "mu<k>_abs" (k = 1..n), trivial_distance
 // (|mu_trivial - 1|), multipliers_reliable (0/1), n_unstable, stable (0/1),
-// type (AUTO's short name: EP, RG, PD, LPC, NS, NSM), ds, newton_iterations.
+// type (AUTO's short name: EP, RG, PD, LPC, NS, NSM), ds, newton_iterations,
+// and where the multipliers are not reliable the estimate of
+// OrbitPoint::multipliers_deflated: n_unstable_deflated and
+// mu_deflated_max_abs (the largest non-trivial modulus); "nan" elsewhere.
 // Throws std::invalid_argument if a point's sizes do not match the names.
 std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& time_unit = "s");
 
@@ -32,6 +35,7 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
 //   {"branch": k, "type": "PD", "params": {name: value},
 //    "state": {name: u(0)}, "multipliers": [[re, im], ...],
 //    "data": {"period": T, "amplitude": A, "trivial_distance": d,
+//             ["n_unstable_deflated": k, "mu_deflated_max_abs": m,] (estimate)
 //             "<state>_min": ..., "<state>_max": ...},
 //    "bracket": [p_a, p_b], "status": "converged" | "guess",
 //    "delta_unstable": d, "n_unstable": n, "test": name, "message": text}
