@@ -49,6 +49,20 @@ nlohmann::json Mults(const Eigen::VectorXcd& mu) {
   return a;
 }
 
+// EstimatedStabilityChanges of a branch: the point after each change.
+nlohmann::json EstimatedChangesJson(const PeriodicBranch& branch) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const EstimatedStabilityChange& c : EstimatedStabilityChanges(branch)) {
+    const OrbitPoint& at = branch.points[static_cast<size_t>(c.at)];
+    a.push_back({{"Md", Jnum(at.param)},
+                 {"period", Jnum(at.period)},
+                 {"step", at.step},
+                 {"n_unstable_before", c.n_unstable_before},
+                 {"n_unstable_after", c.n_unstable_after}});
+  }
+  return a;
+}
+
 }  // namespace
 
 int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
@@ -157,6 +171,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                     {"unexplained_retries", d.unexplained_retries},
                     {"unexplained", d.unexplained},
                     {"backtracks", d.backtracks},
+                    {"estimated_stability_changes", EstimatedChangesJson(b.result.branch)},
                     {"wall_time_s", d.wall_time}});
   }
   WriteFileAtomic(out + "/special_points.json", OrbitSpecialPointsJson(branches, 1));
@@ -279,6 +294,15 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                 " estimated with it deflated per interval: %d stable, %d unstable, %d undefined"
                 " (n_unstable_deflated)\n",
             unreliable, est_stable, est_unstable, unreliable - est_stable - est_unstable);
+    const auto changes = EstimatedStabilityChanges(b.result.branch);
+    for (size_t c = 0; c < changes.size() && c < 4; ++c) {
+      const OrbitPoint& at = pts[static_cast<size_t>(changes[c].at)];
+      Print(os, "  estimated stability change: n_unstable %d -> %d at Md = %.8f, T = %.4f\n",
+            changes[c].n_unstable_before, changes[c].n_unstable_after, at.param, at.period);
+    }
+    if (changes.size() > 4)
+      Print(os, "  ... and %zu more estimated changes (run.json: estimated_stability_changes)\n",
+            changes.size() - 4);
     for (const std::string& bt : b.result.diagnostics.backtracks)
       Print(os, "  backtracked: %s\n", bt.c_str());
     if (!b.result.diagnostics.unexplained.empty())

@@ -114,6 +114,27 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
   return out.dump(2) + "\n";
 }
 
+std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBranch& branch) {
+  std::vector<EstimatedStabilityChange> out;
+  int prev = -1;  // the last point with a known stability, -1 after an unknown one
+  for (int i = 0; i < static_cast<int>(branch.points.size()); ++i) {
+    const OrbitPoint& pt = branch.points[static_cast<size_t>(i)];
+    if (!pt.multipliers_reliable && pt.n_unstable_deflated < 0) {
+      prev = -1;
+      continue;
+    }
+    if (prev >= 0) {
+      const OrbitPoint& a = branch.points[static_cast<size_t>(prev)];
+      const int na = a.multipliers_reliable ? a.n_unstable : a.n_unstable_deflated;
+      const int nb = pt.multipliers_reliable ? pt.n_unstable : pt.n_unstable_deflated;
+      if (na != nb && !(a.multipliers_reliable && pt.multipliers_reliable))
+        out.push_back({prev, i, na, nb});
+    }
+    prev = i;
+  }
+  return out;
+}
+
 std::string OrbitProfileCsv(const VectorField& vf, const PeriodicOrbit& orbit,
                             const ProfileColumns& extra, const std::string& time_unit) {
   try {

@@ -141,5 +141,33 @@ TEST(PeriodicBranchCsv, EstimateColumnsOnlyWhereTheMultipliersAreNotReliable) {
   EXPECT_FALSE(j[1]["data"].contains("n_unstable_deflated"));
 }
 
+// The stability sequence by the estimate: changes where one side is an
+// estimate; a point without one breaks the sequence; a change between two
+// reliable points is the detection's.
+TEST(EstimatedStabilityChanges, ListsChangesWithAnEstimateOnOneSide) {
+  PeriodicBranch b;
+  // (reliable, n_unstable, n_unstable_deflated)
+  const int seq[][3] = {{1, 1, -1}, {0, 1, 1}, {0, 1, 0}, {0, 1, -1}, {0, 0, 1},
+                        {1, 1, -1}, {1, 0, -1}, {0, 0, 1}, {0, 1, 1}};
+  for (const auto& q : seq) {
+    OrbitPoint p;
+    p.multipliers_reliable = q[0] == 1;
+    p.n_unstable = q[1];
+    p.n_unstable_deflated = q[2];
+    b.points.push_back(p);
+  }
+  const auto c = EstimatedStabilityChanges(b);
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(c[0].before, 1);
+  EXPECT_EQ(c[0].at, 2);
+  EXPECT_EQ(c[0].n_unstable_before, 1);
+  EXPECT_EQ(c[0].n_unstable_after, 0);
+  EXPECT_EQ(c[1].before, 6);
+  EXPECT_EQ(c[1].at, 7);
+  EXPECT_EQ(c[1].n_unstable_before, 0);
+  EXPECT_EQ(c[1].n_unstable_after, 1);
+  EXPECT_TRUE(EstimatedStabilityChanges(PeriodicBranch()).empty());
+}
+
 }  // namespace
 }  // namespace vbif

@@ -17,6 +17,7 @@
 #include "vbif/vehicle/orbits.h"
 
 #include "vbif/continuation/hopf.h"
+#include "vbif/continuation/periodic_export.h"
 #include "vbif/vehicle/branches.h"
 
 #include <gtest/gtest.h>
@@ -601,6 +602,13 @@ TEST(CarOrbits, DeflatedEstimateOnTheSteepSegmentIsCvodes) {
       lost.push_back(&pt);
     }
     ASSERT_GE(lost.size(), 12u);
+    // By the estimate the stability returns once on the steep segment,
+    // n_unstable 1 -> 0 (the paper: after the jump the orbits are stable
+    // again), and nowhere else does it change against the reliable points.
+    const auto changes = EstimatedStabilityChanges(r->branches[0].result.branch);
+    ASSERT_EQ(changes.size(), 1u);
+    EXPECT_EQ(changes[0].n_unstable_before, 1);
+    EXPECT_EQ(changes[0].n_unstable_after, 0);
     const size_t every = lost.size() / 6;
     for (size_t k = 0; k < lost.size(); k += every) {
       const OrbitPoint& pt = *lost[k];

@@ -44,6 +44,20 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
 std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& branches,
                                    int first_index = 0);
 
+// Where the stability along a branch changes by the estimate of
+// OrbitPoint::multipliers_deflated: between consecutive points whose
+// stability is known (n_unstable where the multipliers are reliable,
+// n_unstable_deflated where they are not and it is defined), at least one
+// of them an estimate, and the two counts differ. A change between two
+// reliable points is the detection's (PD, LPC, NS), not listed here; a
+// point without either breaks the sequence. `at` is the point after the
+// change (index into branch.points).
+struct EstimatedStabilityChange {
+  int before = -1, at = -1;
+  int n_unstable_before = 0, n_unstable_after = 0;
+};
+std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBranch& branch);
+
 // Extra per-node columns of a profile (e.g. tire slips), from a state and
 // the parameters.
 struct ProfileColumns {
