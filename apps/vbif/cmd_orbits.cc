@@ -196,6 +196,11 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                         {"refined", lo.refined},
                         {"rear_saturates", lo.rear_saturates},
                         {"front_saturates", lo.front_saturates}};
+    j["multipliers_reliable"] = lo.point.multipliers_reliable;
+    if (lo.point.n_unstable_deflated >= 0) {
+      j["n_unstable_deflated"] = lo.point.n_unstable_deflated;
+      j["multipliers_deflated"] = Mults(lo.point.multipliers_deflated);
+    }
     if (lo.special_point >= 0) j["special_point"] = lo.special_point;
     if (!lo.message.empty()) j["message"] = lo.message;
     if (lo.checked)
@@ -310,8 +315,22 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
             b.result.diagnostics.unexplained.size());
   }
   for (const vehicle::LabelledOrbit& lo : res.labelled) {
+    // Where the trivial multiplier is lost the plain stability is not
+    // known: said so, with the estimate deflated per interval if any.
+    std::string stability = lo.point.stable ? "stable" : "unstable";
+    if (!lo.point.multipliers_reliable) {
+      std::ostringstream st;
+      st.precision(3);
+      st << "stability unknown (trivial multiplier off by " << lo.point.trivial_distance
+         << "; plain n_unstable " << lo.point.n_unstable;
+      if (lo.point.n_unstable_deflated >= 0)
+        st << ", estimated with it deflated per interval: "
+           << (lo.point.n_unstable_deflated == 0 ? "stable" : "unstable");
+      st << ")";
+      stability = st.str();
+    }
     Print(os, "orbit %s (branch %d): Md = %.6f  T = %.5f  %s  tires: rear %s, front %s", lo.label.c_str(),
-          lo.branch + 1, lo.point.param, lo.point.period, lo.point.stable ? "stable" : "unstable",
+          lo.branch + 1, lo.point.param, lo.point.period, stability.c_str(),
           lo.rear_saturates ? "saturates" : "inside", lo.front_saturates ? "saturates" : "inside");
     if (!lo.message.empty()) Print(os, "  %s", lo.message.c_str());
     if (lo.checked) Print(os, "  CVODE: %s", lo.check.message.c_str());

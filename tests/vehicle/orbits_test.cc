@@ -683,6 +683,11 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
     } else {
       EXPECT_FALSE(lo.check.agree) << lo.check.message;
       EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
+      // Their trivial multiplier is lost (refinement failed): the stability
+      // is flagged, with the branch's estimate deflated per interval beside it.
+      EXPECT_FALSE(lo.point.multipliers_reliable) << lo.message;
+      EXPECT_GE(lo.point.n_unstable_deflated, 0);
+      EXPECT_EQ(lo.point.multipliers_deflated.size(), 5);
       ++standstill;
     }
   }
