@@ -498,8 +498,8 @@ struct OrbitPoint {
   // CarOrbits.DeflatedEstimateOnTheSteepSegmentIsCvodes; README). It is an
   // estimate: the deflated trivial multiplier stays near 1 even where the
   // orbit is not resolved, so it is no error indicator, and the factors
-  // themselves can be a few per cent off there (the moduli by a factor of
-  // ~3): it never enters the detection, the step control or the mesh
+  // themselves can be a few per cent off there (the moduli by up to a
+  // factor 5): it never enters the detection, the step control or the mesh
   // adaptation. Empty and -1 where the multipliers are reliable, or where
   // the estimate is not defined (a non-finite factor, f undefined or zero).
   Eigen::VectorXcd multipliers_deflated;
