@@ -7,8 +7,8 @@ reads IN/gamma_5, IN/gamma_10, IN/gamma_15 (each with orbits-<k>.csv, special_po
 and run.json, as the fig9bg step of scripts/reproduce-paper.sh writes them) and draws, per steering angle, the
 amplitude of v, (v_max - v_min) / 2, against Md: the full range (b, d, f) and a zoom near the
 Hopf point (c, e, g). The paper's code: green solid stable orbits, red dashed unstable (dotted:
-multipliers not reliable, the trivial multiplier lost; green or red by the estimate with it
-deflated per interval, n_unstable_deflated, gray where there is none), olive
+multipliers not reliable, the trivial multiplier lost; green or red by the estimate from the
+linearisation on a finer mesh, n_unstable_estimated, gray where it is not settled), olive
 star the Hopf point (amplitude 0), light-blue diamonds period doubling (PD), teal pentagons
 folds of cycles (LPC), gray dashed vertical lines the nonsmooth (grazing) points. Labelled orbits
 (run.json "labelled" with a value label, e.g. G and H) are black dots. Writes OUT/fig9bg.png.
@@ -59,8 +59,8 @@ def segments(md, amp, state):
 
 # Line styles by state: stable, unstable, and multipliers not reliable (the
 # trivial multiplier farther than trivial_tol from 1), dotted in the colour
-# of the estimate with the trivial multiplier deflated per interval
-# (n_unstable_deflated), gray without one.
+# of the estimate from the linearisation on a finer mesh
+# (n_unstable_estimated), gray where it is not settled.
 STYLE = {
     "stable": dict(color=GREEN, lw=2.0, ls="-"),
     "unstable": dict(color=RED, lw=1.0, ls="--"),
@@ -73,7 +73,7 @@ STYLE = {
 def point_state(r):
     if r.get("multipliers_reliable", "1") != "0":
         return "stable" if int(r["stable"]) else "unstable"
-    est = float(r.get("n_unstable_deflated", "nan") or "nan")
+    est = float(r.get("n_unstable_estimated", "nan") or "nan")
     if est != est:  # nan: no estimate
         return "unreliable"
     return "estimated stable" if est == 0 else "estimated unstable"

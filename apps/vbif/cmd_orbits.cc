@@ -197,9 +197,9 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                         {"rear_saturates", lo.rear_saturates},
                         {"front_saturates", lo.front_saturates}};
     j["multipliers_reliable"] = lo.point.multipliers_reliable;
-    if (lo.point.n_unstable_deflated >= 0) {
-      j["n_unstable_deflated"] = lo.point.n_unstable_deflated;
-      j["multipliers_deflated"] = Mults(lo.point.multipliers_deflated);
+    if (lo.point.multipliers_estimated.size() > 0) {
+      j["n_unstable_estimated"] = lo.point.n_unstable_estimated;  // -1: not settled
+      j["multipliers_estimated"] = Mults(lo.point.multipliers_estimated);
     }
     if (lo.special_point >= 0) j["special_point"] = lo.special_point;
     if (!lo.message.empty()) j["message"] = lo.message;
@@ -258,6 +258,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   run["wall_time_s"] = seconds;
   run["phases"] = {{"steady_states", {{"wall_time_s", res.steady_seconds}}},
                    {"orbits", {{"wall_time_s", res.orbit_seconds}}},
+                   {"stability_estimates", {{"wall_time_s", res.estimate_seconds}}},
                    {"labelled_orbits", {{"wall_time_s", res.check_seconds}}}};
   WriteFileAtomic(out + "/run.json", run.dump(2) + "\n");
 
@@ -291,13 +292,13 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     for (const OrbitPoint& pt : pts) {
       if (pt.multipliers_reliable) continue;
       ++unreliable;
-      if (pt.n_unstable_deflated == 0) ++est_stable;
-      if (pt.n_unstable_deflated > 0) ++est_unstable;
+      if (pt.n_unstable_estimated == 0) ++est_stable;
+      if (pt.n_unstable_estimated > 0) ++est_unstable;
     }
     if (unreliable > 0)
       Print(os, "  %d point(s) with the trivial multiplier lost (multipliers_reliable 0);"
-                " estimated with it deflated per interval: %d stable, %d unstable, %d undefined"
-                " (n_unstable_deflated)\n",
+                " estimated on the mesh split 4 times: %d stable, %d unstable, %d not settled"
+                " (n_unstable_estimated)\n",
             unreliable, est_stable, est_unstable, unreliable - est_stable - est_unstable);
     const auto changes = EstimatedStabilityChanges(b.result.branch);
     for (size_t c = 0; c < changes.size() && c < 4; ++c) {
@@ -316,17 +317,18 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   }
   for (const vehicle::LabelledOrbit& lo : res.labelled) {
     // Where the trivial multiplier is lost the plain stability is not
-    // known: said so, with the estimate deflated per interval if any.
+    // known: said so, with the branch's estimate where settled.
     std::string stability = lo.point.stable ? "stable" : "unstable";
     if (!lo.point.multipliers_reliable) {
       std::ostringstream st;
       st.precision(3);
-      st << "stability unknown (trivial multiplier off by " << lo.point.trivial_distance
-         << "; plain n_unstable " << lo.point.n_unstable;
-      if (lo.point.n_unstable_deflated >= 0)
-        st << ", estimated with it deflated per interval: "
-           << (lo.point.n_unstable_deflated == 0 ? "stable" : "unstable");
-      st << ")";
+      const int est = lo.point.n_unstable_estimated;
+      st << (est < 0 ? "stability unknown" : est == 0 ? "estimated stable" : "estimated unstable")
+         << " (trivial multiplier off by " << lo.point.trivial_distance << ", plain n_unstable "
+         << lo.point.n_unstable << "; "
+         << (est < 0 ? "the estimate on the mesh split 4 times is not settled"
+                     : "from the linearisation on the mesh split 4 times")
+         << ")";
       stability = st.str();
     }
     Print(os, "orbit %s (branch %d): Md = %.6f  T = %.5f  %s  tires: rear %s, front %s", lo.label.c_str(),

@@ -109,8 +109,7 @@ bool AllFinite(const std::vector<MatrixXd>& factors) {
 
 FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stability, double above,
                                 bool deflate,
-                                const std::function<bool(int, VectorXd*)>& f_at, bool* product,
-                                double estimate_above, FloquetResult* estimate) {
+                                const std::function<bool(int, VectorXd*)>& f_at, bool* product) {
   *product = false;
   FloquetResult r = ClassifyMultipliers(sys.Multipliers(), tol_stability);
   std::vector<MatrixXd> factors;
@@ -125,41 +124,22 @@ FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stabili
     }
   }
   const int n = sys.n();
-  // The estimate where the trivial multiplier is lost: the trivial one
-  // first, then the others by decreasing modulus.
-  auto with_estimate = [&](const FloquetResult& res) {
-    if (estimate == nullptr) return res;
-    *estimate = FloquetResult();
-    if (!(res.trivial_distance > estimate_above)) return res;
-    if (factors.empty()) factors = sys.TransferMatrices();
-    if (!AllFinite(factors)) return res;
-    const VectorXcd mu = IntervalDeflated(factors, n, f_at);
-    if (mu.size() != n || !mu.allFinite()) return res;
-    FloquetResult e = ClassifyDeflatedMultipliers(mu, tol_stability);
-    e.multipliers = mu;
-    std::stable_sort(e.multipliers.begin() + 1, e.multipliers.end(),
-                     [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
-    e.trivial_index = 0;
-    e.message = "deflated per interval";
-    *estimate = e;
-    return res;
-  };
   int near_one = 0;
   for (int i = 0; i < r.multipliers.size(); ++i)
     if (std::abs(r.multipliers[i] - 1.0) <= kDeflateWithin) ++near_one;
-  if (!deflate || near_one < 2) return with_estimate(r);
+  if (!deflate || near_one < 2) return r;
   VectorXcd mu;
   if (*product) {
     mu = IntervalDeflated(factors, n, f_at);
   } else {
     VectorXd f0(n);
-    if (!f_at(0, &f0)) return with_estimate(r);
+    if (!f_at(0, &f0)) return r;
     mu = DeflatedMultipliers(sys.Monodromy(), f0);
   }
-  if (mu.size() != n || !mu.allFinite()) return with_estimate(r);
+  if (mu.size() != n || !mu.allFinite()) return r;
   FloquetResult d = ClassifyDeflatedMultipliers(mu, tol_stability);
-  if (!(d.trivial_distance <= kDeflateWithin)) return with_estimate(r);
-  return with_estimate(d);
+  if (!(d.trivial_distance <= kDeflateWithin)) return r;
+  return d;
 }
 
 OrbitFactor FactorAtOrbit(CollocationSystem& sys, const VectorXd& u, const VectorXd& params,
@@ -244,6 +224,100 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
   if (param_index < 0 || param_index >= vf.num_params()) Invalid("param_index out of range");
   CollocationSystem sys(vf, param_index, orbit.mesh, orbit.ncol, orbit.points);
   return FloquetOfSystem(vf, orbit, &sys, tol_stability, deflate_trivial);
+}
+
+FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& orbit, int split,
+                                   double tol_stability) {
+  ValidateOrbit(vf, orbit);
+  if (split < 1) Invalid("split must be >= 1");
+  FloquetResult r;
+  // The orbit's interpolant on the split mesh (node j k + i at
+  // tau_{jk+i}; the last node is the orbit's own).
+  PeriodicOrbit fine = orbit;
+  const int nt = orbit.ntst(), n = vf.dim();
+  fine.mesh.resize(static_cast<Eigen::Index>(nt) * split + 1);
+  for (int j = 0; j < nt; ++j)
+    for (int i = 0; i < split; ++i)
+      fine.mesh[j * split + i] = orbit.mesh[j] + (orbit.mesh[j + 1] - orbit.mesh[j]) * i / split;
+  fine.mesh[nt * split] = 1.0;
+  fine.profile.resize(n, static_cast<Eigen::Index>(nt) * split * orbit.ncol + 1);
+  for (Eigen::Index k = 0; k + 1 < fine.profile.cols(); ++k)
+    fine.profile.col(k) = orbit.Evaluate(fine.NodeTime(static_cast<int>(k)));
+  fine.profile.col(fine.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
+  CollocationSystem sys(vf, 0, fine.mesh, fine.ncol, fine.points);
+  switch (internal::FactorAtOrbit(sys, sys.Pack(fine), fine.params, true)) {
+    case internal::OrbitFactor::kOk: break;
+    case internal::OrbitFactor::kUndefined:
+      r.message = "the vector field is undefined on the orbit";
+      return r;
+    case internal::OrbitFactor::kFailed:
+      r.message = "singular collocation system";
+      return r;
+  }
+  const std::vector<MatrixXd> factors = sys.TransferMatrices();
+  if (!internal::AllFinite(factors)) {
+    r.message = "non-finite transfer matrices";
+    return r;
+  }
+  const VectorXcd mu = internal::IntervalDeflated(factors, n, [&](int k, VectorXd* f) {
+    return vf.F(fine.profile.col(static_cast<Eigen::Index>(k) * fine.ncol), fine.params, f) ==
+           EvalStatus::kOk;
+  });
+  if (mu.size() != n || !mu.allFinite()) {
+    r.message = "the orbit's direction f(u) is undefined or zero at a mesh point";
+    return r;
+  }
+  r = ClassifyDeflatedMultipliers(mu, tol_stability);
+  r.multipliers = mu;
+  std::stable_sort(r.multipliers.begin() + 1, r.multipliers.end(),
+                   [](const Complex& a, const Complex& b) { return std::abs(a) > std::abs(b); });
+  r.trivial_index = 0;
+  r.message = "ok";
+  return r;
+}
+
+namespace {
+
+// The modulus of the non-trivial multiplier nearest the unit circle (in
+// |ln |mu||) of a set with the trivial one first; 1 for n = 1.
+double NearestCircle(const VectorXcd& mu) {
+  double best = 1.0, dist = std::numeric_limits<double>::infinity();
+  for (Eigen::Index i = 1; i < mu.size(); ++i) {
+    const double m = std::abs(mu[i]), d = std::abs(std::log(m));
+    if (d < dist) dist = d, best = m;
+  }
+  return best;
+}
+
+}  // namespace
+
+int EstimateUnreliableStability(const VectorField& vf, PeriodicBranch* branch, int split,
+                                double tol_stability) {
+  if (branch == nullptr) Invalid("branch must not be null");
+  if (split < 1) Invalid("split must be >= 1");
+  int estimated = 0;
+  const auto estimate = [&](OrbitPoint* p) {
+    p->multipliers_estimated.resize(0);
+    p->n_unstable_estimated = -1;
+    if (p->multipliers_reliable || p->orbit.profile.cols() == 0) return;
+    const FloquetResult coarse = SplitMeshMultipliers(vf, p->orbit, split, tol_stability);
+    const FloquetResult fine = SplitMeshMultipliers(vf, p->orbit, 2 * split, tol_stability);
+    if (!coarse.ok || !fine.ok) return;
+    p->multipliers_estimated = fine.multipliers;
+    // Settled where the two agree on the count and the finer one's
+    // multiplier nearest the unit circle is farther from it than the two
+    // differ there (their difference: the coarser one's error, ~2^(2 ncol)
+    // times the finer one's where the discretisation converges).
+    const double rc = NearestCircle(coarse.multipliers), rf = NearestCircle(fine.multipliers);
+    const bool settled = coarse.n_unstable == fine.n_unstable &&
+                         ((rc == 0.0 && rf == 0.0) ||
+                          std::abs(std::log(rf)) > std::abs(std::log(rf) - std::log(rc)));
+    if (settled) p->n_unstable_estimated = fine.n_unstable;
+    ++estimated;
+  };
+  for (OrbitPoint& p : branch->points) estimate(&p);
+  for (OrbitSpecialPoint& sp : branch->special_points) estimate(&sp.point);
+  return estimated;
 }
 
 namespace {
@@ -407,6 +481,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   // One segment [t0, t1] from the orbit's state x0 with Phi = I: *phi its
   // monodromy, *closure ||x(t1) - u(t1)||_inf; false with c.message set.
   long steps_left = cvode.max_steps;
+  // Where CVODE failed: how far its state was from the orbit's there.
+  double failed_off = 0.0;
   const auto segment = [&](double t0, double t1, MatrixXd* phi, double* closure) {
     VectorXd y(n + n * n);
     y.head(n) = orbit.Evaluate(t0);
@@ -420,6 +496,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       const CvodeResult cr = integrator.Integrate(prob, t, y, t1, {}, co);
       if (!cr.ok()) {
         c.message = "CVODE failed: " + cr.message;
+        failed_off = (cr.x.head(n) - orbit.Evaluate(std::clamp(cr.t, 0.0, 1.0))).lpNorm<Eigen::Infinity>();
         c.limitation = SingularStretch(vf, orbit, cr.t, cr.x.head(n));
         if (!c.limitation.empty()) c.message += "; not attainable: " + c.limitation;
         return false;
@@ -448,6 +525,10 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
   const int nt = orbit.ntst();
   std::vector<MatrixXd> factors;
+  // Where CVODE failed after it had left the orbit (a strongly unstable one
+  // amplifies its error until the trajectory reaches a stiff or singular
+  // region the orbit only passes near), shorter segments stay on it.
+  std::string left_before;
   for (int k = std::clamp(min_segments, 1, nt);; k = std::min(nt, 8 * k)) {
     factors.assign(k, MatrixXd());
     c.closure = 0.0;
@@ -460,9 +541,19 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       const double t1 = q == k - 1 ? 1.0 : orbit.mesh[((q + 1) * nt) / k];
       // A failure (CVODE's steps collapsing on a stiff or singular stretch)
       // is not cured by more segments: reported as it is.
-      if (!segment(t0, t1, &factors[q], &closure)) return c;
+      if (!segment(t0, t1, &factors[q], &closure)) {
+        if (!(failed_off > kLeftOrbit * scale) || k == nt) return c;
+        std::ostringstream m;
+        m.precision(3);
+        m << "; on " << k << (k == 1 ? " segment" : " segments") << " CVODE left the orbit (by "
+          << failed_off << ") and failed";
+        left_before = m.str();
+        c.closure = std::numeric_limits<double>::infinity();
+        break;
+      }
       c.closure = std::max(c.closure, closure);
     }
+    if (std::isinf(c.closure)) continue;
     if (c.closure <= 1e-8 * scale || k == nt) break;
   }
   MatrixXd m = factors[0];
@@ -608,7 +699,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       << ", multiplier difference " << c.multiplier_difference << ", with the trivial one deflated "
       << c.deflated_difference << " (tol " << tol << "), CVODE closure " << c.closure;
   if (c.segments > 1) {
-    msg << " (multiple shooting, " << c.segments << " segments";
+    msg << " (multiple shooting, " << c.segments << " segments" << left_before;
     if (!std::isnan(c.segment_difference))
       msg << "; per segment: factors " << c.segment_difference
           << ", multipliers with the trivial one deflated per segment "

@@ -116,9 +116,6 @@ double RefinedExtremum(const std::vector<double>& y, bool minimum) {
 struct State {
   VectorXd u, t;
   FloquetResult floquet;
-  // Where floquet's trivial distance exceeds trivial_tol: the multipliers
-  // deflated per interval (OrbitPoint::multipliers_deflated); else not ok.
-  FloquetResult estimate;
   double pd = 0.0, lpc = 0.0, ns = 0.0;
   VectorXd hmin, hmax;
   int newton_iterations = 0;
@@ -414,7 +411,7 @@ class Engine {
           return vf_.F(u.segment(static_cast<Eigen::Index>(k) * ncol * sys_->n(), sys_->n()), params,
                        f) == EvalStatus::kOk;
         },
-        &product, o_.trivial_tol, &s->estimate);
+        &product);
     if (product) ++diag_->product_floquet;
     diag_->floquet_time +=
         std::chrono::duration<double>(std::chrono::steady_clock::now() - tf).count();
@@ -485,7 +482,6 @@ class Engine {
     s->u = u;
     s->t.resize(0);
     s->floquet = FloquetResult();
-    s->estimate = FloquetResult();
     Switching(u, s);
     return true;
   }
@@ -566,10 +562,6 @@ class Engine {
     p.n_unstable = s.floquet.n_unstable;
     p.stable = p.n_unstable == 0;
     p.multipliers_reliable = s.floquet.trivial_distance <= o_.trivial_tol;
-    if (!p.multipliers_reliable && s.estimate.ok) {
-      p.multipliers_deflated = s.estimate.multipliers;
-      p.n_unstable_deflated = s.estimate.n_unstable;
-    }
     p.switching_min = s.hmin;
     p.switching_max = s.hmax;
     p.test_pd = s.pd;
@@ -1032,7 +1024,6 @@ class Runner {
       if (o_.chord) {
         corrected.t = base.t;
         corrected.floquet = cur->floquet;
-        corrected.estimate = cur->estimate;
         corrected.pd = cur->pd;
         corrected.lpc = cur->lpc;
         corrected.ns = cur->ns;

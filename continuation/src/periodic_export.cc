@@ -17,9 +17,9 @@ using internal::CsvNumber;
 using internal::JsonNumber;
 
 // The largest modulus of the non-trivial multipliers of the estimate
-// (OrbitPoint::multipliers_deflated: the trivial one first); 0 for n = 1.
-double DeflatedMaxAbs(const OrbitPoint& pt) {
-  return pt.multipliers_deflated.size() > 1 ? std::abs(pt.multipliers_deflated[1]) : 0.0;
+// (OrbitPoint::multipliers_estimated: the trivial one first); 0 for n = 1.
+double EstimatedMaxAbs(const OrbitPoint& pt) {
+  return pt.multipliers_estimated.size() > 1 ? std::abs(pt.multipliers_estimated[1]) : 0.0;
 }
 
 }  // namespace
@@ -38,7 +38,7 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
        << CsvField(CsvHeader("h_" + h.name + "_max", h.unit));
   for (size_t k = 1; k <= n; ++k) os << ",mu" << k << "_re,mu" << k << "_im,mu" << k << "_abs";
   os << ",trivial_distance,multipliers_reliable,n_unstable,stable,type,ds,newton_iterations"
-     << ",n_unstable_deflated,mu_deflated_max_abs\n";
+     << ",n_unstable_estimated,mu_estimated_max_abs\n";
   for (const OrbitPoint& pt : branch.points) {
     if (pt.params.size() != Eigen::Index(np) || pt.x_min.size() != Eigen::Index(n) ||
         pt.x_max.size() != Eigen::Index(n) || pt.multipliers.size() != Eigen::Index(n) ||
@@ -56,8 +56,8 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
     os << "," << CsvNumber(pt.trivial_distance) << "," << (pt.multipliers_reliable ? 1 : 0) << ","
        << pt.n_unstable << "," << (pt.stable ? 1 : 0) << "," << ToString(pt.type) << ","
        << CsvNumber(pt.ds) << "," << pt.newton_iterations << ",";
-    if (pt.n_unstable_deflated >= 0)
-      os << pt.n_unstable_deflated << "," << CsvNumber(DeflatedMaxAbs(pt));
+    if (pt.n_unstable_estimated >= 0)
+      os << pt.n_unstable_estimated << "," << CsvNumber(EstimatedMaxAbs(pt));
     else
       os << "nan,nan";
     os << "\n";
@@ -96,9 +96,9 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
       data["period"] = JsonNumber(pt.period);
       data["amplitude"] = JsonNumber(pt.amplitude);
       data["trivial_distance"] = JsonNumber(pt.trivial_distance);
-      if (pt.n_unstable_deflated >= 0) {
-        data["n_unstable_deflated"] = pt.n_unstable_deflated;
-        data["mu_deflated_max_abs"] = JsonNumber(DeflatedMaxAbs(pt));
+      if (pt.n_unstable_estimated >= 0) {
+        data["n_unstable_estimated"] = pt.n_unstable_estimated;
+        data["mu_estimated_max_abs"] = JsonNumber(EstimatedMaxAbs(pt));
       }
       data["test_value"] = JsonNumber(sp.test_value);
       j["data"] = data;
@@ -116,19 +116,16 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
 
 std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBranch& branch) {
   std::vector<EstimatedStabilityChange> out;
-  int prev = -1;  // the last point with a known stability, -1 after an unknown one
+  int prev = -1;  // the last point with a known stability
   for (int i = 0; i < static_cast<int>(branch.points.size()); ++i) {
     const OrbitPoint& pt = branch.points[static_cast<size_t>(i)];
-    if (!pt.multipliers_reliable && pt.n_unstable_deflated < 0) {
-      prev = -1;
-      continue;
-    }
+    if (!pt.multipliers_reliable && pt.n_unstable_estimated < 0) continue;
     if (prev >= 0) {
       const OrbitPoint& a = branch.points[static_cast<size_t>(prev)];
-      const int na = a.multipliers_reliable ? a.n_unstable : a.n_unstable_deflated;
-      const int nb = pt.multipliers_reliable ? pt.n_unstable : pt.n_unstable_deflated;
-      if (na != nb && !(a.multipliers_reliable && pt.multipliers_reliable))
-        out.push_back({prev, i, na, nb});
+      const int na = a.multipliers_reliable ? a.n_unstable : a.n_unstable_estimated;
+      const int nb = pt.multipliers_reliable ? pt.n_unstable : pt.n_unstable_estimated;
+      const bool detected = a.multipliers_reliable && pt.multipliers_reliable && i == prev + 1;
+      if (na != nb && !detected) out.push_back({prev, i, na, nb});
     }
     prev = i;
   }

@@ -21,19 +21,11 @@ namespace vbif::internal {
 // PeriodicOptions), the product eigensolver's, with the trivial one deflated
 // at a fold of cycles when deflate; f_at(k, &f) gives f(u(t_k)) at mesh
 // point k (false where undefined); *product says whether the product
-// eigensolver was used. Where estimate is given and the multipliers'
-// trivial distance exceeds estimate_above (PeriodicOptions::trivial_tol),
-// *estimate gets the multipliers with the trivial one deflated per mesh
-// interval (DeflatedProductMultipliers of the transfer matrices with f at
-// the mesh points: OrbitPoint::multipliers_deflated), the trivial one first
-// and the others by decreasing modulus; elsewhere, or where they are not
-// defined, *estimate is FloquetResult() (ok false). The estimate does not
-// change the result.
+// eigensolver was used.
 FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stability, double above,
                                 bool deflate,
                                 const std::function<bool(int, Eigen::VectorXd*)>& f_at,
-                                bool* product, double estimate_above = 0.0,
-                                FloquetResult* estimate = nullptr);
+                                bool* product);
 
 // Linearises sys at the packed orbit u (floquet.cc) and solves the
 // homogeneous system bordered by the phase row against u and the row fixing

@@ -176,6 +176,82 @@ ProductEigenvalues ProductEigenvaluesOf(const std::vector<Eigen::MatrixXd>& fact
       }
     }
   };
+  // The eigenvalues of the 2 x 2 block at i: of W_bb R_bb, R_bb the
+  // product of the factors' diagonal blocks accumulated with rescaling
+  // (their common scale exp(lg) apart).
+  const auto block_eigenvalues = [&](int i, Complex* e0, Complex* e1, double* lg) {
+    Eigen::Matrix2d b = Eigen::Matrix2d::Identity();
+    *lg = 0.0;
+    for (int k = 0; k < k_count; ++k) {
+      b = r[k].template block<2, 2>(i, i) * b;
+      const double sc = b.cwiseAbs().maxCoeff();
+      if (!(sc > 0.0)) break;
+      b /= sc;
+      *lg += std::log(sc);
+    }
+    const Eigen::Matrix2d wb = w.template block<2, 2>(i, i) * b;
+    Eigen::EigenSolver<Eigen::Matrix2d> es(wb, false);
+    *e0 = es.eigenvalues()[0];
+    *e1 = es.eigenvalues()[1];
+  };
+  // A 2 x 2 block is kept only for a pair whose moduli are within
+  // kBlockRatio (a complex pair, two close real ones, which the iteration
+  // cannot or only slowly separates, or any two within 1e8): from the
+  // assembled 2 x 2 product the smaller eigenvalue has an error of ~eps
+  // |mu_big| / |mu_small| relative, 2e-8 at that ratio. A pair further
+  // apart is iterated on until it splits (by that ratio per cycle at
+  // least): kept as a block, triangular factors of modulus 0.96 and 0.0215
+  // over 10 intervals gave the smaller eigenvalue 2.11e-17 of the product as
+  // 1.9e-18 (test PeriodicProductEigenvalues.WidelySpreadRealPairOfTriangularFactors).
+  // 1e-8 rather than tighter: 1e-3 doubled the 10 deg bench's Floquet time
+  // for no multiplier that the detection uses.
+  constexpr double kBlockRatio = 1e-8;
+  // Cycles a spread pair gets to split (it does at that ratio per cycle).
+  constexpr int kSplitCycles = 4;
+  VectorXcd fallback;
+  int fallback_cycles = 0;
+  bool split = false;
+  const auto blocks_comparable = [&]() {
+    for (int i = 0; i < n;) {
+      if (bsize[i] != 2) {
+        i += 1;
+        continue;
+      }
+      Complex e0, e1;
+      double lg = 0.0;
+      block_eigenvalues(i, &e0, &e1, &lg);
+      const double a0 = std::abs(e0), a1 = std::abs(e1);
+      if (!(std::min(a0, a1) >= kBlockRatio * std::max(a0, a1))) return false;
+      i += 2;
+    }
+    return true;
+  };
+  // The eigenvalues by the current block structure.
+  const auto values_now = [&]() {
+    VectorXcd vals(n);
+    for (int i = 0; i < n;) {
+      if (bsize[i] == 1) {
+        double lg = 0.0;
+        bool zero = false;
+        for (int k = 0; k < k_count; ++k) {
+          if (!(r[k](i, i) > 0.0)) zero = true;
+          else lg += std::log(r[k](i, i));
+        }
+        const double mag = zero ? 0.0 : std::exp(std::min(lg, 690.0));
+        vals[i] = Complex((w(i, i) < 0.0 ? -1.0 : 1.0) * mag, 0.0);
+        i += 1;
+      } else {
+        Complex e0, e1;
+        double lg = 0.0;
+        block_eigenvalues(i, &e0, &e1, &lg);
+        const double scale = std::exp(std::min(lg, 690.0));
+        vals[i] = e0 * scale;
+        vals[i + 1] = e1 * scale;
+        i += 2;
+      }
+    }
+    return vals;
+  };
   // One QR object and identity for all factors and cycles (no allocation
   // per factor beyond the product with Q).
   Eigen::HouseholderQR<Mat> qr(n, n);
@@ -194,47 +270,28 @@ ProductEigenvalues ProductEigenvaluesOf(const std::vector<Eigen::MatrixXd>& fact
     w.noalias() = q0.transpose() * q;
     bool ok = false;
     structure(tol, &ok);
+    if (ok && fallback_cycles == 0) {
+      // The structure has converged with 2 x 2 blocks as they are: the
+      // eigenvalues by it are kept in case a spread pair does not split
+      // within kSplitCycles more cycles (a pair at roundoff level of the
+      // largest, which the iteration cannot separate).
+      fallback = values_now();
+      fallback_cycles = cycle;
+    }
+    split = ok && blocks_comparable();
     out.cycles = cycle;
-    if (ok) {
+    if (split || (fallback_cycles > 0 && cycle >= fallback_cycles + kSplitCycles)) {
       out.converged = true;
+      if (!split) out.cycles = fallback_cycles;
       break;
     }
     if (cycle < max_cycles) q0 = q;
   }
-  if (!out.converged) {
+  if (!out.converged && fallback_cycles == 0) {
     bool ok = false;
     structure(std::sqrt(tol), &ok);
   }
-  out.values.resize(n);
-  for (int i = 0; i < n;) {
-    if (bsize[i] == 1) {
-      double lg = 0.0;
-      bool zero = false;
-      for (int k = 0; k < k_count; ++k) {
-        if (!(r[k](i, i) > 0.0)) zero = true;
-        else lg += std::log(r[k](i, i));
-      }
-      const double mag = zero ? 0.0 : std::exp(std::min(lg, 690.0));
-      out.values[i] = Complex((w(i, i) < 0.0 ? -1.0 : 1.0) * mag, 0.0);
-      i += 1;
-    } else {
-      Eigen::Matrix2d b = Eigen::Matrix2d::Identity();
-      double lg = 0.0;
-      for (int k = 0; k < k_count; ++k) {
-        b = r[k].template block<2, 2>(i, i) * b;
-        const double sc = b.cwiseAbs().maxCoeff();
-        if (!(sc > 0.0)) break;
-        b /= sc;
-        lg += std::log(sc);
-      }
-      const Eigen::Matrix2d wb = w.template block<2, 2>(i, i) * b;
-      Eigen::EigenSolver<Eigen::Matrix2d> es(wb, false);
-      const double scale = std::exp(std::min(lg, 690.0));
-      out.values[i] = es.eigenvalues()[0] * scale;
-      out.values[i + 1] = es.eigenvalues()[1] * scale;
-      i += 2;
-    }
-  }
+  out.values = fallback_cycles > 0 && !split ? fallback : values_now();
   return out;
 }
 

@@ -89,8 +89,9 @@ TEST(SpecialPointsJson, SchemaOfTheDesign) {
 }
 
 // An orbit branch of two points, the second with its trivial multiplier
-// lost and the estimate deflated per interval (OrbitPoint::multipliers_deflated):
-// its columns and special-point data carry the estimate, the first's "nan".
+// lost and the estimate of EstimateUnreliableStability
+// (OrbitPoint::multipliers_estimated): its columns and special-point data
+// carry the estimate, the first's "nan".
 TEST(PeriodicBranchCsv, EstimateColumnsOnlyWhereTheMultipliersAreNotReliable) {
   PeriodicBranch b;
   b.param_index = 0;
@@ -113,8 +114,8 @@ TEST(PeriodicBranchCsv, EstimateColumnsOnlyWhereTheMultipliersAreNotReliable) {
       p.multipliers_reliable = false;
       p.n_unstable = 1;
       p.stable = false;
-      p.multipliers_deflated = Eigen::Vector2cd(1.0001, -0.75);
-      p.n_unstable_deflated = 0;
+      p.multipliers_estimated = Eigen::Vector2cd(1.0001, -0.75);
+      p.n_unstable_estimated = 0;
     }
     b.points.push_back(p);
   }
@@ -123,7 +124,7 @@ TEST(PeriodicBranchCsv, EstimateColumnsOnlyWhereTheMultipliersAreNotReliable) {
   std::getline(is, header);
   std::getline(is, row0);
   std::getline(is, row1);
-  const std::string tail = ",ds,newton_iterations,n_unstable_deflated,mu_deflated_max_abs";
+  const std::string tail = ",ds,newton_iterations,n_unstable_estimated,mu_estimated_max_abs";
   ASSERT_GE(header.size(), tail.size());
   EXPECT_EQ(header.substr(header.size() - tail.size()), tail) << header;
   EXPECT_EQ(row0.substr(row0.size() - 8), ",nan,nan") << row0;
@@ -136,36 +137,45 @@ TEST(PeriodicBranchCsv, EstimateColumnsOnlyWhereTheMultipliersAreNotReliable) {
   b.special_points.push_back(sp);
   const auto j = nlohmann::json::parse(OrbitSpecialPointsJson({&b}));
   ASSERT_EQ(j.size(), 2u);
-  EXPECT_EQ(j[0]["data"]["n_unstable_deflated"], 0);
-  EXPECT_EQ(j[0]["data"]["mu_deflated_max_abs"].get<double>(), 0.75);
-  EXPECT_FALSE(j[1]["data"].contains("n_unstable_deflated"));
+  EXPECT_EQ(j[0]["data"]["n_unstable_estimated"], 0);
+  EXPECT_EQ(j[0]["data"]["mu_estimated_max_abs"].get<double>(), 0.75);
+  EXPECT_FALSE(j[1]["data"].contains("n_unstable_estimated"));
 }
 
 // The stability sequence by the estimate: changes where one side is an
-// estimate; a point without one breaks the sequence; a change between two
-// reliable points is the detection's.
+// estimate; points without a settled one are skipped (the change is
+// bracketed across them); a change between two reliable points is the
+// detection's if they are adjacent, listed if unknown points lie between.
 TEST(EstimatedStabilityChanges, ListsChangesWithAnEstimateOnOneSide) {
   PeriodicBranch b;
-  // (reliable, n_unstable, n_unstable_deflated)
+  // (reliable, n_unstable, n_unstable_estimated)
   const int seq[][3] = {{1, 1, -1}, {0, 1, 1}, {0, 1, 0}, {0, 1, -1}, {0, 0, 1},
-                        {1, 1, -1}, {1, 0, -1}, {0, 0, 1}, {0, 1, 1}};
+                        {1, 1, -1}, {1, 0, -1}, {0, 0, -1}, {1, 1, -1}, {0, 1, 1}};
   for (const auto& q : seq) {
     OrbitPoint p;
     p.multipliers_reliable = q[0] == 1;
     p.n_unstable = q[1];
-    p.n_unstable_deflated = q[2];
+    p.n_unstable_estimated = q[2];
     b.points.push_back(p);
   }
   const auto c = EstimatedStabilityChanges(b);
-  ASSERT_EQ(c.size(), 2u);
+  ASSERT_EQ(c.size(), 3u);
+  // 1 -> 0 by the estimate.
   EXPECT_EQ(c[0].before, 1);
   EXPECT_EQ(c[0].at, 2);
   EXPECT_EQ(c[0].n_unstable_before, 1);
   EXPECT_EQ(c[0].n_unstable_after, 0);
-  EXPECT_EQ(c[1].before, 6);
-  EXPECT_EQ(c[1].at, 7);
+  // 0 -> 1 across the unsettled point 3.
+  EXPECT_EQ(c[1].before, 2);
+  EXPECT_EQ(c[1].at, 4);
   EXPECT_EQ(c[1].n_unstable_before, 0);
   EXPECT_EQ(c[1].n_unstable_after, 1);
+  // 5 -> 6 (reliable, adjacent) is the detection's; 6 -> 8 across the
+  // unknown point 7 is listed.
+  EXPECT_EQ(c[2].before, 6);
+  EXPECT_EQ(c[2].at, 8);
+  EXPECT_EQ(c[2].n_unstable_before, 0);
+  EXPECT_EQ(c[2].n_unstable_after, 1);
   EXPECT_TRUE(EstimatedStabilityChanges(PeriodicBranch()).empty());
 }
 

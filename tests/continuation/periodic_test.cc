@@ -383,6 +383,99 @@ TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsOnAStronglyUnstableOrbit) {
   EXPECT_NEAR(std::abs(c.collocation.multipliers[0]) / big, 1.0, 1e-6);
 }
 
+// SplitMeshMultipliers on a stiff mode, in closed form: UnstableNormalForm
+// with lam = -8 (stable) has the orbit r^2 = mu, z = 0, theta = 2 pi tau,
+// T = 2 pi / (w + c mu), and a block-triangular Jacobian whose z-mode is
+// decoupled from the orbit's path: the exact multiplier is exp(lam T), and
+// on N uniform Radau IIA intervals (ncol 4) the collocation's is exactly
+// R(lam T / N)^N, R the (3,4) Pade approximant of exp (Radau IIA's stability
+// function, Hairer & Wanner II, IV.5). On the orbit's 10 intervals
+// (h T lam = -3.81) that is 27 % off, split 2 times 2.2e-3, split 4 times
+// 1.7e-5 (closed forms). The other multipliers: the trivial one 1 and
+// exp(-2 mu T). The z-mode's multiplier is 2e-17 of the others: the product
+// eigensolver must keep it to roundoff relative.
+TEST(PeriodicOrbits, SplitMeshMultipliersResolveAStiffModeInClosedForm) {
+  UnstableNormalForm nf;
+  nf.lam = -8.0;
+  const VectorField vf = MakeVectorField(nf);
+  const double mu = 0.04, r = std::sqrt(mu), t = 2.0 * kPi / (nf.w + nf.c * mu);
+  PeriodicOrbit o;
+  const int nt = 10;
+  o.mesh = VectorXd::LinSpaced(nt + 1, 0.0, 1.0);
+  o.ncol = 4;
+  o.points = CollocationPoints::kRadau;
+  o.period = t;
+  o.params = VectorXd::Constant(1, mu);
+  o.profile.resize(3, nt * o.ncol + 1);
+  for (int k = 0; k < o.profile.cols(); ++k) {
+    const double th = 2.0 * kPi * o.NodeTime(k);
+    o.profile.col(k) = Eigen::Vector3d(r * std::cos(th), r * std::sin(th), 0.0);
+  }
+  const auto pade = [](double z) {
+    return (1.0 + 3.0 * z / 7.0 + z * z / 14.0 + z * z * z / 210.0) /
+           (1.0 - 4.0 * z / 7.0 + z * z / 7.0 - 2.0 * z * z * z / 105.0 + z * z * z * z / 840.0);
+  };
+  const double exact = std::exp(nf.lam * t);
+  std::vector<double> errors;
+  for (int split : {1, 2, 4}) {
+    const FloquetResult f = SplitMeshMultipliers(vf, o, split);
+    ASSERT_TRUE(f.ok) << f.message;
+    ASSERT_EQ(f.multipliers.size(), 3);
+    EXPECT_EQ(f.trivial_index, 0);
+    // The trivial one: a product of per-interval Rayleigh quotients along
+    // the interpolated circle (interpolation error ~(2 pi / 10)^5 / 5! / 16).
+    EXPECT_NEAR(std::abs(f.multipliers[0] - 1.0), 0.0, 1e-5) << split;
+    // The others by decreasing modulus: exp(-2 mu T) = 0.68, then the z-mode.
+    EXPECT_NEAR(f.multipliers[1].real(), std::exp(-2.0 * mu * t), 1e-5) << split;
+    const int n = nt * split;
+    const double discrete = std::pow(pade(nf.lam * t / n), n);
+    // The discrete value to roundoff of the condensation (1e-10 relative).
+    EXPECT_NEAR(f.multipliers[2].real() / discrete, 1.0, 1e-10) << split;
+    EXPECT_NEAR(f.multipliers[2].imag(), 0.0, 1e-12 * exact);
+    errors.push_back(std::abs(f.multipliers[2].real() / exact - 1.0));
+    EXPECT_EQ(f.n_unstable, 0);
+  }
+  EXPECT_NEAR(errors[0], 0.27122, 1e-4);
+  EXPECT_NEAR(errors[1], 2.1659e-3, 1e-6);
+  EXPECT_NEAR(errors[2], 1.7462e-5, 1e-8);
+  EXPECT_LT(errors[2], errors[1]);
+  EXPECT_LT(errors[1], errors[0]);
+  EXPECT_THROW(SplitMeshMultipliers(vf, o, 0), std::invalid_argument);
+}
+
+// The field undefined off the orbit (|z| > 1e-3) on a strongly unstable
+// one (lam = 7, exp(lam T) ~ 3e14): single shooting amplifies the start's
+// roundoff past |z| = 1e-3 and CVODE fails there, away from the orbit.
+// That failure is the shooting's, not the orbit's: the check shoots again
+// in 8 segments (each amplifying by exp(lam T / 8) ~ 70), which stay on it
+// and agree, and says what one segment did.
+struct GuardedUnstableNormalForm : UnstableNormalForm {
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 1>& p, Vec<T, 3>* dx) const {
+    if (std::abs(Value(x[2])) > 1e-3) return EvalStatus::kUndefined;
+    return UnstableNormalForm::Rhs(x, p, dx);
+  }
+};
+
+TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsWhereCvodeFailedOffTheOrbit) {
+  GuardedUnstableNormalForm nf;
+  nf.lam = 7.0;
+  const VectorField vf = MakeVectorField(nf);
+  const HopfResult h = NormalFormHopf(vf, Eigen::Vector3d(0.0, 0.0, 0.0));
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, NormalFormOptions());
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const PeriodicOrbit& orbit = r.branch.points.back().orbit;
+  const double big = std::exp(nf.lam * orbit.period);
+  ASSERT_GT(big, 1e13);
+  const MonodromyCheck c = CheckMonodromy(vf, orbit, 1e-6);
+  EXPECT_TRUE(c.agree) << c.message;
+  EXPECT_GE(c.segments, 8);
+  EXPECT_NE(c.message.find("on 1 segment CVODE left the orbit"), std::string::npos) << c.message;
+  ASSERT_EQ(c.integration.multipliers.size(), 3);
+  EXPECT_NEAR(std::abs(c.integration.multipliers[0]) / big, 1.0, 1e-6);
+}
+
 // A CVODE failure on a smooth orbit (here its step budget) is reported as
 // it is: no limitation is claimed (the Jacobian is bounded along the
 // orbit), so the check says only that CVODE failed.
@@ -1286,6 +1379,28 @@ TEST(PeriodicProductEigenvalues, SpreadMultipliersOfAMatrixExponential) {
 // 100 factors exp(h A), A = S diag(0.3 - 0.1 i) S^-1, the product's
 // eigenvalues exp(100 (0.3 - 0.1 i)) spanning e^30 down to e^-30 (n = 7),
 // each to 1e-10 relative as above.
+// Triangular factors [[a, 0], [b, c]] with a = 0.9626, c = 0.0215: the
+// product of K = 10 has the eigenvalues a^K = 0.683 and c^K = 2.1e-17
+// exactly, whatever b. The subspace iteration separates them in a cycle or
+// two; taken as one 2 x 2 block the assembled product gave c^K with a
+// relative error of 1e-4, 9 % and 91 % for b = 0.01, 0.3 and 3 (eps |a^K| /
+// c^K ~ 7). Each factor is exact in floating point and triangular, so both
+// products keep ~K eps relative: 1e-12 is a bound with margin.
+TEST(PeriodicProductEigenvalues, WidelySpreadRealPairOfTriangularFactors) {
+  const double a = 0.9626, c = 0.0215;
+  for (const double b : {0.0, 0.01, 0.3, 3.0}) {
+    std::vector<MatrixXd> factors(10, MatrixXd(2, 2));
+    for (MatrixXd& f : factors) f << a, 0.0, b, c;
+    const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
+    ASSERT_TRUE(pe.converged);
+    ASSERT_EQ(pe.values.size(), 2);
+    EXPECT_NEAR(pe.values[0].real() / std::pow(a, 10), 1.0, 1e-12) << b;
+    EXPECT_NEAR(pe.values[1].real() / std::pow(c, 10), 1.0, 1e-12) << b;
+    EXPECT_EQ(pe.values[0].imag(), 0.0);
+    EXPECT_EQ(pe.values[1].imag(), 0.0);
+  }
+}
+
 TEST(PeriodicProductEigenvalues, FixedAndDynamicSizesAgainstTheClosedForm) {
   for (int n : {4, 7}) {
     const int kf = 100;

@@ -569,80 +569,98 @@ TEST(CarOrbits, Gamma5BranchClimbsThroughTheStandstillToLargeStableOrbits) {
   EXPECT_LT(last.switching_min[SingleTrack5::kWheelSpeedFront], 0.0);
 }
 
-// Where the plain product has lost the trivial multiplier (the branch's
-// orbits on the steep segments after the grazing points, gamma = 10 deg at
-// 488.5133 N m and 15 deg at 515.18 N m, ntst 80), the branch reports the
-// estimate of OrbitPoint::multipliers_deflated beside the plain multipliers.
-// Independent reference: CVODE's factors over the same mesh intervals from
-// the orbit's states there (CheckMonodromy's multiple shooting), deflated
-// the same way (segment_deflated_integration). On about a dozen orbits
-// sampled evenly from those segments, the two n_unstable agree. The
-// dominant non-trivial moduli run from 7e8 down to 1e-16, and each estimate
-// is within a factor 10 of CVODE's wherever either modulus is >= 1e-2
-// (measured: up to 3.2 on this sample, 5 on a denser one, 0.054 against
-// 0.28; below 1e-2 both are far inside the unit circle and lose their
-// relative accuracy). The factors themselves
-// differ by up to 0.6 relative (segment_difference): the orbits are not
-// resolved at ntst 80 (trivial multiplier lost), which is why the estimate
-// is reported apart and drives nothing. The plain n_unstable is 1 on most
-// of the orbits that both say are stable.
-TEST(CarOrbits, DeflatedEstimateOnTheSteepSegmentIsCvodes) {
+// The 5 deg steep segment (460-470 N m); with or without the labelled
+// orbits' CVODE checks (two of which take 6 s each where CVODE fails).
+OrbitStudyResult Study5Run(bool check) {
+  OrbitStudyOptions so;
+  so.from = 460.0;
+  so.to = 470.0;
+  so.steady.seeds = 2;
+  so.check_monodromy = check;
+  return ContinueOrbits5(SingleTrack5(), 5.0 * M_PI / 180.0, so);
+}
+const OrbitStudyResult& Study5() {
+  static const OrbitStudyResult r = Study5Run(true);
+  return r;
+}
+const OrbitStudyResult& Study5Unchecked() {
+  static const OrbitStudyResult r = Study5Run(false);
+  return r;
+}
+
+// Where the branch's multipliers have lost the trivial one (the steep
+// segments after the grazing points, ntst 80: 5 deg at 463.5209 N m, 10 deg
+// at 488.5133, 15 deg at 515.18), the study reports the estimate of
+// EstimateUnreliableStability: the linearisation on the mesh split 2 and 4
+// times. Independent reference: CVODE's factors over the branch's mesh
+// intervals from the orbit's states there (CheckMonodromy's multiple
+// shooting), deflated the same way (segment_deflated_integration). On six
+// orbits sampled evenly from each segment, wherever CVODE gets round
+// and the estimate is settled: the same n_unstable, and the dominant
+// non-trivial moduli (7e8 down to 1e-16 and below) within 5 % wherever
+// either is >= 1e-4 (measured: 1.1 % at most; below, both are far inside
+// the unit circle). The branch's own mesh gives the moduli within factors
+// of 5 at 10 and 15 deg and not at all at 5 deg (1.7e3 against CVODE's
+// 0.115): the orbit is resolved there, its linearisation's stiff wheel
+// modes are not. By the estimate the stability returns once on each steep
+// segment, n_unstable 1 -> 0 (the paper: after the jump the orbits are
+// stable again), where CVODE places it.
+TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
   const VectorField vf = MakeVectorField(SingleTrack5());
   int compared = 0, plain_differs = 0, unstable = 0, stable = 0;
-  double max_ratio = 0.0;  // largest |log10(estimate / CVODE's)| of the moduli >= 1e-2
-  for (const OrbitStudyResult* r : {&Study10(), &Study15()}) {
+  double worst = 0.0;  // largest relative difference of the moduli >= 1e-4
+  for (const OrbitStudyResult* r : {&Study5Unchecked(), &Study10(), &Study15()}) {
     ASSERT_FALSE(r->branches.empty());
+    const PeriodicBranch& branch = r->branches[0].result.branch;
     std::vector<const OrbitPoint*> lost;
-    for (const OrbitPoint& pt : r->branches[0].result.branch.points) {
+    for (const OrbitPoint& pt : branch.points) {
       if (pt.multipliers_reliable) {
-        EXPECT_EQ(pt.n_unstable_deflated, -1);
-        EXPECT_EQ(pt.multipliers_deflated.size(), 0);
+        EXPECT_EQ(pt.n_unstable_estimated, -1);
+        EXPECT_EQ(pt.multipliers_estimated.size(), 0);
         continue;
       }
       lost.push_back(&pt);
     }
     ASSERT_GE(lost.size(), 12u);
-    // By the estimate the stability returns once on the steep segment,
-    // n_unstable 1 -> 0 (the paper: after the jump the orbits are stable
-    // again), and nowhere else does it change against the reliable points.
-    const auto changes = EstimatedStabilityChanges(r->branches[0].result.branch);
+    const auto changes = EstimatedStabilityChanges(branch);
     ASSERT_EQ(changes.size(), 1u);
     EXPECT_EQ(changes[0].n_unstable_before, 1);
     EXPECT_EQ(changes[0].n_unstable_after, 0);
     const size_t every = lost.size() / 6;
     for (size_t k = 0; k < lost.size(); k += every) {
       const OrbitPoint& pt = *lost[k];
-      ASSERT_EQ(pt.multipliers_deflated.size(), 5) << "Md " << pt.param;
-      ASSERT_GE(pt.n_unstable_deflated, 0);
+      ASSERT_EQ(pt.multipliers_estimated.size(), 5) << "Md " << pt.param;
       // The trivial one first, then the others by decreasing modulus.
       for (int i = 2; i < 5; ++i)
-        EXPECT_GE(std::abs(pt.multipliers_deflated[i - 1]), std::abs(pt.multipliers_deflated[i]));
+        EXPECT_GE(std::abs(pt.multipliers_estimated[i - 1]), std::abs(pt.multipliers_estimated[i]));
+      if (pt.n_unstable_estimated < 0) continue;  // not settled
       const MonodromyCheck c = CheckMonodromy(vf, pt.orbit, 1e-6);
       if (c.segment_deflated_integration.size() != 5) continue;  // CVODE did not get round
       ++compared;
       const FloquetResult cv = ClassifyDeflatedMultipliers(c.segment_deflated_integration, 1e-6);
-      EXPECT_EQ(pt.n_unstable_deflated, cv.n_unstable)
+      EXPECT_EQ(pt.n_unstable_estimated, cv.n_unstable)
           << "Md " << pt.param << " T " << pt.period << ": " << c.message;
       double cv_max = 0.0;
       for (int i = 0; i < 5; ++i)
         if (i != cv.trivial_index) cv_max = std::max(cv_max, std::abs(cv.multipliers[i]));
-      const double est_max = std::abs(pt.multipliers_deflated[1]);
-      if (std::max(est_max, cv_max) >= 1e-2) {
-        max_ratio = std::max(max_ratio, std::abs(std::log10(est_max / cv_max)));
-        EXPECT_LT(std::abs(std::log10(est_max / cv_max)), 1.0)
-            << "Md " << pt.param << " T " << pt.period << ": " << est_max << " vs " << cv_max;
+      const double est_max = std::abs(pt.multipliers_estimated[1]);
+      if (std::max(est_max, cv_max) >= 1e-4) {
+        const double d = std::abs(est_max / cv_max - 1.0);
+        worst = std::max(worst, d);
+        EXPECT_LT(d, 0.05) << "Md " << pt.param << " T " << pt.period << ": " << est_max << " vs "
+                           << cv_max;
       }
       plain_differs += pt.n_unstable != cv.n_unstable;
       (cv.n_unstable > 0 ? unstable : stable) += 1;
     }
   }
   // Enough orbits compared, on both sides of the unit circle.
-  EXPECT_GE(compared, 10);
-  EXPECT_GE(unstable, 2);
-  EXPECT_GE(stable, 2);
+  EXPECT_GE(compared, 12);
+  EXPECT_GE(unstable, 3);
+  EXPECT_GE(stable, 3);
   RecordProperty("plain_n_unstable_differs", plain_differs);
   RecordProperty("compared", compared);
-  RecordProperty("max_modulus_log10_ratio", std::to_string(max_ratio));
+  RecordProperty("max_modulus_relative_difference", std::to_string(worst));
 }
 
 // The labelled orbits of the 5 deg branch's near-vertical segment at
@@ -657,11 +675,7 @@ TEST(CarOrbits, DeflatedEstimateOnTheSteepSegmentIsCvodes) {
 // 1e-9 keeps three decades). On the other two CVODE fails at the front
 // tire's standstill, where the field is not Lipschitz: not attainable.
 TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
-  OrbitStudyOptions so;
-  so.from = 460.0;
-  so.to = 470.0;
-  so.steady.seeds = 2;
-  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), 5.0 * M_PI / 180.0, so);
+  const OrbitStudyResult& r = Study5();
   int per_segment = 0, standstill = 0;
   bool stable_long = false;
   for (const LabelledOrbit& lo : r.labelled) {
@@ -684,10 +698,9 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_FALSE(lo.check.agree) << lo.check.message;
       EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
       // Their trivial multiplier is lost (refinement failed): the stability
-      // is flagged, with the branch's estimate deflated per interval beside it.
+      // is flagged, with the branch's estimate beside it.
       EXPECT_FALSE(lo.point.multipliers_reliable) << lo.message;
-      EXPECT_GE(lo.point.n_unstable_deflated, 0);
-      EXPECT_EQ(lo.point.multipliers_deflated.size(), 5);
+      EXPECT_EQ(lo.point.multipliers_estimated.size(), 5);
       ++standstill;
     }
   }

@@ -183,6 +183,13 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
     }
   }
   res.orbit_seconds = Seconds(t0);
+  // The stability where the branches' multipliers have lost the trivial one
+  // (before the labelled orbits copy their special points).
+  t0 = std::chrono::steady_clock::now();
+  if (options.estimate_unreliable)
+    for (OrbitBranchRun& run : res.branches)
+      EstimateUnreliableStability(vf, &run.result.branch, 2, po.tol_stability);
+  res.estimate_seconds = Seconds(t0);
 
   // Labelled orbits: special points and requested values.
   t0 = std::chrono::steady_clock::now();

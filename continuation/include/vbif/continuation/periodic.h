@@ -133,6 +133,42 @@ Eigen::VectorXcd DeflatedMultipliers(const Eigen::MatrixXd& monodromy, const Eig
 Eigen::VectorXcd DeflatedProductMultipliers(const std::vector<Eigen::MatrixXd>& factors,
                                             const Eigen::MatrixXd& f);
 
+// The multipliers of an orbit's linearisation on a finer mesh: every mesh
+// interval split into `split` equal ones, the orbit's interpolant taken there
+// (not re-solved), and the trivial multiplier deflated per interval
+// (DeflatedProductMultipliers of the transfer matrices with f(u) at the new
+// mesh points): the trivial one first, then the others by decreasing
+// modulus; n_unstable counts those above 1 + tol_stability. The collocation
+// solution is accurate well before its linearisation is: the variational
+// equation's stiff modes (the car's wheels, h T lambda ~ -4 and below on the
+// branch's mesh) need the finer mesh, the orbit does not (Radau IIA's
+// stability function is off by 8.7e-4 at z = -4: README). On the car's
+// steep segments at ntst 80, where the branch's own multipliers have lost
+// the trivial one, split 4 gives CVODE's multipliers (from its factors over
+// the same intervals) to ~1 % down to moduli of 1e-4, split 1 to within
+// factors of 5 (10 and 15 deg) or not at all (5 deg: 1.7e3 against 0.115).
+// ok false, with a message, where the field is undefined on the orbit, the
+// system is singular or f(u) vanishes at a mesh point. Throws like
+// FloquetMultipliers, and std::invalid_argument ("split") unless split >= 1.
+FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& orbit, int split,
+                                   double tol_stability = 1e-6);
+
+// The stability of the branch's orbits whose multipliers are not reliable
+// (multipliers_reliable false, profile kept; points and special points):
+// SplitMeshMultipliers with split and 2 split, the finer ones reported as
+// OrbitPoint::multipliers_estimated, and its n_unstable as
+// n_unstable_estimated where the two settle it: the same count, and the
+// finer one's non-trivial multiplier nearest the unit circle farther from
+// it (in |ln |mu||) than the two sets differ there (their difference is
+// the coarser one's error, a bound on the finer one's where the
+// discretisation converges); -1 where not. A separate estimate: it changes
+// nothing else on the branch (no detection, no step control). Returns the
+// number of points estimated. Throws std::invalid_argument ("branch",
+// "split") on a null branch or split < 1.
+struct PeriodicBranch;  // below
+int EstimateUnreliableStability(const VectorField& vf, PeriodicBranch* branch, int split = 2,
+                                double tol_stability = 1e-6);
+
 // Classifies multipliers (sorting, trivial one, n_unstable) into a result.
 FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double tol_stability);
 // The same for a set whose first entry is the trivial multiplier
@@ -147,9 +183,13 @@ FloquetResult ClassifyDeflatedMultipliers(const Eigen::VectorXcd& multipliers, d
 // at every zero of a switching function of vf (CVODE root finding) and is
 // restarted from there. Where single shooting leaves the orbit (closure
 // above 1e-8 max(1, |u|): a strongly unstable orbit amplifies the start's
-// error), multiple shooting: 8, 64, ... segments (up to one per mesh
-// interval) from the orbit's states at mesh points, M the product of their
-// monodromies and its multipliers from PeriodicProductEigenvalues.
+// error), or CVODE fails after it has left it (its state farther than 1e-4
+// max(1, |u|) from the orbit's: the trajectory reached a stiff or
+// undefined region the orbit only passes near; on the car's 5 deg steep
+// segment at ntst 80, 27 of 77 sampled orbits get round so), multiple
+// shooting: 8, 64, ... segments (up to one per mesh interval) from the
+// orbit's states at mesh points, M the product of their monodromies and
+// its multipliers from PeriodicProductEigenvalues.
 struct MonodromyCheck {
   FloquetResult collocation, integration;
   // max_ij |M_coll - M_cvode| / max(1, max_ij |M_cvode|).
@@ -485,25 +525,12 @@ struct OrbitPoint {
   bool stable = true;
   // trivial_distance <= trivial_tol (see PeriodicOptions).
   bool multipliers_reliable = true;
-  // Where the multipliers are not reliable, a separate estimate of the
-  // stability: the multipliers with the trivial one deflated per mesh
-  // interval (DeflatedProductMultipliers of the transfer matrices with
-  // f(u(t_j)) at the mesh points), the trivial one first, then the others by
-  // decreasing modulus, and the number of those above 1 + tol_stability.
-  // Where the plain product has lost the trivial multiplier, the per-interval
-  // deflation keeps each factor's own error: on the car's steep segments
-  // (gamma = 10 and 15 deg, ntst 80) its n_unstable is CVODE's, from its
-  // factors over the same intervals deflated alike, on every sampled orbit
-  // CVODE integrates, and the plain one is not on half of them (test
-  // CarOrbits.DeflatedEstimateOnTheSteepSegmentIsCvodes; README). It is an
-  // estimate: the deflated trivial multiplier stays near 1 even where the
-  // orbit is not resolved, so it is no error indicator, and the factors
-  // themselves can be a few per cent off there (the moduli by up to a
-  // factor 5): it never enters the detection, the step control or the mesh
-  // adaptation. Empty and -1 where the multipliers are reliable, or where
-  // the estimate is not defined (a non-finite factor, f undefined or zero).
-  Eigen::VectorXcd multipliers_deflated;
-  int n_unstable_deflated = -1;
+  // Where the multipliers are not reliable: the estimate of
+  // EstimateUnreliableStability (empty and -1 until it has run; -1 also
+  // where it is not settled). The trivial multiplier first, then the others
+  // by decreasing modulus.
+  Eigen::VectorXcd multipliers_estimated;
+  int n_unstable_estimated = -1;
   // Per switching function: min and max over the orbit.
   Eigen::VectorXd switching_min, switching_max;
   // Test functions at the point.

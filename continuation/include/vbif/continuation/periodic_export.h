@@ -26,8 +26,9 @@ namespace vbif {
 // (|mu_trivial - 1|), multipliers_reliable (0/1), n_unstable, stable (0/1),
 // type (AUTO's short name: EP, RG, PD, LPC, NS, NSM), ds, newton_iterations,
 // and where the multipliers are not reliable the estimate of
-// OrbitPoint::multipliers_deflated: n_unstable_deflated and
-// mu_deflated_max_abs (the largest non-trivial modulus); "nan" elsewhere.
+// EstimateUnreliableStability (periodic.h): n_unstable_estimated ("nan"
+// where not settled) and mu_estimated_max_abs (the largest non-trivial
+// modulus of OrbitPoint::multipliers_estimated); "nan" elsewhere.
 // Throws std::invalid_argument if a point's sizes do not match the names.
 std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& time_unit = "s");
 
@@ -35,7 +36,7 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
 //   {"branch": k, "type": "PD", "params": {name: value},
 //    "state": {name: u(0)}, "multipliers": [[re, im], ...],
 //    "data": {"period": T, "amplitude": A, "trivial_distance": d,
-//             ["n_unstable_deflated": k, "mu_deflated_max_abs": m,] (estimate)
+//             ["n_unstable_estimated": k, "mu_estimated_max_abs": m,] (estimate)
 //             "<state>_min": ..., "<state>_max": ...},
 //    "bracket": [p_a, p_b], "status": "converged" | "guess",
 //    "delta_unstable": d, "n_unstable": n, "test": name, "message": text}
@@ -45,13 +46,15 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
                                    int first_index = 0);
 
 // Where the stability along a branch changes by the estimate of
-// OrbitPoint::multipliers_deflated: between consecutive points whose
-// stability is known (n_unstable where the multipliers are reliable,
-// n_unstable_deflated where they are not and it is defined), at least one
-// of them an estimate, and the two counts differ. A change between two
-// reliable points is the detection's (PD, LPC, NS), not listed here; a
-// point without either breaks the sequence. `at` is the point after the
-// change (index into branch.points).
+// EstimateUnreliableStability: between consecutive points whose stability is
+// known (n_unstable where the multipliers are reliable, n_unstable_estimated
+// where they are not and it is settled), at least one of them an estimate,
+// and the two counts differ; or both reliable with points of unknown
+// stability between them (which the detection does not bracket). A change
+// between two adjacent reliable points is the detection's (PD, LPC, NS),
+// not listed here. Points of unknown stability lie between `before` and
+// `at` (indices into branch.points; `at` is the first point known after the
+// change).
 struct EstimatedStabilityChange {
   int before = -1, at = -1;
   int n_unstable_before = 0, n_unstable_after = 0;

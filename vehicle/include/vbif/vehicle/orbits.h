@@ -53,6 +53,12 @@ struct OrbitStudyOptions {
   // min(max_refine_ntst, 8 refine_factor ntst) (the trivial multiplier's
   // distance from 1 is the a-posteriori error of the collocation monodromy).
   int max_refine_ntst = 1920;
+  // EstimateUnreliableStability on every branch (split 2 and 4): where the
+  // branch's multipliers have lost the trivial one (the steep segments after
+  // the grazing points), the multipliers of its orbits' linearisation on the
+  // finer mesh, reported beside the plain ones (OrbitPoint::
+  // multipliers_estimated, n_unstable_estimated; README).
+  bool estimate_unreliable = true;
   // CVODE monodromy check of every labelled orbit (tolerance of agreement).
   bool check_monodromy = true;
   double monodromy_tol = 1e-6;
@@ -90,7 +96,7 @@ struct OrbitStudyResult {
   std::vector<OrbitBranchRun> branches;
   std::vector<LabelledOrbit> labelled;
   std::vector<std::string> messages;
-  double steady_seconds = 0.0, orbit_seconds = 0.0, check_seconds = 0.0;
+  double steady_seconds = 0.0, orbit_seconds = 0.0, estimate_seconds = 0.0, check_seconds = 0.0;
 };
 
 // Throws std::invalid_argument naming the field on invalid options.
