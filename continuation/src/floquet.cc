@@ -180,21 +180,27 @@ FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double to
 
 namespace {
 
+// Factors sys at the orbit (FactorAtOrbit, the period row where the
+// parameter's is singular); false with r->message saying why not.
+bool FactorForMultipliers(CollocationSystem* sys, const PeriodicOrbit& orbit, FloquetResult* r) {
+  switch (internal::FactorAtOrbit(*sys, sys->Pack(orbit), orbit.params, true)) {
+    case internal::OrbitFactor::kOk: return true;
+    case internal::OrbitFactor::kUndefined:
+      r->message = "the vector field is undefined on the orbit";
+      return false;
+    case internal::OrbitFactor::kFailed: break;
+  }
+  r->message = "singular collocation system";
+  return false;
+}
+
 // FloquetMultipliers with the collocation system of the orbit (param_index
 // valid) built and factored at it by the caller, who may use it further
 // (its transfer matrices: CheckMonodromy).
 FloquetResult FloquetOfSystem(const VectorField& vf, const PeriodicOrbit& orbit,
                               CollocationSystem* sys, double tol_stability, bool deflate_trivial) {
   FloquetResult r;
-  switch (internal::FactorAtOrbit(*sys, sys->Pack(orbit), orbit.params, true)) {
-    case internal::OrbitFactor::kOk: break;
-    case internal::OrbitFactor::kUndefined:
-      r.message = "the vector field is undefined on the orbit";
-      return r;
-    case internal::OrbitFactor::kFailed:
-      r.message = "singular collocation system";
-      return r;
-  }
+  if (!FactorForMultipliers(sys, orbit, &r)) return r;
   bool product = false;
   r = internal::SystemMultipliers(
       *sys, tol_stability, 1e3, deflate_trivial,
@@ -245,15 +251,7 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
     fine.profile.col(k) = orbit.Evaluate(fine.NodeTime(static_cast<int>(k)));
   fine.profile.col(fine.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
   CollocationSystem sys(vf, 0, fine.mesh, fine.ncol, fine.points);
-  switch (internal::FactorAtOrbit(sys, sys.Pack(fine), fine.params, true)) {
-    case internal::OrbitFactor::kOk: break;
-    case internal::OrbitFactor::kUndefined:
-      r.message = "the vector field is undefined on the orbit";
-      return r;
-    case internal::OrbitFactor::kFailed:
-      r.message = "singular collocation system";
-      return r;
-  }
+  if (!FactorForMultipliers(&sys, fine, &r)) return r;
   const std::vector<MatrixXd> factors = sys.TransferMatrices();
   if (!internal::AllFinite(factors)) {
     r.message = "non-finite transfer matrices";

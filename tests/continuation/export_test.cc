@@ -1,6 +1,7 @@
 // Branch export: CSV table and special-points JSON.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -158,24 +159,14 @@ TEST(EstimatedStabilityChanges, ListsChangesWithAnEstimateOnOneSide) {
     p.n_unstable_estimated = q[2];
     b.points.push_back(p);
   }
-  const auto c = EstimatedStabilityChanges(b);
-  ASSERT_EQ(c.size(), 3u);
-  // 1 -> 0 by the estimate.
-  EXPECT_EQ(c[0].before, 1);
-  EXPECT_EQ(c[0].at, 2);
-  EXPECT_EQ(c[0].n_unstable_before, 1);
-  EXPECT_EQ(c[0].n_unstable_after, 0);
-  // 0 -> 1 across the unsettled point 3.
-  EXPECT_EQ(c[1].before, 2);
-  EXPECT_EQ(c[1].at, 4);
-  EXPECT_EQ(c[1].n_unstable_before, 0);
-  EXPECT_EQ(c[1].n_unstable_after, 1);
-  // 5 -> 6 (reliable, adjacent) is the detection's; 6 -> 8 across the
-  // unknown point 7 is listed.
-  EXPECT_EQ(c[2].before, 6);
-  EXPECT_EQ(c[2].at, 8);
-  EXPECT_EQ(c[2].n_unstable_before, 0);
-  EXPECT_EQ(c[2].n_unstable_after, 1);
+  // (before, at, n_unstable before, after): 1 -> 0 by the estimate; 0 -> 1
+  // across the unsettled point 3; 5 -> 6 (reliable, adjacent) is the
+  // detection's, 6 -> 8 across the unknown point 7 is listed.
+  std::vector<std::array<int, 4>> got;
+  for (const EstimatedStabilityChange& c : EstimatedStabilityChanges(b))
+    got.push_back({c.before, c.at, c.n_unstable_before, c.n_unstable_after});
+  const std::vector<std::array<int, 4>> expected = {{1, 2, 1, 0}, {2, 4, 0, 1}, {6, 8, 0, 1}};
+  EXPECT_EQ(got, expected);
   EXPECT_TRUE(EstimatedStabilityChanges(PeriodicBranch()).empty());
 }
 

@@ -312,6 +312,16 @@ PeriodicOptions NormalFormOptions() {
   return o;
 }
 
+// The last orbit of the branch from the Hopf point at the origin of a
+// normal form of dimension n, continued to mu = 0.2 (NormalFormOptions).
+void LastNormalFormOrbit(const VectorField& vf, int n, PeriodicOrbit* orbit) {
+  const HopfResult h = NormalFormHopf(vf, VectorXd::Zero(n));
+  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, NormalFormOptions());
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  *orbit = r.branch.points.back().orbit;
+}
+
 void CheckHopfNormalFormBranch(bool chord) {
   const HopfNormalForm nf;
   const VectorField vf = MakeVectorField(nf);
@@ -367,11 +377,8 @@ TEST(PeriodicOrbits, HopfNormalFormWithTheChordCorrector) { CheckHopfNormalFormB
 TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsOnAStronglyUnstableOrbit) {
   const UnstableNormalForm nf;
   const VectorField vf = MakeVectorField(nf);
-  const HopfResult h = NormalFormHopf(vf, Eigen::Vector3d(0.0, 0.0, 0.0));
-  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
-  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, NormalFormOptions());
-  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
-  const PeriodicOrbit& orbit = r.branch.points.back().orbit;
+  PeriodicOrbit orbit;
+  ASSERT_NO_FATAL_FAILURE(LastNormalFormOrbit(vf, 3, &orbit));
   const double t = orbit.period, big = std::exp(nf.lam * t);
   ASSERT_GT(big, 1e7);
   const MonodromyCheck c = CheckMonodromy(vf, orbit, 1e-6);
@@ -461,11 +468,8 @@ TEST(PeriodicOrbits, MonodromyCheckShootsInSegmentsWhereCvodeFailedOffTheOrbit) 
   GuardedUnstableNormalForm nf;
   nf.lam = 7.0;
   const VectorField vf = MakeVectorField(nf);
-  const HopfResult h = NormalFormHopf(vf, Eigen::Vector3d(0.0, 0.0, 0.0));
-  ASSERT_EQ(h.status, HopfStatus::kConverged) << h.message;
-  const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, NormalFormOptions());
-  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
-  const PeriodicOrbit& orbit = r.branch.points.back().orbit;
+  PeriodicOrbit orbit;
+  ASSERT_NO_FATAL_FAILURE(LastNormalFormOrbit(vf, 3, &orbit));
   const double big = std::exp(nf.lam * orbit.period);
   ASSERT_GT(big, 1e13);
   const MonodromyCheck c = CheckMonodromy(vf, orbit, 1e-6);
