@@ -58,7 +58,8 @@ nlohmann::json EstimatedChangesJson(const PeriodicBranch& branch) {
                  {"period", Jnum(at.period)},
                  {"step", at.step},
                  {"n_unstable_before", c.n_unstable_before},
-                 {"n_unstable_after", c.n_unstable_after}});
+                 {"n_unstable_after", c.n_unstable_after},
+                 {"through", c.through}});
   }
   return a;
 }
@@ -303,8 +304,10 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     const auto changes = EstimatedStabilityChanges(b.result.branch);
     for (size_t c = 0; c < changes.size() && c < 4; ++c) {
       const OrbitPoint& at = pts[static_cast<size_t>(changes[c].at)];
-      Print(os, "  estimated stability change: n_unstable %d -> %d at Md = %.8f, T = %.4f\n",
-            changes[c].n_unstable_before, changes[c].n_unstable_after, at.param, at.period);
+      Print(os, "  estimated stability change: n_unstable %d -> %d at Md = %.8f, T = %.4f%s%s\n",
+            changes[c].n_unstable_before, changes[c].n_unstable_after, at.param, at.period,
+            changes[c].through.empty() ? "" : ", a multiplier through ",
+            changes[c].through.c_str());
     }
     if (changes.size() > 4)
       Print(os, "  ... and %zu more estimated changes (run.json: estimated_stability_changes)\n",

@@ -22,6 +22,17 @@ double EstimatedMaxAbs(const OrbitPoint& pt) {
   return pt.multipliers_estimated.size() > 1 ? std::abs(pt.multipliers_estimated[1]) : 0.0;
 }
 
+// EstimatedStabilityChange::through for a point's estimate ("" without one).
+std::string Through(const OrbitPoint& pt) {
+  const Eigen::VectorXcd& mu = pt.multipliers_estimated;
+  if (pt.multipliers_reliable || mu.size() < 2) return "";
+  Eigen::Index best = 1;
+  for (Eigen::Index i = 2; i < mu.size(); ++i)
+    if (std::abs(std::log(std::abs(mu[i]))) < std::abs(std::log(std::abs(mu[best])))) best = i;
+  if (std::abs(mu[best].imag()) > 1e-12 * std::abs(mu[best])) return "complex";
+  return mu[best].real() < 0.0 ? "-1" : "+1";
+}
+
 }  // namespace
 
 std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& time_unit) {
@@ -125,7 +136,7 @@ std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBr
       const int na = a.multipliers_reliable ? a.n_unstable : a.n_unstable_estimated;
       const int nb = pt.multipliers_reliable ? pt.n_unstable : pt.n_unstable_estimated;
       const bool detected = a.multipliers_reliable && pt.multipliers_reliable && i == prev + 1;
-      if (na != nb && !detected) out.push_back({prev, i, na, nb});
+      if (na != nb && !detected) out.push_back({prev, i, na, nb, Through(pt.multipliers_reliable ? a : pt)});
     }
     prev = i;
   }

@@ -157,16 +157,28 @@ TEST(EstimatedStabilityChanges, ListsChangesWithAnEstimateOnOneSide) {
     p.multipliers_reliable = q[0] == 1;
     p.n_unstable = q[1];
     p.n_unstable_estimated = q[2];
+    // The estimate's multipliers: the trivial one, then one nearest the
+    // circle (complex at point 4, negative at 2, positive elsewhere).
+    if (!p.multipliers_reliable)
+      p.multipliers_estimated = Eigen::Vector3cd(1.0, b.points.size() == 4   ? std::complex<double>(0.5, 0.9)
+                                                      : b.points.size() == 2 ? std::complex<double>(-0.9, 0.0)
+                                                                             : std::complex<double>(1.1, 0.0),
+                                                 1e-9);
     b.points.push_back(p);
   }
   // (before, at, n_unstable before, after): 1 -> 0 by the estimate; 0 -> 1
   // across the unsettled point 3; 5 -> 6 (reliable, adjacent) is the
   // detection's, 6 -> 8 across the unknown point 7 is listed.
+  // `through` from the estimated side ("" with none).
   std::vector<std::array<int, 4>> got;
-  for (const EstimatedStabilityChange& c : EstimatedStabilityChanges(b))
+  std::vector<std::string> through;
+  for (const EstimatedStabilityChange& c : EstimatedStabilityChanges(b)) {
     got.push_back({c.before, c.at, c.n_unstable_before, c.n_unstable_after});
+    through.push_back(c.through);
+  }
   const std::vector<std::array<int, 4>> expected = {{1, 2, 1, 0}, {2, 4, 0, 1}, {6, 8, 0, 1}};
   EXPECT_EQ(got, expected);
+  EXPECT_EQ(through, (std::vector<std::string>{"-1", "complex", ""}));
   EXPECT_TRUE(EstimatedStabilityChanges(PeriodicBranch()).empty());
 }
 

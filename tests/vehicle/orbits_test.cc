@@ -609,6 +609,11 @@ TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
   const VectorField vf = MakeVectorField(SingleTrack5());
   int compared = 0, plain_differs = 0, unstable = 0, stable = 0;
   double worst = 0.0;  // largest relative difference of the moduli >= 1e-4
+  // How the stability returns: a real multiplier through -1 at 5 and 15
+  // deg (as at a period doubling), through +1 at 10 deg (a fold of cycles
+  // within the steep segment's Md, which moves by 1e-12 N m per step there).
+  const std::vector<std::string> through = {"-1", "+1", "-1"};
+  int study = 0;
   for (const OrbitStudyResult* r : {&Study5Unchecked(), &Study10(), &Study15()}) {
     ASSERT_FALSE(r->branches.empty());
     const PeriodicBranch& branch = r->branches[0].result.branch;
@@ -626,6 +631,7 @@ TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
     ASSERT_EQ(changes.size(), 1u);
     EXPECT_EQ(changes[0].n_unstable_before, 1);
     EXPECT_EQ(changes[0].n_unstable_after, 0);
+    EXPECT_EQ(changes[0].through, through[study++]);
     const size_t every = lost.size() / 6;
     for (size_t k = 0; k < lost.size(); k += every) {
       const OrbitPoint& pt = *lost[k];
@@ -641,9 +647,18 @@ TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
       EXPECT_EQ(pt.n_unstable_estimated, cv.n_unstable)
           << "Md " << pt.param << " T " << pt.period << ": " << c.message;
       double cv_max = 0.0;
+      std::complex<double> cv_dominant = 0.0;
       for (int i = 0; i < 5; ++i)
-        if (i != cv.trivial_index) cv_max = std::max(cv_max, std::abs(cv.multipliers[i]));
+        if (i != cv.trivial_index && std::abs(cv.multipliers[i]) > cv_max)
+          cv_max = std::abs(cv.multipliers[i]), cv_dominant = cv.multipliers[i];
       const double est_max = std::abs(pt.multipliers_estimated[1]);
+      // The dominant one real with CVODE's sign.
+      if (cv_max >= 1e-4) {
+        EXPECT_EQ(pt.multipliers_estimated[1].imag(), 0.0);
+        EXPECT_EQ(cv_dominant.imag(), 0.0);
+        EXPECT_EQ(pt.multipliers_estimated[1].real() < 0.0, cv_dominant.real() < 0.0)
+            << "Md " << pt.param << " T " << pt.period;
+      }
       if (std::max(est_max, cv_max) >= 1e-4) {
         const double d = std::abs(est_max / cv_max - 1.0);
         worst = std::max(worst, d);

@@ -55,9 +55,15 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
 // not listed here. Points of unknown stability lie between `before` and
 // `at` (indices into branch.points; `at` is the first point known after the
 // change).
+// `through` says how the estimate's non-trivial multiplier nearest the
+// unit circle at the estimated side (at `at`, or else at `before`) lies:
+// "+1" or "-1" (real, the sign: through +1 generically a fold of cycles,
+// through -1 a period doubling), "complex" (a pair), or "" where neither
+// side is an estimate.
 struct EstimatedStabilityChange {
   int before = -1, at = -1;
   int n_unstable_before = 0, n_unstable_after = 0;
+  std::string through;
 };
 std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBranch& branch);
 
