@@ -277,10 +277,12 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 namespace {
 
 // The modulus of the non-trivial multiplier nearest the unit circle (in
-// |ln |mu||) of a set with the trivial one first; 1 for n = 1.
+// |ln |mu||) of a set with the trivial one first (0 where all are 0); 1
+// for n = 1.
 double NearestCircle(const VectorXcd& mu) {
-  double best = 1.0, dist = std::numeric_limits<double>::infinity();
-  for (Eigen::Index i = 1; i < mu.size(); ++i) {
+  if (mu.size() < 2) return 1.0;
+  double best = std::abs(mu[1]), dist = std::abs(std::log(best));
+  for (Eigen::Index i = 2; i < mu.size(); ++i) {
     const double m = std::abs(mu[i]), d = std::abs(std::log(m));
     if (d < dist) dist = d, best = m;
   }
@@ -304,8 +306,9 @@ int EstimateUnreliableStability(const VectorField& vf, PeriodicBranch* branch, i
     p->multipliers_estimated = fine.multipliers;
     // Settled where the two agree on the count and the finer one's
     // multiplier nearest the unit circle is farther from it than the two
-    // differ there (their difference: the coarser one's error, ~2^(2 ncol)
-    // times the finer one's where the discretisation converges).
+    // differ there (their difference: about the coarser one's error, which
+    // halving the intervals divides by ~2^(2 ncol - 1) on Radau points,
+    // 2^(2 ncol) on Gauss points, where the discretisation converges).
     const double rc = NearestCircle(coarse.multipliers), rf = NearestCircle(fine.multipliers);
     const bool settled = coarse.n_unstable == fine.n_unstable &&
                          ((rc == 0.0 && rf == 0.0) ||
@@ -494,7 +497,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       const CvodeResult cr = integrator.Integrate(prob, t, y, t1, {}, co);
       if (!cr.ok()) {
         c.message = "CVODE failed: " + cr.message;
-        failed_off = (cr.x.head(n) - orbit.Evaluate(std::clamp(cr.t, 0.0, 1.0))).lpNorm<Eigen::Infinity>();
+        const VectorXd on_orbit = orbit.Evaluate(std::clamp(cr.t, 0.0, 1.0));
+        failed_off = (cr.x.head(n) - on_orbit).lpNorm<Eigen::Infinity>();
         c.limitation = SingularStretch(vf, orbit, cr.t, cr.x.head(n));
         if (!c.limitation.empty()) c.message += "; not attainable: " + c.limitation;
         return false;
@@ -528,6 +532,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   // region the orbit only passes near), shorter segments stay on it.
   std::string left_before;
   for (int k = std::clamp(min_segments, 1, nt);; k = std::min(nt, 8 * k)) {
+    bool left = false;
     factors.assign(k, MatrixXd());
     c.closure = 0.0;
     c.restarts = 0;
@@ -537,8 +542,9 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       double closure = 0.0;
       const double t0 = q == 0 ? 0.0 : orbit.mesh[(q * nt) / k];
       const double t1 = q == k - 1 ? 1.0 : orbit.mesh[((q + 1) * nt) / k];
-      // A failure (CVODE's steps collapsing on a stiff or singular stretch)
-      // is not cured by more segments: reported as it is.
+      // A failure on the orbit (CVODE's steps collapsing on a stiff or
+      // singular stretch) is not cured by more segments: reported as it is.
+      // One after CVODE had left the orbit is the shooting's: more segments.
       if (!segment(t0, t1, &factors[q], &closure)) {
         if (!(failed_off > kLeftOrbit * scale) || k == nt) return c;
         std::ostringstream m;
@@ -546,12 +552,12 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
         m << "; on " << k << (k == 1 ? " segment" : " segments") << " CVODE left the orbit (by "
           << failed_off << ") and failed";
         left_before = m.str();
-        c.closure = std::numeric_limits<double>::infinity();
+        left = true;
         break;
       }
       c.closure = std::max(c.closure, closure);
     }
-    if (std::isinf(c.closure)) continue;
+    if (left) continue;
     if (c.closure <= 1e-8 * scale || k == nt) break;
   }
   MatrixXd m = factors[0];

@@ -136,7 +136,8 @@ std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBr
       const int na = a.multipliers_reliable ? a.n_unstable : a.n_unstable_estimated;
       const int nb = pt.multipliers_reliable ? pt.n_unstable : pt.n_unstable_estimated;
       const bool detected = a.multipliers_reliable && pt.multipliers_reliable && i == prev + 1;
-      if (na != nb && !detected) out.push_back({prev, i, na, nb, Through(pt.multipliers_reliable ? a : pt)});
+      if (na != nb && !detected)
+        out.push_back({prev, i, na, nb, Through(pt.multipliers_reliable ? a : pt)});
     }
     prev = i;
   }

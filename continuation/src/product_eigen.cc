@@ -287,7 +287,11 @@ ProductEigenvalues ProductEigenvaluesOf(const std::vector<Eigen::MatrixXd>& fact
     }
     if (cycle < max_cycles) q0 = q;
   }
-  if (!out.converged && fallback_cycles == 0) {
+  if (!out.converged && fallback_cycles > 0) {
+    // max_cycles reached while a spread pair was still being iterated on.
+    out.converged = true;
+    out.cycles = fallback_cycles;
+  } else if (!out.converged) {
     bool ok = false;
     structure(std::sqrt(tol), &ok);
   }

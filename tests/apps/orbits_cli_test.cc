@@ -93,7 +93,8 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   ASSERT_EQ(run["branches"].size(), 1u);
   EXPECT_NEAR(run["branches"][0]["hopf"]["Md"].get<double>(), 487.514, 2e-3);
   EXPECT_TRUE(run["branches"][0]["estimated_stability_changes"].is_array());
-  EXPECT_NE(csv.find(",newton_iterations,n_unstable_estimated,mu_estimated_max_abs\n"), std::string::npos);
+  EXPECT_NE(csv.find(",newton_iterations,n_unstable_estimated,mu_estimated_max_abs\n"),
+            std::string::npos);
   bool g = false;
   for (const auto& lo : run["labelled"]) {
     if (lo["label"] != "Md=487.7") continue;

@@ -159,11 +159,11 @@ TEST(EstimatedStabilityChanges, ListsChangesWithAnEstimateOnOneSide) {
     p.n_unstable_estimated = q[2];
     // The estimate's multipliers: the trivial one, then one nearest the
     // circle (complex at point 4, negative at 2, positive elsewhere).
-    if (!p.multipliers_reliable)
-      p.multipliers_estimated = Eigen::Vector3cd(1.0, b.points.size() == 4   ? std::complex<double>(0.5, 0.9)
-                                                      : b.points.size() == 2 ? std::complex<double>(-0.9, 0.0)
-                                                                             : std::complex<double>(1.1, 0.0),
-                                                 1e-9);
+    const size_t i = b.points.size();
+    const std::complex<double> near = i == 4 ? std::complex<double>(0.5, 0.9)
+                                      : i == 2 ? std::complex<double>(-0.9, 0.0)
+                                               : std::complex<double>(1.1, 0.0);
+    if (!p.multipliers_reliable) p.multipliers_estimated = Eigen::Vector3cd(1.0, near, 1e-9);
     b.points.push_back(p);
   }
   // (before, at, n_unstable before, after): 1 -> 0 by the estimate; 0 -> 1

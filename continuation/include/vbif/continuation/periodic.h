@@ -93,8 +93,12 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
 // Then P Q_0 = Q_K R with R = R_{K-1} ... R_0 upper triangular, so that the
 // eigenvalues are those of the blocks W_bb R_bb, each R_bb a product of the
 // factors' diagonal blocks (accumulated with rescaling): every multiplier
-// keeps the relative accuracy of the factors. A pair of nearly equal moduli
-// (a complex pair, or two close real ones) stays a 2 x 2 block.
+// keeps the relative accuracy of the factors. A pair of comparable moduli
+// (a complex pair, or two real ones within a factor 1e8) may stay a 2 x 2
+// block, its eigenvalues those of the block's product (the smaller then
+// good to ~eps 1e8 relative); a pair further apart is iterated on until it
+// splits, for at most 4 more cycles (a pair at the roundoff level of the
+// largest cannot: then the blocks at convergence are kept).
 struct ProductEigenvalues {
   bool converged = false;
   int cycles = 0;
