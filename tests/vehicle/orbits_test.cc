@@ -26,6 +26,8 @@
 #include <cmath>
 #include <complex>
 #include <cstdlib>
+#include <limits>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -596,10 +598,10 @@ const OrbitStudyResult& Study5Unchecked() {
 // intervals from the orbit's states there (CheckMonodromy's multiple
 // shooting), deflated the same way (segment_deflated_integration). On six
 // orbits sampled evenly from each segment, wherever CVODE gets round
-// and the estimate is settled: the same n_unstable, and the dominant
-// non-trivial moduli (7e8 down to 1e-16 and below) within 5 % wherever
-// either is >= 1e-4 (measured: 1.1 % at most; below, both are far inside
-// the unit circle). The branch's own mesh gives the moduli within factors
+// and the estimate is settled (17 orbits): the same n_unstable, and the
+// dominant non-trivial moduli (CVODE's: 5e10 down to 1e-26) within 5 %
+// wherever either is >= 1e-4 (measured: 1.5e-4 at most; ~1 % on denser
+// samples; below 1e-4, both are far inside the unit circle). The branch's own mesh gives the moduli within factors
 // of 5 at 10 and 15 deg and not at all at 5 deg (1.7e3 against CVODE's
 // 0.115): the orbit is resolved there, its linearisation's stiff wheel
 // modes are not. By the estimate the stability returns once on each steep
@@ -609,6 +611,7 @@ TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
   const VectorField vf = MakeVectorField(SingleTrack5());
   int compared = 0, plain_differs = 0, unstable = 0, stable = 0;
   double worst = 0.0;  // largest relative difference of the moduli >= 1e-4
+  double smallest = std::numeric_limits<double>::infinity(), largest = 0.0;  // CVODE's dominant
   // How the stability returns: a real multiplier through -1 at 5 and 15
   // deg (as at a period doubling), through +1 at 10 deg (a fold of cycles
   // within the steep segment's Md, which moves by 1e-12 N m per step there).
@@ -652,6 +655,8 @@ TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
         if (i != cv.trivial_index && std::abs(cv.multipliers[i]) > cv_max)
           cv_max = std::abs(cv.multipliers[i]), cv_dominant = cv.multipliers[i];
       const double est_max = std::abs(pt.multipliers_estimated[1]);
+      smallest = std::min(smallest, cv_max);
+      largest = std::max(largest, cv_max);
       // The dominant one real with CVODE's sign.
       if (cv_max >= 1e-4) {
         EXPECT_EQ(pt.multipliers_estimated[1].imag(), 0.0);
@@ -676,6 +681,9 @@ TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
   RecordProperty("plain_n_unstable_differs", plain_differs);
   RecordProperty("compared", compared);
   RecordProperty("max_modulus_relative_difference", std::to_string(worst));
+  std::ostringstream range;
+  range << smallest << " to " << largest;
+  RecordProperty("dominant_modulus_range", range.str());
 }
 
 // The labelled orbits of the 5 deg branch's near-vertical segment at
