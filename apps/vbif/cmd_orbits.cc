@@ -49,10 +49,11 @@ nlohmann::json Mults(const Eigen::VectorXcd& mu) {
   return a;
 }
 
-// EstimatedStabilityChanges of a branch: the point after each change.
-nlohmann::json EstimatedChangesJson(const PeriodicBranch& branch) {
+// A branch's EstimatedStabilityChanges: the point after each change.
+nlohmann::json EstimatedChangesJson(const PeriodicBranch& branch,
+                                    const std::vector<EstimatedStabilityChange>& changes) {
   nlohmann::json a = nlohmann::json::array();
-  for (const EstimatedStabilityChange& c : EstimatedStabilityChanges(branch)) {
+  for (const EstimatedStabilityChange& c : changes) {
     const OrbitPoint& at = branch.points[static_cast<size_t>(c.at)];
     a.push_back({{"Md", Jnum(at.param)},
                  {"period", Jnum(at.period)},
@@ -151,10 +152,12 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   const ProfileColumns columns = vehicle::OrbitProfileColumns5(car);
 
   std::vector<const PeriodicBranch*> branches;
+  std::vector<std::vector<EstimatedStabilityChange>> changes_of;  // per branch
   nlohmann::json runs = nlohmann::json::array();
   for (size_t k = 0; k < res.branches.size(); ++k) {
     const vehicle::OrbitBranchRun& b = res.branches[k];
     branches.push_back(&b.result.branch);
+    changes_of.push_back(EstimatedStabilityChanges(b.result.branch));
     WriteFileAtomic(out + "/orbits-" + std::to_string(k + 1) + ".csv", PeriodicBranchCsv(b.result.branch));
     const PeriodicDiagnostics& d = b.result.diagnostics;
     runs.push_back({{"branch", k + 1},
@@ -172,7 +175,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                     {"unexplained_retries", d.unexplained_retries},
                     {"unexplained", d.unexplained},
                     {"backtracks", d.backtracks},
-                    {"estimated_stability_changes", EstimatedChangesJson(b.result.branch)},
+                    {"estimated_stability_changes",
+                     EstimatedChangesJson(b.result.branch, changes_of[k])},
                     {"wall_time_s", d.wall_time}});
   }
   WriteFileAtomic(out + "/special_points.json", OrbitSpecialPointsJson(branches, 1));
@@ -192,7 +196,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                         {"n_unstable", lo.point.n_unstable},
                         {"multipliers", Mults(lo.point.multipliers)},
                         {"trivial_distance", Jnum(lo.point.trivial_distance)},
-                        {"multipliers_deflated_per_segment", lo.deflated_per_segment},
+                        {"multipliers_deflated_per_segment", lo.deflated_per_segment()},
                         {"ntst", lo.point.orbit.ntst()},
                         {"refined", lo.refined},
                         {"rear_saturates", lo.rear_saturates},
@@ -301,7 +305,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                 " estimated on the mesh split 4 times: %d stable, %d unstable, %d not settled"
                 " (n_unstable_estimated)\n",
             unreliable, est_stable, est_unstable, unreliable - est_stable - est_unstable);
-    const auto changes = EstimatedStabilityChanges(b.result.branch);
+    const std::vector<EstimatedStabilityChange>& changes = changes_of[k];
     for (size_t c = 0; c < changes.size() && c < 4; ++c) {
       const OrbitPoint& at = pts[static_cast<size_t>(changes[c].at)];
       Print(os, "  estimated stability change: n_unstable %d -> %d at Md = %.8f, T = %.4f%s%s\n",

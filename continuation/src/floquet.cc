@@ -83,19 +83,29 @@ constexpr double kDeflateWithin = 1e-2;
 
 namespace {
 
+// The orbit's directions at the starts of `count` factors, as
+// DeflatedProductMultipliers takes them (n x (count + 1), the last column
+// the first's): f_at(k, &f) gives f at the start of factor k; false where
+// one is undefined.
+bool FactorDirections(int n, int count, const std::function<bool(int, VectorXd*)>& f_at,
+                      MatrixXd* f) {
+  f->resize(n, count + 1);
+  VectorXd fk(n);
+  for (int k = 0; k < count; ++k) {
+    if (!f_at(k, &fk)) return false;
+    f->col(k) = fk;
+  }
+  f->col(count) = f->col(0);
+  return true;
+}
+
 // DeflatedProductMultipliers of the transfer matrices with f(u(t_k)) at
 // their mesh points (f_at as for SystemMultipliers); empty where an f is
 // undefined.
 VectorXcd IntervalDeflated(const std::vector<MatrixXd>& factors, int n,
                            const std::function<bool(int, VectorXd*)>& f_at) {
-  const int nt = static_cast<int>(factors.size());
-  MatrixXd f(n, nt + 1);
-  VectorXd fk(n);
-  for (int k = 0; k < nt; ++k) {
-    if (!f_at(k, &fk)) return VectorXcd();
-    f.col(k) = fk;
-  }
-  f.col(nt) = f.col(0);
+  MatrixXd f;
+  if (!FactorDirections(n, static_cast<int>(factors.size()), f_at, &f)) return VectorXcd();
   return DeflatedProductMultipliers(factors, f);
 }
 
@@ -276,17 +286,11 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 
 namespace {
 
-// The modulus of the non-trivial multiplier nearest the unit circle (in
-// |ln |mu||) of a set with the trivial one first (0 where all are 0); 1
-// for n = 1.
+// The modulus of the non-trivial multiplier nearest the unit circle
+// (internal::NearestUnitCircle); 1 for n = 1.
 double NearestCircle(const VectorXcd& mu) {
-  if (mu.size() < 2) return 1.0;
-  double best = std::abs(mu[1]), dist = std::abs(std::log(best));
-  for (Eigen::Index i = 2; i < mu.size(); ++i) {
-    const double m = std::abs(mu[i]), d = std::abs(std::log(m));
-    if (d < dist) dist = d, best = m;
-  }
-  return best;
+  const Eigen::Index i = internal::NearestUnitCircle(mu);
+  return i < 0 ? 1.0 : std::abs(mu[i]);
 }
 
 }  // namespace
@@ -606,9 +610,6 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   if (factors.size() > 1 && static_cast<int>(transfer.size()) == nt) {
     const int k = static_cast<int>(factors.size());
     std::vector<MatrixXd> grouped(k);
-    MatrixXd fs(n, k + 1);
-    VectorXd fq(n);
-    bool have_f = true;
     c.segment_difference = 0.0;
     for (int q = 0; q < k; ++q) {
       const int j0 = (q * nt) / k, j1 = ((q + 1) * nt) / k;
@@ -618,14 +619,15 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
                        std::max(1.0, factors[q].cwiseAbs().maxCoeff());
       c.segment_difference = std::max(c.segment_difference, d);
       grouped[q] = std::move(p);
-      have_f = have_f && vf.F(orbit.profile.col(static_cast<Eigen::Index>(j0) * orbit.ncol),
-                              orbit.params, &fq) == EvalStatus::kOk;
-      if (have_f) fs.col(q) = fq;
     }
     constexpr double kInf = std::numeric_limits<double>::infinity();
     if (!std::isfinite(c.segment_difference)) c.segment_difference = kInf;
-    if (have_f) {
-      fs.col(k) = fs.col(0);
+    MatrixXd fs;
+    const auto f_at = [&](int q, VectorXd* f) {
+      const Eigen::Index j0 = (q * nt) / k;
+      return vf.F(orbit.profile.col(j0 * orbit.ncol), orbit.params, f) == EvalStatus::kOk;
+    };
+    if (internal::FactorDirections(n, k, f_at, &fs)) {
       c.segment_deflated_collocation = DeflatedProductMultipliers(grouped, fs);
       c.segment_deflated_integration = DeflatedProductMultipliers(factors, fs);
       c.segment_deflated_difference =

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "export_internal.h"
+#include "periodic_internal.h"
 
 namespace vbif {
 namespace {
@@ -25,10 +26,8 @@ double EstimatedMaxAbs(const OrbitPoint& pt) {
 // EstimatedStabilityChange::through for a point's estimate ("" without one).
 std::string Through(const OrbitPoint& pt) {
   const Eigen::VectorXcd& mu = pt.multipliers_estimated;
-  if (pt.multipliers_reliable || mu.size() < 2) return "";
-  Eigen::Index best = 1;
-  for (Eigen::Index i = 2; i < mu.size(); ++i)
-    if (std::abs(std::log(std::abs(mu[i]))) < std::abs(std::log(std::abs(mu[best])))) best = i;
+  const Eigen::Index best = internal::NearestUnitCircle(mu);
+  if (pt.multipliers_reliable || best < 0) return "";
   if (std::abs(mu[best].imag()) > 1e-12 * std::abs(mu[best])) return "complex";
   return mu[best].real() < 0.0 ? "-1" : "+1";
 }

@@ -1,9 +1,10 @@
 // Internal to vbif_continuation: what the periodic-orbit sources
-// (periodic.cc, the engine; floquet.cc; product_eigen.cc; periodic_mesh.cc)
-// share besides the public API of periodic.h.
+// (periodic.cc, the engine; floquet.cc; product_eigen.cc; periodic_mesh.cc;
+// periodic_export.cc) share besides the public API of periodic.h.
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
 #include <functional>
 #include <stdexcept>
 #include <string>
@@ -37,5 +38,17 @@ FloquetResult SystemMultipliers(const CollocationSystem& sys, double tol_stabili
 enum class OrbitFactor { kOk, kUndefined, kFailed };
 OrbitFactor FactorAtOrbit(CollocationSystem& sys, const Eigen::VectorXd& u,
                           const Eigen::VectorXd& params, bool or_period);
+
+// In a set of multipliers with the trivial one first (DeflatedMultipliers,
+// OrbitPoint::multipliers_estimated): the index of the non-trivial one
+// nearest the unit circle in |ln |mu|| (the first of equals; a zero is
+// infinitely far), -1 for fewer than two.
+inline Eigen::Index NearestUnitCircle(const Eigen::VectorXcd& mu) {
+  if (mu.size() < 2) return -1;
+  Eigen::Index best = 1;
+  for (Eigen::Index i = 2; i < mu.size(); ++i)
+    if (std::abs(std::log(std::abs(mu[i]))) < std::abs(std::log(std::abs(mu[best])))) best = i;
+  return best;
+}
 
 }  // namespace vbif::internal

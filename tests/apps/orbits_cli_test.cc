@@ -101,6 +101,9 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
     g = true;
     const auto& mc = lo["monodromy_check"];
     EXPECT_TRUE(mc["agree"].get<bool>());
+    // Its own multipliers are reliable: no estimate beside them.
+    EXPECT_TRUE(lo["multipliers_reliable"].get<bool>());
+    EXPECT_FALSE(lo.contains("n_unstable_estimated"));
     // G is mildly unstable at most and smooth along its orbit (both tires
     // inside their ellipses, wheels turning forward): one shooting segment,
     // no switching restart, a well-conditioned eigenproblem, no limitation.

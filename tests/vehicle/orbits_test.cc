@@ -36,6 +36,15 @@ namespace {
 
 constexpr double kGamma10 = 10.0 * M_PI / 180.0;
 
+// A labelled orbit that agrees with CVODE per shooting segment only reports
+// the collocation's multipliers deflated per segment, not its plain ones.
+void ExpectReportsDeflatedPerSegment(const LabelledOrbit& lo) {
+  const FloquetResult d = ClassifyDeflatedMultipliers(lo.check.segment_deflated_collocation, 1e-6);
+  EXPECT_EQ(lo.point.multipliers, d.multipliers);
+  EXPECT_EQ(lo.point.trivial_distance, d.trivial_distance);
+  EXPECT_EQ(lo.point.n_unstable, d.n_unstable);
+}
+
 const OrbitStudyResult& Study10() {
   static const OrbitStudyResult r = [] {
     OrbitStudyOptions o;
@@ -199,7 +208,8 @@ TEST(CarOrbits, LabelledOrbitsAgreeOrSayWhyNot) {
       EXPECT_GT(lo.check.multiplier_difference, kTol) << lo.check.message;
       EXPECT_EQ(lo.check.cvode_rtol, 1e-11) << lo.check.message;
       // The reported multipliers are the deflated ones: -1 and the trivial 1.
-      EXPECT_TRUE(lo.deflated_per_segment);
+      EXPECT_TRUE(lo.deflated_per_segment());
+      ExpectReportsDeflatedPerSegment(lo);
       EXPECT_NEAR(lo.point.trivial_distance, 0.0, 1e-9);
     }
     // Where the retry in segments was kept, the message says what the first
@@ -272,7 +282,8 @@ TEST(CarOrbits, TheFrontTireGrazingOrbitIsAnIllConditionedProduct) {
   EXPECT_TRUE(front->check.agree_per_segment) << front->check.message;
   EXPECT_LE(front->check.segment_difference, 1e-6) << front->check.message;
   EXPECT_LE(front->check.segment_deflated_difference, 1e-6) << front->check.message;
-  EXPECT_TRUE(front->deflated_per_segment);
+  EXPECT_TRUE(front->deflated_per_segment());
+  ExpectReportsDeflatedPerSegment(*front);
   ASSERT_EQ(front->point.multipliers.size(), 5);
   EXPECT_LT(front->point.trivial_distance, 1e-7);
   EXPECT_EQ(front->point.n_unstable, 0);
@@ -710,7 +721,8 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_GT(lo.check.matrix_difference, 1e-6) << lo.check.message;
       EXPECT_LE(lo.check.segment_difference, 1e-6) << lo.check.message;
       EXPECT_LE(lo.check.segment_deflated_difference, 1e-6) << lo.check.message;
-      EXPECT_TRUE(lo.deflated_per_segment);
+      EXPECT_TRUE(lo.deflated_per_segment());
+      ExpectReportsDeflatedPerSegment(lo);
       EXPECT_LT(lo.point.trivial_distance, 1e-9) << lo.message;
       if (lo.point.period > 94.0) {
         stable_long = lo.point.stable;

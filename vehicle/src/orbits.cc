@@ -281,7 +281,6 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         lo.point.n_unstable = d.n_unstable;
         lo.point.stable = d.n_unstable == 0;
         lo.point.multipliers_reliable = d.trivial_distance <= po.trivial_tol;
-        lo.deflated_per_segment = true;
       }
     }
   }

@@ -79,9 +79,10 @@ struct LabelledOrbit {
   bool rear_saturates = false, front_saturates = false;
   MonodromyCheck check;
   bool checked = false;
-  // point's multipliers are the check's segment_deflated_collocation (the
-  // check agrees per shooting segment only), not the branch's plain ones.
-  bool deflated_per_segment = false;
+  // point's multipliers are the check's segment_deflated_collocation
+  // (ContinueOrbits5 reports those where the check agrees per shooting
+  // segment only), not the branch's plain ones.
+  bool deflated_per_segment() const { return checked && check.agree_per_segment; }
 };
 
 struct OrbitBranchRun {
