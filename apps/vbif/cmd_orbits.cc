@@ -177,6 +177,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                     {"backtracks", d.backtracks},
                     {"estimated_stability_changes",
                      EstimatedChangesJson(b.result.branch, changes_of[k])},
+                    {"estimated_change_locations", b.estimate_locations},
                     {"wall_time_s", d.wall_time}});
   }
   WriteFileAtomic(out + "/special_points.json", OrbitSpecialPointsJson(branches, 1));
@@ -280,7 +281,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     for (const OrbitSpecialPoint& sp : b.result.branch.special_points) {
       Print(os, "  %-4s Md = %.8f  T = %.5f  amplitude %.4f  n_unstable %d -> %d", ToString(sp.type),
             sp.point.param, sp.point.period, sp.point.amplitude, sp.n_unstable_before, sp.n_unstable_after);
-      if (sp.type == PointType::kNonsmooth) Print(os, "  (%s)", sp.test_name.c_str());
+      if (sp.type == PointType::kNonsmooth || sp.test_name.rfind("estimated_", 0) == 0)
+        Print(os, "  (%s)", sp.test_name.c_str());
       if (sp.status == SpecialPointStatus::kGuess) Print(os, "  [guess: %s]", sp.message.c_str());
       Print(os, "\n");
     }
@@ -295,7 +297,11 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     }
     int unreliable = 0, est_stable = 0, est_unstable = 0;
     for (const OrbitPoint& pt : pts) {
-      if (pt.multipliers_reliable) continue;
+      // (An LPC, PD or NS with unreliable multipliers is a located
+      // estimated change, on the circle: listed above.)
+      if (pt.multipliers_reliable || pt.type == PointType::kFoldOfCycles ||
+          pt.type == PointType::kPeriodDoubling || pt.type == PointType::kNeimarkSacker)
+        continue;
       ++unreliable;
       if (pt.n_unstable_estimated == 0) ++est_stable;
       if (pt.n_unstable_estimated > 0) ++est_unstable;
@@ -316,6 +322,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     if (changes.size() > 4)
       Print(os, "  ... and %zu more estimated changes (run.json: estimated_stability_changes)\n",
             changes.size() - 4);
+    for (const std::string& m : b.estimate_locations) Print(os, "  %s\n", m.c_str());
     for (const std::string& bt : b.result.diagnostics.backtracks)
       Print(os, "  backtracked: %s\n", bt.c_str());
     if (!b.result.diagnostics.unexplained.empty())

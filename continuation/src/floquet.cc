@@ -260,8 +260,18 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
   for (Eigen::Index k = 0; k + 1 < fine.profile.cols(); ++k)
     fine.profile.col(k) = orbit.Evaluate(fine.NodeTime(static_cast<int>(k)));
   fine.profile.col(fine.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
+  // The transfer matrices need the intervals' condensation only (Factor),
+  // not the periodic system's solve: that is singular where a non-trivial
+  // multiplier is 1, which is where LocateEstimatedStabilityChanges looks.
   CollocationSystem sys(vf, 0, fine.mesh, fine.ncol, fine.points);
-  if (!FactorForMultipliers(&sys, fine, &r)) return r;
+  if (sys.Linearize(sys.Pack(fine), fine.params) != EvalStatus::kOk) {
+    r.message = "the vector field is undefined on the orbit";
+    return r;
+  }
+  if (!sys.Factor()) {
+    r.message = "singular condensation of the collocation intervals";
+    return r;
+  }
   const std::vector<MatrixXd> factors = sys.TransferMatrices();
   if (!internal::AllFinite(factors)) {
     r.message = "non-finite transfer matrices";

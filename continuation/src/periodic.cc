@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "periodic_internal.h"
+#include "vbif/continuation/periodic_export.h"
 #include "vbif/continuation/thread_team.h"
 
 namespace vbif {
@@ -622,6 +623,85 @@ class SolveCounter {
   int start_;
 };
 
+// Illinois on sigma in (0, hi) for fn(State from a) = 0. *out is the last
+// corrected trial; it is left untouched (empty for a fresh State) and false
+// is returned when no trial corrected.
+// b is the corrected state at sigma = hi (the step's end), the initial
+// guess of every trial is interpolated between the bracket's corrected
+// states (a at 0, b at hi, then the trials): the trials solve the same
+// equations as from the predictor, in fewer Newton iterations. full =
+// false: fn needs no tangent or multipliers; the trials skip them and the
+// returned *out gets them by one more corrector from its own solution.
+bool LocateRoot(Engine* eng, const PeriodicOptions& o, PeriodicDiagnostics* diag, const State& a,
+                const State& b, double hi, double ga, double gb,
+                const std::function<double(const State&)>& fn, bool full, State* out, double* sig,
+                double* lo_out, double* hi_out, int* its, std::string* msg) {
+  const SolveCounter count(diag, &diag->location_solves);
+  double lo = 0.0, flo = ga, fhi = gb;
+  VectorXd ulo = a.u, uhi = b.u, guess;
+  int side = 0;
+  bool have = false;
+  *its = 0;
+  const double tol = o.location_tol * std::max(1.0, std::abs(hi));
+  for (int it = 0; it < o.max_location_steps; ++it) {
+    double sigma = (fhi != flo) ? (lo * fhi - hi * flo) / (fhi - flo) : 0.5 * (lo + hi);
+    if (!(sigma > lo && sigma < hi)) sigma = 0.5 * (lo + hi);
+    State trial;
+    std::string why;
+    ++*its;
+    const double w = (sigma - lo) / (hi - lo);
+    guess = (1.0 - w) * ulo + w * uhi;
+    // Where Newton's domain of attraction is small, the interpolated guess
+    // can miss what the predictor reaches: then from the predictor.
+    if (!eng->Step(a, sigma, &trial, false, &why, &guess, full) &&
+        !eng->Step(a, sigma, &trial, false, &why, nullptr, full)) {
+      *msg = "location corrector failed: " + why;
+      break;
+    }
+    const double g = fn(trial);
+    if (!std::isfinite(g)) {
+      *msg = "the test function is undefined at a trial";
+      break;
+    }
+    *out = trial;
+    *sig = sigma;
+    have = true;
+    if (g == 0.0) {
+      lo = hi = sigma;
+      break;
+    }
+    if ((g > 0) == (flo > 0)) {
+      lo = sigma, flo = g, ulo = trial.u;
+      if (side == -1) fhi *= 0.5;
+      side = -1;
+    } else {
+      hi = sigma, fhi = g, uhi = trial.u;
+      if (side == 1) flo *= 0.5;
+      side = 1;
+    }
+    if (hi - lo <= tol) break;
+  }
+  *lo_out = lo;
+  *hi_out = hi;
+  if (!have) return false;
+  if (!full) {
+    // Tangent and multipliers of the last trial: its own solution is the guess.
+    State done;
+    std::string why;
+    guess = out->u;
+    if (!eng->Step(a, *sig, &done, false, &why, &guess, true)) {
+      *msg = "location corrector failed: " + why;
+      *out = State();
+      return false;
+    }
+    done.newton_iterations = out->newton_iterations;
+    done.contraction = out->contraction;
+    done.refactors = out->refactors;
+    *out = done;
+  }
+  return hi - lo <= tol;
+}
+
 // A test function of a State, with its special-point type and name.
 struct TestSpec {
   PointType type;
@@ -665,80 +745,6 @@ class Runner {
     res_->branch.points.push_back(std::move(p));
     if (obs_ && !obs_(res_->branch.points.back())) return false;
     return true;
-  }
-
-  // Illinois on sigma in (0, hi) for fn(State from a) = 0. *out is the last
-  // corrected trial; it is left untouched (empty for a fresh State) and false
-  // is returned when no trial corrected.
-  // b is the corrected state at sigma = hi (the step's end), the initial
-  // guess of every trial is interpolated between the bracket's corrected
-  // states (a at 0, b at hi, then the trials): the trials solve the same
-  // equations as from the predictor, in fewer Newton iterations. full =
-  // false: fn needs no tangent or multipliers; the trials skip them and the
-  // returned *out gets them by one more corrector from its own solution.
-  bool Locate(const State& a, const State& b, double hi, double ga, double gb,
-              const std::function<double(const State&)>& fn, bool full, State* out, double* sig,
-              double* lo_out, double* hi_out, int* its, std::string* msg) {
-    const SolveCounter count(&res_->diagnostics, &res_->diagnostics.location_solves);
-    double lo = 0.0, flo = ga, fhi = gb;
-    VectorXd ulo = a.u, uhi = b.u, guess;
-    int side = 0;
-    bool have = false;
-    *its = 0;
-    const double tol = o_.location_tol * std::max(1.0, std::abs(hi));
-    for (int it = 0; it < o_.max_location_steps; ++it) {
-      double sigma = (fhi != flo) ? (lo * fhi - hi * flo) / (fhi - flo) : 0.5 * (lo + hi);
-      if (!(sigma > lo && sigma < hi)) sigma = 0.5 * (lo + hi);
-      State trial;
-      std::string why;
-      ++*its;
-      const double w = (sigma - lo) / (hi - lo);
-      guess = (1.0 - w) * ulo + w * uhi;
-      // Where Newton's domain of attraction is small, the interpolated guess
-      // can miss what the predictor reaches: then from the predictor.
-      if (!eng_->Step(a, sigma, &trial, false, &why, &guess, full) &&
-          !eng_->Step(a, sigma, &trial, false, &why, nullptr, full)) {
-        *msg = "location corrector failed: " + why;
-        break;
-      }
-      const double g = fn(trial);
-      *out = trial;
-      *sig = sigma;
-      have = true;
-      if (g == 0.0) {
-        lo = hi = sigma;
-        break;
-      }
-      if ((g > 0) == (flo > 0)) {
-        lo = sigma, flo = g, ulo = trial.u;
-        if (side == -1) fhi *= 0.5;
-        side = -1;
-      } else {
-        hi = sigma, fhi = g, uhi = trial.u;
-        if (side == 1) flo *= 0.5;
-        side = 1;
-      }
-      if (hi - lo <= tol) break;
-    }
-    *lo_out = lo;
-    *hi_out = hi;
-    if (!have) return false;
-    if (!full) {
-      // Tangent and multipliers of the last trial: its own solution is the guess.
-      State done;
-      std::string why;
-      guess = out->u;
-      if (!eng_->Step(a, *sig, &done, false, &why, &guess, true)) {
-        *msg = "location corrector failed: " + why;
-        *out = State();
-        return false;
-      }
-      done.newton_iterations = out->newton_iterations;
-      done.contraction = out->contraction;
-      done.refactors = out->refactors;
-      *out = done;
-    }
-    return hi - lo <= tol;
   }
 
   void Run(State cur, double ds) {
@@ -864,10 +870,11 @@ class Runner {
         int its;
         std::string msg;
         const auto fn = [this, pb](const State& s) { return eng_->Param(s) - pb; };
-        // Locate leaves `at` empty when no trial corrected (e.g. its first
+        // LocateRoot leaves `at` empty when no trial corrected (e.g. its first
         // trial lands where the vector field is undefined): never read it then.
         const bool located =
-            Locate(cur, next, ds, pc - pb, pn - pb, fn, false, &at, &sg, &lo, &hi, &its, &msg);
+            LocateRoot(eng_, o_, &res_->diagnostics, cur, next, ds, pc - pb, pn - pb, fn, false,
+                       &at, &sg, &lo, &hi, &its, &msg);
         if (at.u.size() > 0 &&
             (located || std::abs(eng_->Param(at) - pb) <= 1e-9 * std::max(1.0, std::abs(pb)))) {
           next = at;
@@ -1089,7 +1096,8 @@ class Runner {
       int its = 0;
       std::string msg;
       const bool conv =
-          Locate(a, b, sigma_b, ga, gb, ts.value, ts.needs_floquet, &at, &sg, &lo, &hi, &its, &msg);
+          LocateRoot(eng_, o_, &res_->diagnostics, a, b, sigma_b, ga, gb, ts.value,
+                     ts.needs_floquet, &at, &sg, &lo, &hi, &its, &msg);
       if (its == 0 || at.u.size() == 0) continue;
       if (ts.type == PointType::kNeimarkSacker &&
           !NsPairIsComplex(at.floquet.multipliers, at.floquet.trivial_index))
@@ -1464,6 +1472,171 @@ OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
   c.ok = true;
   c.message = "ok";
   return c;
+}
+
+int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branch,
+                                    const PeriodicOptions& options, int split,
+                                    std::vector<std::string>* messages) {
+  if (branch == nullptr) Invalid("branch must not be null");
+  if (split < 2) Invalid("split must be >= 2");
+  std::vector<OrbitPoint>& pts = branch->points;
+  const auto note = [&](const EstimatedStabilityChange& c, const std::string& m) {
+    if (messages == nullptr) return;
+    std::ostringstream os;
+    os.precision(10);
+    // (On a steep segment the parameter hardly moves: the periods say where.)
+    os << "stability change " << c.n_unstable_before << " -> " << c.n_unstable_after
+       << " between the orbits at " << pts[c.before].param << " (period " << pts[c.before].period
+       << ") and " << pts[c.at].param << " (period " << pts[c.at].period << "): " << m;
+    messages->push_back(os.str());
+  };
+  const std::vector<EstimatedStabilityChange> changes = EstimatedStabilityChanges(*branch);
+  int located = 0;
+  // From the last: an inserted point shifts only the indices after it.
+  for (auto c = changes.rbegin(); c != changes.rend(); ++c) {
+    const int nb = c->n_unstable_before, na = c->n_unstable_after;
+    const int delta = std::abs(na - nb);
+    if (!((delta == 1 && (c->through == "+1" || c->through == "-1")) ||
+          (delta == 2 && c->through == "complex"))) {
+      note(*c, "not located (not one real multiplier or one complex pair through the circle)");
+      continue;
+    }
+    // The multiplier that crosses: the max(nb, na)-th non-trivial one by
+    // modulus (index 0 is the trivial one) lies outside the circle on the
+    // unstable side and inside on the other.
+    const int k = std::max(nb, na);
+    if (k >= vf.dim()) {
+      note(*c, "not located (n_unstable out of range)");
+      continue;
+    }
+    const auto crossing = [&](const PeriodicOrbit& o, FloquetResult* f) {
+      if (o.profile.cols() == 0) return std::numeric_limits<double>::quiet_NaN();
+      *f = SplitMeshMultipliers(vf, o, split, options.tol_stability);
+      if (!f->ok || f->multipliers.size() <= k) return std::numeric_limits<double>::quiet_NaN();
+      return std::log(std::abs(f->multipliers[k]));
+    };
+    // The adjacent pair where that multiplier crosses (the points between
+    // before and at, if any, are of unknown stability: their estimate is
+    // not settled, but its sign is what the location follows).
+    FloquetResult fat;
+    int ia = -1;
+    double ga = std::numeric_limits<double>::quiet_NaN(), prev = ga;
+    for (int i = c->before; i <= c->at; ++i) {
+      const double gi = crossing(pts[i].orbit, &fat);
+      if (i > c->before && prev * gi < 0.0) {
+        ia = i - 1;
+        ga = prev;
+        break;
+      }
+      prev = gi;
+    }
+    if (ia < 0) {
+      note(*c, "not located (the multipliers on the split mesh do not bracket the crossing)");
+      continue;
+    }
+    const OrbitPoint& a = pts[ia];
+    const OrbitPoint& b = pts[ia + 1];
+    const int pidx = ValidateRun(vf, options, a.orbit, "orbit");
+    if (pidx != branch->param_index) Invalid("options.param_index is not the branch's");
+    PeriodicDiagnostics diag;
+    Engine eng(vf, pidx, a.orbit, options, &diag);
+    const auto g = [&](const State& s) {
+      FloquetResult f;
+      return crossing(eng.sys().Unpack(s.u, eng.params()), &f);
+    };
+    // The secant from a to b (on a's mesh), as the arclength direction.
+    State sa, sb;
+    sa.u = eng.sys().Pack(a.orbit);
+    const VectorXd ub = eng.sys().Pack(OrbitOnMesh(b.orbit, a.orbit.mesh));
+    const VectorXd d = ub - sa.u;
+    const double len = std::sqrt(eng.Inner(d, d));
+    if (!(len > 0.0) || !std::isfinite(len)) {
+      note(*c, "not located (the two orbits coincide)");
+      continue;
+    }
+    sa.t = d / len;
+    std::string why;
+    if (!eng.Step(sa, len, &sb, false, &why, &ub, false)) {
+      note(*c, "not located (the later orbit does not correct on the earlier one's mesh: " + why +
+                   ")");
+      continue;
+    }
+    const double gb = g(sb);
+    if (!(ga * gb < 0.0)) {
+      note(*c, "not located (on the earlier orbit's mesh the later one's multipliers on the split"
+               " mesh do not bracket the crossing)");
+      continue;
+    }
+    State at;
+    double sig = len, lo = 0.0, hi = len;
+    int its = 0;
+    std::string msg;
+    const bool conv =
+        LocateRoot(&eng, options, &diag, sa, sb, len, ga, gb, g, false, &at, &sig, &lo, &hi, &its,
+                   &msg);
+    if (its == 0 || at.u.size() == 0) {
+      note(*c, "not located (" + (msg.empty() ? std::string("no trial corrected") : msg) + ")");
+      continue;
+    }
+    OrbitSpecialPoint sp;
+    sp.type = c->through == "+1"   ? PointType::kFoldOfCycles
+              : c->through == "-1" ? PointType::kPeriodDoubling
+                                   : PointType::kNeimarkSacker;
+    sp.test_name = sp.type == PointType::kFoldOfCycles     ? "estimated_fold_of_cycles"
+                   : sp.type == PointType::kPeriodDoubling ? "estimated_period_doubling"
+                                                           : "estimated_neimark_sacker";
+    sp.status = conv ? SpecialPointStatus::kConverged : SpecialPointStatus::kGuess;
+    sp.point = eng.MakePoint(at, true);
+    const double test = crossing(sp.point.orbit, &fat);
+    const double test_coarse = [&] {
+      const FloquetResult f =
+          SplitMeshMultipliers(vf, sp.point.orbit, split / 2, options.tol_stability);
+      return f.ok && f.multipliers.size() > k ? std::log(std::abs(f.multipliers[k]))
+                                             : std::numeric_limits<double>::quiet_NaN();
+    }();
+    sp.point.type = sp.type;
+    sp.point.step = b.step;
+    const double w = sig / len;
+    sp.point.s = a.s + w * (b.s - a.s);
+    sp.point.ds = b.ds * w;
+    sp.point.multipliers_estimated = fat.multipliers;
+    sp.point.n_unstable_estimated = -1;  // on the circle
+    const double pa = a.param, pb = sb.u[sb.u.size() - 1];
+    const double plo = pa + (pb - pa) * (lo / len), phi = pa + (pb - pa) * (hi / len);
+    sp.param_lo = std::min(plo, phi);
+    sp.param_hi = std::max(plo, phi);
+    sp.s_lo = a.s + (lo / len) * (b.s - a.s);
+    sp.s_hi = a.s + (hi / len) * (b.s - a.s);
+    sp.test_value = test;
+    sp.n_unstable_before = nb;
+    sp.n_unstable_after = na;
+    sp.delta_unstable = na - nb;
+    sp.location_iterations = its;
+    sp.tangent = at.t;
+    std::ostringstream m;
+    m << "located on the multipliers of the linearisation on the mesh split " << split
+      << " times (SplitMeshMultipliers; the branch's own trivial multiplier is off by "
+      << sp.point.trivial_distance << " here): ln|mu_" << k << "| = " << test
+      << " there, on the mesh split " << split / 2 << " times " << test_coarse;
+    if (!msg.empty()) m << "; " << msg;
+    sp.message = m.str();
+    std::ostringstream ok;
+    ok.precision(10);
+    ok << "located as " << ToString(sp.type) << " at " << sp.point.param << " (period "
+       << sp.point.period << ")";
+    note(*c, ok.str());
+    // Into the branch, between a and b (a and b are not used after this).
+    const int pos = ia + 1;
+    for (OrbitSpecialPoint& q : branch->special_points)
+      if (q.index >= pos) ++q.index;
+    pts.insert(pts.begin() + pos, sp.point);
+    sp.index = pos;
+    auto where = std::find_if(branch->special_points.begin(), branch->special_points.end(),
+                              [pos](const OrbitSpecialPoint& q) { return q.index > pos; });
+    branch->special_points.insert(where, std::move(sp));
+    ++located;
+  }
+  return located;
 }
 
 }  // namespace vbif

@@ -103,6 +103,14 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
       for (Eigen::Index i = 0; i < pt.multipliers.size(); ++i)
         mu.push_back({JsonNumber(pt.multipliers[i].real()), JsonNumber(pt.multipliers[i].imag())});
       j["multipliers"] = mu;
+      j["multipliers_reliable"] = pt.multipliers_reliable;
+      if (pt.multipliers_estimated.size() > 0) {
+        nlohmann::json est = nlohmann::json::array();
+        for (Eigen::Index i = 0; i < pt.multipliers_estimated.size(); ++i)
+          est.push_back({JsonNumber(pt.multipliers_estimated[i].real()),
+                         JsonNumber(pt.multipliers_estimated[i].imag())});
+        j["multipliers_estimated"] = est;
+      }
       data["period"] = JsonNumber(pt.period);
       data["amplitude"] = JsonNumber(pt.amplitude);
       data["trivial_distance"] = JsonNumber(pt.trivial_distance);

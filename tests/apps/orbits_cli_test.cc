@@ -131,4 +131,44 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   std::filesystem::remove_all(dir);
 }
 
+// Where the stability returns on the steep segment at 15 deg (past the
+// rear tire's grazing), the branch's multipliers have lost the trivial one
+// and the estimate locates the change: a PD special point with its
+// estimated multipliers (one on the circle at -1) beside the plain ones,
+// named in the summary and in run.json.
+TEST(OrbitsCli, ReportsTheLocatedEstimatedStabilityChange) {
+  const std::string dir = testing::TempDir() + "vbif_orbits_est_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  const RunResult r = Vbif("orbits --gamma-deg 15 --vary Md --from 500 --to 520 --seeds 2 "
+                           "--no-check --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("(estimated_period_doubling)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("located as PD"), std::string::npos) << r.out;
+  const auto sp = nlohmann::json::parse(Slurp(dir + "/special_points.json"));
+  int found = 0;
+  for (const auto& j : sp) {
+    if (j["test"] != "estimated_period_doubling") continue;
+    ++found;
+    EXPECT_EQ(j["type"], "PD");
+    EXPECT_EQ(j["status"], "converged");
+    EXPECT_FALSE(j["multipliers_reliable"].get<bool>());
+    ASSERT_EQ(j["multipliers_estimated"].size(), 5u);
+    // The trivial one first (a product of per-interval Rayleigh quotients
+    // on the ntst-80 orbit: near 1, measured 1.6e-4 off); the crossing one
+    // (the first non-trivial: 1 -> 0 unstable) on the circle at -1 to the
+    // location's tolerance (ln|mu| ~1e-12).
+    EXPECT_NEAR(j["multipliers_estimated"][0][0].get<double>(), 1.0, 1e-2);
+    EXPECT_NEAR(j["multipliers_estimated"][1][0].get<double>(), -1.0, 1e-9);
+    EXPECT_EQ(j["multipliers_estimated"][1][1].get<double>(), 0.0);
+    EXPECT_EQ(j["delta_unstable"], -1);
+  }
+  EXPECT_EQ(found, 1);
+  const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
+  ASSERT_EQ(run["branches"].size(), 1u);
+  const auto& loc = run["branches"][0]["estimated_change_locations"];
+  ASSERT_EQ(loc.size(), 1u);
+  EXPECT_NE(loc[0].get<std::string>().find("located as PD"), std::string::npos) << loc[0];
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace

@@ -141,6 +141,12 @@ TEST(PeriodicBranchCsv, EstimateColumnsOnlyWhereTheMultipliersAreNotReliable) {
   EXPECT_EQ(j[0]["data"]["n_unstable_estimated"], 0);
   EXPECT_EQ(j[0]["data"]["mu_estimated_max_abs"].get<double>(), 0.75);
   EXPECT_FALSE(j[1]["data"].contains("n_unstable_estimated"));
+  // The estimate's multipliers beside the plain ones, where there is one.
+  EXPECT_FALSE(j[0]["multipliers_reliable"].get<bool>());
+  ASSERT_EQ(j[0]["multipliers_estimated"].size(), 2u);
+  EXPECT_EQ(j[0]["multipliers_estimated"][1][0].get<double>(), -0.75);
+  EXPECT_TRUE(j[1]["multipliers_reliable"].get<bool>());
+  EXPECT_FALSE(j[1].contains("multipliers_estimated"));
 }
 
 // The stability sequence by the estimate: changes where one side is an

@@ -22,6 +22,7 @@
 //    cascade c = 2.83, 3.84, 4.14, ...); checked independently here by CVODE
 //    variational integration at the located orbit (a multiplier at -1).
 #include "vbif/continuation/periodic.h"
+#include "vbif/continuation/periodic_export.h"
 
 #include <gtest/gtest.h>
 
@@ -91,6 +92,45 @@ struct UnstableNormalForm {
   }
   template <class T>
   void Switching(const Vec<T, 3>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
+};
+
+// The planar normal form (a = -1: r^2 = mu, theta' = w + c mu, T = 2 pi /
+// (w + c mu)) driving, along the orbit x, y, z = a = b = 0, two stiff modes
+// whose rates swing with x (+-kappa sqrt(mu), one sign on each half of the
+// orbit) and average to mu - mu0 and mu - mu1 (the integral of x over a
+// period is 0):
+//   z' = (kappa x + mu - mu0) z: the multiplier exp((mu - mu0) T), through +1
+//     at mu0;
+//   (a, b) = R(theta / 2) (xi, eta), xi' = (kappa x + mu - mu1) xi, eta' =
+//     -eta, written in x, y (R(theta/2) L R(-theta/2) needs cos theta = x / r
+//     and sin theta = y / r only): half a turn per period, so the
+//     multipliers are -exp((mu - mu1) T) (through -1 at mu1) and -exp(-T).
+// The multipliers cross the circle at mu0 and mu1 exactly, whatever kappa;
+// a coarse mesh (h kappa sqrt(mu) T ~ 10) places the crossings elsewhere.
+struct StiffCrossingNormalForm {
+  static constexpr int kDim = 5, kNumParams = 1, kNumSwitching = 0;
+  double w = 1.3, c = 0.5, kappa = 40.0, mu0 = 0.3, mu1 = 0.5;
+  std::vector<VariableInfo> States() const {
+    return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}, {"a", "1", ""}, {"b", "1", ""}};
+  }
+  std::vector<VariableInfo> Params() const { return {{"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 5>& x, const Vec<T, 1>& p, Vec<T, 5>* dx) const {
+    using std::sqrt;
+    const T r2 = x[0] * x[0] + x[1] * x[1], r = sqrt(r2);
+    (*dx)[0] = p[0] * x[0] - w * x[1] + (-x[0] - c * x[1]) * r2;
+    (*dx)[1] = w * x[0] + p[0] * x[1] + (c * x[0] - x[1]) * r2;
+    (*dx)[2] = (kappa * x[0] + p[0] - mu0) * x[2];
+    const T l1 = kappa * x[0] + p[0] - mu1, l2 = T(-1.0);
+    const T ct = x[0] / r, st = x[1] / r, half = 0.5 * (w + c * r2);
+    const T m = 0.5 * (l1 + l2), d = 0.5 * (l1 - l2);
+    (*dx)[3] = -half * x[4] + (m + d * ct) * x[3] + d * st * x[4];
+    (*dx)[4] = half * x[3] + d * st * x[3] + (m - d * ct) * x[4];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 5>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
 
 // r' = r (mu + r^2 - r^4), theta' = 1 + 0.2 r^2.
@@ -448,6 +488,111 @@ TEST(PeriodicOrbits, SplitMeshMultipliersResolveAStiffModeInClosedForm) {
   EXPECT_LT(errors[2], errors[1]);
   EXPECT_LT(errors[1], errors[0]);
   EXPECT_THROW(SplitMeshMultipliers(vf, o, 0), std::invalid_argument);
+}
+
+// LocateEstimatedStabilityChanges on StiffCrossingNormalForm, whose
+// multipliers cross +1 at mu0 = 0.3 and -1 at mu1 = 0.5 exactly. On the
+// branch's 20 uniform Radau intervals (h kappa sqrt(mu) T up to ~5) the
+// stiff modes' multipliers are off; the branch's points are marked
+// unreliable here (as where the car's lose the trivial multiplier) so that
+// the estimate and its location run on them.
+TEST(PeriodicOrbits, LocatesEstimatedStabilityChangesOnTheSplitMesh) {
+  const StiffCrossingNormalForm nf;
+  const VectorField vf = MakeVectorField(nf);
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ntst = 20;
+  o.ncol = 4;
+  o.points = CollocationPoints::kRadau;
+  o.ds = 0.02;
+  o.ds_max = 0.02;
+  o.p_max = 0.6;
+  o.adapt_every = 0;
+  const double mu = 0.2;
+  PeriodicOrbit start;
+  start.mesh = VectorXd::LinSpaced(o.ntst + 1, 0.0, 1.0);
+  start.ncol = o.ncol;
+  start.points = o.points;
+  start.period = 2.0 * kPi / (nf.w + nf.c * mu);
+  start.params = VectorXd::Constant(1, mu);
+  start.profile = MatrixXd::Zero(5, o.ntst * o.ncol + 1);
+  for (int k = 0; k < start.profile.cols(); ++k) {
+    const double th = 2.0 * kPi * start.NodeTime(k);
+    start.profile(0, k) = std::sqrt(mu) * std::cos(th);
+    start.profile(1, k) = std::sqrt(mu) * std::sin(th);
+  }
+  PeriodicResult r = ContinuePeriodicOrbits(vf, start, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  // The branch's own multipliers miss both crossings: at mu = 0.6 the exact
+  // ones are exp(0.3 T) = 3.4 and -exp(0.1 T) = -1.5, the branch has all
+  // non-trivial ones inside the circle.
+  ASSERT_GE(r.branch.points.size(), 10u);
+  EXPECT_EQ(r.branch.points.back().n_unstable, 0);
+  for (OrbitPoint& p : r.branch.points) p.multipliers_reliable = false;
+  for (OrbitSpecialPoint& sp : r.branch.special_points) sp.point.multipliers_reliable = false;
+  EstimateUnreliableStability(vf, &r.branch, 4);
+  EXPECT_EQ(r.branch.points.front().n_unstable_estimated, 0);
+  EXPECT_EQ(r.branch.points.back().n_unstable_estimated, 2);
+  const size_t before = r.branch.points.size();
+  std::vector<std::string> msgs;
+  EXPECT_EQ(LocateEstimatedStabilityChanges(vf, &r.branch, o, 8, &msgs), 2);
+  ASSERT_EQ(msgs.size(), 2u);
+  EXPECT_NE(msgs[0].find("located as PD"), std::string::npos) << msgs[0];
+  EXPECT_NE(msgs[1].find("located as LPC"), std::string::npos) << msgs[1];
+  ASSERT_EQ(r.branch.points.size(), before + 2);
+  // Special points in branch order, each at its index in the points.
+  std::vector<const OrbitSpecialPoint*> found;
+  for (size_t i = 0; i < r.branch.special_points.size(); ++i) {
+    const OrbitSpecialPoint& sp = r.branch.special_points[i];
+    ASSERT_GE(sp.index, 0);
+    ASSERT_LT(sp.index, static_cast<int>(r.branch.points.size()));
+    EXPECT_EQ(r.branch.points[sp.index].param, sp.point.param);
+    EXPECT_EQ(r.branch.points[sp.index].type, sp.type);
+    if (i > 0) {
+      EXPECT_GT(sp.index, r.branch.special_points[i - 1].index);
+    }
+    if (sp.test_name.rfind("estimated_", 0) == 0) found.push_back(&sp);
+  }
+  for (size_t i = 1; i < r.branch.points.size(); ++i)
+    EXPECT_GT(r.branch.points[i].param, r.branch.points[i - 1].param) << i;
+  ASSERT_EQ(found.size(), 2u);
+  const struct {
+    PointType type;
+    const char* test;
+    double exact;
+    int before, after;
+  } want[] = {{PointType::kFoldOfCycles, "estimated_fold_of_cycles", nf.mu0, 0, 1},
+              {PointType::kPeriodDoubling, "estimated_period_doubling", nf.mu1, 1, 2}};
+  for (int q = 0; q < 2; ++q) {
+    const OrbitSpecialPoint& sp = *found[q];
+    EXPECT_EQ(sp.type, want[q].type);
+    EXPECT_EQ(sp.test_name, want[q].test);
+    EXPECT_EQ(sp.status, SpecialPointStatus::kConverged) << sp.message;
+    EXPECT_EQ(sp.n_unstable_before, want[q].before);
+    EXPECT_EQ(sp.n_unstable_after, want[q].after);
+    EXPECT_EQ(sp.point.n_unstable_estimated, -1);
+    ASSERT_EQ(sp.point.multipliers_estimated.size(), 5);
+    // The crossing multiplier on the circle, with the crossing's sign.
+    const std::complex<double> m = sp.point.multipliers_estimated[want[q].after];
+    EXPECT_NEAR(std::abs(m), 1.0, 1e-9);
+    EXPECT_EQ(m.real() > 0.0, q == 0);
+    // Against the exact crossing: its ln|mu| moves by T per unit mu, and
+    // the split-4 set's value at the located orbit (in the message) is off
+    // by about 2^7 times the split-8 set's error (Radau IIA of order 7:
+    // the closed-form stiff mode above): a bound on the location's error
+    // in mu of |ln|mu_4|| / T, and the error itself far below it (measured
+    // 1/132 and 1/150 of it; asserted 1/32).
+    const std::string key = "on the mesh split 4 times ";
+    const size_t at = sp.message.find(key);
+    ASSERT_NE(at, std::string::npos) << sp.message;
+    const double coarse = std::abs(std::stod(sp.message.substr(at + key.size())));
+    const double bound = coarse / sp.point.period;
+    EXPECT_GT(bound, 1e-6);
+    EXPECT_LT(std::abs(sp.point.param - want[q].exact), bound / 32.0)
+        << sp.point.param << " bound " << bound;
+  }
+  EXPECT_THROW(LocateEstimatedStabilityChanges(vf, nullptr, o), std::invalid_argument);
+  EXPECT_THROW(LocateEstimatedStabilityChanges(vf, &r.branch, o, 1), std::invalid_argument);
 }
 
 // The field undefined off the orbit (|z| > 1e-3) on a strongly unstable

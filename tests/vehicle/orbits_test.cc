@@ -11,9 +11,12 @@
 //    ellipses, then a period doubling, then the jump in amplitude through a
 //    nonsmooth (grazing) point after which the orbit is stable again.
 //  - Invariants: every reported PD / LPC / NS changes n_unstable by the
-//    expected count (1, 1, 2), and no PD / LPC / NS is reported on the steep
-//    segment after the grazing point (the Jacobian is exact on each side, so
-//    none may appear there).
+//    expected count (1, 1, 2), and the detection reports no PD / LPC / NS on
+//    the steep segment after the grazing point (the Jacobian is exact on
+//    each side, so no spurious one may appear there). The one genuine
+//    change of stability on each steep segment is located from the
+//    split-mesh estimate instead (test names "estimated_...", confirmed by
+//    CVODE: StabilityReturnIsLocatedOnEachSteepSegment...).
 #include "vbif/vehicle/orbits.h"
 
 #include "vbif/continuation/hopf.h"
@@ -695,6 +698,61 @@ TEST(CarOrbits, EstimatedStabilityOnTheSteepSegmentsIsCvodes) {
   std::ostringstream range;
   range << smallest << " to " << largest;
   RecordProperty("dominant_modulus_range", range.str());
+}
+
+// Where the stability returns on each steep segment (the change above),
+// the study locates it (LocateEstimatedStabilityChanges, split 8) as a
+// special point: a PD at 5 and 15 deg, an LPC at 10 deg, n_unstable 1 -> 0.
+// Independent reference: CVODE's multipliers of the located orbit (from its
+// states on the branch's mesh intervals, deflated per segment), one of
+// which must be on the unit circle with the crossing's sign. How close:
+// against the step the location resolves, the estimate's crossing
+// multiplier at the nearer neighbouring point (|ln|mu|| 0.095, 0.27, 0.37);
+// the located orbit's CVODE multiplier is within 1 % of that of the circle
+// (measured: |ln|mu|| 9.1e-5, 2.0e-5, 6.9e-7, or 9.7e-4, 7.5e-5, 1.9e-6 of
+// the step: the split-8 linearisation's error, 1.4e-5 at 5 deg by the
+// split-4 one's difference, and the ntst-80 orbit's own).
+TEST(CarOrbits, StabilityReturnIsLocatedOnEachSteepSegmentWhereCvodeHasItOnTheCircle) {
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  const std::vector<PointType> type = {PointType::kPeriodDoubling, PointType::kFoldOfCycles,
+                                       PointType::kPeriodDoubling};
+  int study = 0;
+  for (const OrbitStudyResult* r : {&Study5Unchecked(), &Study10(), &Study15()}) {
+    const PointType want = type[study++];
+    ASSERT_FALSE(r->branches.empty());
+    const PeriodicBranch& branch = r->branches[0].result.branch;
+    std::vector<const OrbitSpecialPoint*> located;
+    for (const OrbitSpecialPoint& sp : branch.special_points)
+      if (sp.test_name.rfind("estimated_", 0) == 0) located.push_back(&sp);
+    ASSERT_EQ(located.size(), 1u) << "study " << study;
+    const OrbitSpecialPoint& sp = *located[0];
+    EXPECT_EQ(sp.type, want);
+    EXPECT_EQ(sp.status, SpecialPointStatus::kConverged) << sp.message;
+    EXPECT_EQ(sp.n_unstable_before, 1);
+    EXPECT_EQ(sp.n_unstable_after, 0);
+    // Between the change's two sides.
+    const auto changes = EstimatedStabilityChanges(branch);
+    ASSERT_EQ(changes.size(), 1u);
+    EXPECT_GT(sp.index, changes[0].before);
+    EXPECT_LT(sp.index, changes[0].at);
+    // The neighbours' estimated crossing multiplier (the first non-trivial).
+    double step = std::numeric_limits<double>::infinity();
+    for (int i : {sp.index - 1, sp.index + 1}) {
+      const OrbitPoint& nb = branch.points[static_cast<size_t>(i)];
+      ASSERT_EQ(nb.multipliers_estimated.size(), 5);
+      step = std::min(step, std::abs(std::log(std::abs(nb.multipliers_estimated[1]))));
+    }
+    const MonodromyCheck c = CheckMonodromy(vf, sp.point.orbit, 1e-6);
+    ASSERT_EQ(c.segment_deflated_integration.size(), 5) << c.message;
+    const FloquetResult cv = ClassifyDeflatedMultipliers(c.segment_deflated_integration, 1e-6);
+    const double sign = want == PointType::kPeriodDoubling ? -1.0 : 1.0;
+    double best = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < 5; ++i)
+      if (i != cv.trivial_index && cv.multipliers[i].real() * sign > 0.0 &&
+          cv.multipliers[i].imag() == 0.0)
+        best = std::min(best, std::abs(std::log(std::abs(cv.multipliers[i]))));
+    EXPECT_LT(best, 0.01 * step) << "Md " << sp.point.param << " T " << sp.point.period;
+  }
 }
 
 // The labelled orbits of the 5 deg branch's near-vertical segment at

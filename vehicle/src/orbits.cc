@@ -187,8 +187,11 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
   // (before the labelled orbits copy their special points).
   t0 = std::chrono::steady_clock::now();
   if (options.estimate_unreliable)
-    for (OrbitBranchRun& run : res.branches)
+    for (OrbitBranchRun& run : res.branches) {
       EstimateUnreliableStability(vf, &run.result.branch, 2, po.tol_stability);
+      if (options.locate_estimated)
+        LocateEstimatedStabilityChanges(vf, &run.result.branch, po, 8, &run.estimate_locations);
+    }
   res.estimate_seconds = Seconds(t0);
 
   // Labelled orbits: special points and requested values.

@@ -704,4 +704,32 @@ OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
                              const PeriodicOptions& options,
                              OrbitConstraint constraint = OrbitConstraint::kParameter);
 
+// Locates the stability changes of EstimatedStabilityChanges
+// (periodic_export.h) where one real multiplier (through +1 or -1) or one
+// complex pair crosses the unit circle by the estimate. The crossing
+// multiplier is the max(n_before, n_after)-th non-trivial one of
+// SplitMeshMultipliers(split), whose ln|mu| changes sign: between the
+// adjacent pair of points (from the change's `before` to `at`, across any
+// points of unknown stability) where it does, by Illinois along the secant
+// from the earlier orbit to the later one (both on the earlier one's mesh,
+// the arclength plane orthogonal to the secant). The split mesh's transfer
+// matrices need only the intervals' condensation, which stays regular where
+// a non-trivial multiplier is 1. Each located one is inserted into the
+// branch (points and special points, between the pair) as an LPC (through
+// +1: generically a fold of cycles, though on the car's steep segments the
+// branch's parameter turns there by less than its discretisation error), PD
+// (-1) or NS (complex), test name "estimated_<test>", the split mesh's
+// multipliers as multipliers_estimated (n_unstable_estimated -1: on the
+// circle); its message gives ln|mu| of the same multiplier on the mesh split
+// split / 2 times, about 2^(2 ncol - 1) times the location's error in it
+// on Radau points (PeriodicOrbits.LocatesEstimatedStabilityChanges...).
+// The branch's own multipliers at the point are as unreliable as on either
+// side. One line per change (located or why not) goes to *messages if not
+// null. Returns the number located. Throws std::invalid_argument
+// ("branch", "split") on a null branch or split < 2, and like CorrectOrbit
+// on invalid options.
+int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branch,
+                                    const PeriodicOptions& options, int split = 8,
+                                    std::vector<std::string>* messages = nullptr);
+
 }  // namespace vbif

@@ -35,6 +35,7 @@ std::string PeriodicBranchCsv(const PeriodicBranch& branch, const std::string& t
 // The special points of several orbit branches as one JSON array of objects
 //   {"branch": k, "type": "PD", "params": {name: value},
 //    "state": {name: u(0)}, "multipliers": [[re, im], ...],
+//    "multipliers_reliable": b, ["multipliers_estimated": [[re, im], ...],]
 //    "data": {"period": T, "amplitude": A, "trivial_distance": d,
 //             ["n_unstable_estimated": k, "mu_estimated_max_abs": m,] (estimate)
 //             "<state>_min": ..., "<state>_max": ...},

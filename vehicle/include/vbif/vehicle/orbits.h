@@ -59,6 +59,11 @@ struct OrbitStudyOptions {
   // finer mesh, reported beside the plain ones (OrbitPoint::
   // multipliers_estimated, n_unstable_estimated; README).
   bool estimate_unreliable = true;
+  // Then LocateEstimatedStabilityChanges (split 8) on every branch: each
+  // change of the estimated stability between adjacent points is located
+  // and becomes a special point (LPC, PD or NS, test "estimated_...") and
+  // so a labelled orbit.
+  bool locate_estimated = true;
   // CVODE monodromy check of every labelled orbit (tolerance of agreement).
   bool check_monodromy = true;
   double monodromy_tol = 1e-6;
@@ -90,6 +95,8 @@ struct OrbitBranchRun {
   double l1 = std::numeric_limits<double>::quiet_NaN();  // of the HB point, if reported
   int steady_branch = -1;   // index in steady.seeded.runs
   PeriodicResult result;
+  // LocateEstimatedStabilityChanges: one line per estimated change.
+  std::vector<std::string> estimate_locations;
 };
 
 struct OrbitStudyResult {
