@@ -388,6 +388,32 @@ TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
   EXPECT_LT(std::abs(pd[0] - pd[1]) / pd[1], 1e-6) << pd[0] << " vs " << pd[1];
 }
 
+// The stability's return on the 15 deg steep segment, located from the
+// estimate (StabilityReturnIsLocatedOnEachSteepSegment...), on 80 and 120
+// intervals: on the steep segment Md hardly moves, the period is where the
+// point is. The two located periods differ by far less than the 1e-6
+// relative asked of the detected PD (measured 4e-10 relative; 60 intervals
+// give 1.4e-7). The branch's paths differ (other steps, other meshes).
+TEST(CarOrbits, StabilityReturnLocatedIndependentOfTheMesh) {
+  double period[2] = {0.0, 0.0};
+  const int ntst[2] = {80, 120};
+  for (int k = 0; k < 2; ++k) {
+    OrbitStudyOptions o;
+    o.from = 500.0;
+    o.to = 520.0;
+    o.steady.seeds = 2;
+    o.periodic.ntst = ntst[k];
+    o.check_monodromy = false;
+    const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), 15.0 * M_PI / 180.0, o);
+    ASSERT_EQ(r.branches.size(), 1u);
+    for (const OrbitSpecialPoint& sp : r.branches[0].result.branch.special_points)
+      if (sp.test_name == "estimated_period_doubling") period[k] = sp.point.period;
+  }
+  ASSERT_GT(period[0], 30.0);
+  ASSERT_GT(period[1], 30.0);
+  EXPECT_LT(std::abs(period[0] - period[1]) / period[1], 1e-6) << period[0] << " vs " << period[1];
+}
+
 // The fold of cycles 2e-8 N m past the second PD (the branch turns back
 // there towards the amplitude jump). At the fold the multiplier 1 is double,
 // and on 80 intervals the collocation's error splits it to 1 +- 0.011, past
