@@ -10,7 +10,8 @@ Hopf point (c, e, g). The paper's code: green solid stable orbits, red dashed un
 multipliers not reliable, the trivial multiplier lost; green or red by the estimate from the
 linearisation on a finer mesh, n_unstable_estimated, gray where it is not settled), olive
 star the Hopf point (amplitude 0), light-blue diamonds period doubling (PD), teal pentagons
-folds of cycles (LPC), gray dashed vertical lines the nonsmooth (grazing) points. Labelled orbits
+folds of cycles (LPC), hollow where located from the estimate (special point test
+"estimated_..."), gray dashed vertical lines the nonsmooth (grazing) points. Labelled orbits
 (run.json "labelled" with a value label, e.g. G and H) are black dots. Writes OUT/fig9bg.png.
 """
 import argparse
@@ -79,6 +80,9 @@ def point_state(r):
     return "estimated stable" if est == 0 else "estimated unstable"
 
 
+MARKERS = {"PD": ("D", LIGHT_BLUE), "LPC": ("p", TEAL), "NS": ("s", "navy")}
+
+
 def draw(ax, folder, zoom):
     run = json.load(open(os.path.join(folder, "run.json")))
     sps = json.load(open(os.path.join(folder, "special_points.json")))
@@ -100,8 +104,12 @@ def draw(ax, folder, zoom):
             ax.axvline(x, color=GRAY, ls="--", lw=0.8)
         elif sp["type"] in ("PD", "LPC", "NS"):
             y = (sp["data"]["v_max"] - sp["data"]["v_min"]) / 2
-            marker, color = {"PD": ("D", LIGHT_BLUE), "LPC": ("p", TEAL), "NS": ("s", "navy")}[sp["type"]]
-            ax.plot([x], [y], marker=marker, color=color, ms=7, mec="k", mew=0.5, ls="none", zorder=5)
+            marker, color = MARKERS[sp["type"]]
+            # Hollow where located from the estimate (the branch's own
+            # multipliers lost the trivial one there: test "estimated_...").
+            face = "white" if sp.get("test", "").startswith("estimated_") else color
+            ax.plot([x], [y], marker=marker, color=color, mfc=face, ms=7, mec="k", mew=0.5, ls="none",
+                    zorder=5)
     for lo in run.get("labelled", []):
         if lo["label"].startswith("Md=") and lo.get("profile"):
             rows = read_csv(os.path.join(folder, lo["profile"]))
@@ -141,8 +149,13 @@ def fig9bg(inp, out):
         draw(axes[row][0], folder, zoom=False)
         draw(axes[row][1], folder, zoom=True)
     handles = [matplotlib.lines.Line2D([], [], **STYLE[k]) for k in STYLE]
-    axes[0][0].legend(handles, [k.replace("unreliable", "stability unknown") for k in STYLE],
-                      fontsize=7, loc="upper left")
+    labels = [k.replace("unreliable", "stability unknown") for k in STYLE]
+    for name, (marker, color) in MARKERS.items():
+        for est in (False, True):
+            handles.append(matplotlib.lines.Line2D([], [], marker=marker, color=color, ls="none", mec="k",
+                                                   mew=0.5, mfc="white" if est else color))
+            labels.append(name + (" (located from the estimate)" if est else ""))
+    axes[0][0].legend(handles, labels, fontsize=6, loc="lower right")
     fig.tight_layout()
     os.makedirs(out, exist_ok=True)
     path = os.path.join(out, "fig9bg.png")
