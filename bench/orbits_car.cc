@@ -126,5 +126,18 @@ int main(int argc, char** argv) {
               d.steps > 0 ? 1e3 * cpu / d.steps : NAN, d.floquet_time);
   std::printf("  Floquet multipliers alone: %d orbits, %.3f s wall, %.3f s CPU, %.2f ms/orbit CPU\n",
               n_floquet, floquet_s, floquet_cpu, n_floquet > 0 ? 1e3 * floquet_cpu / n_floquet : NAN);
+  // After the continuation (as the study runs them): the stability where the
+  // trivial multiplier is lost, and the location of its changes.
+  PeriodicBranch branch = r.branch;
+  t0 = Clock::now();
+  const int estimated = EstimateUnreliableStability(vf, &branch, 2, o.tol_stability);
+  const double estimate_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  t0 = Clock::now();
+  const int located = LocateEstimatedStabilityChanges(vf, &branch, o);
+  const double locate_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  std::printf("  stability estimate on %d orbits %.3f s wall (%.2f ms/orbit), %d change(s) located "
+              "%.3f s wall\n",
+              estimated, estimate_s, estimated > 0 ? 1e3 * estimate_s / estimated : NAN, located,
+              locate_s);
   return 0;
 }
