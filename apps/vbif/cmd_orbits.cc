@@ -322,7 +322,9 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     if (changes.size() > 4)
       Print(os, "  ... and %zu more estimated changes (run.json: estimated_stability_changes)\n",
             changes.size() - 4);
-    for (const std::string& m : b.estimate_locations) Print(os, "  %s\n", m.c_str());
+    // The located changes are special points above; those not located say why.
+    for (const std::string& m : b.estimate_locations)
+      if (m.find(": not located") != std::string::npos) Print(os, "  %s\n", m.c_str());
     for (const std::string& bt : b.result.diagnostics.backtracks)
       Print(os, "  backtracked: %s\n", bt.c_str());
     if (!b.result.diagnostics.unexplained.empty())
