@@ -1051,6 +1051,12 @@ class Runner {
     OrbitSpecialPoint sp;
     bool unexplained = false;
     bool located = true;  // false: a candidate dropped without location
+    // A located PD/LPC/NS: the n_unstable change it explains (0 for others),
+    // whether its own orbit's multipliers are reliable, and its message
+    // before the judgement of its stability change (Reconcile).
+    int expected_delta = 0;
+    bool at_reliable = false;
+    std::string located_message;
   };
 
   // Special points between a and b (sorted by arclength) into *found;
@@ -1125,6 +1131,7 @@ class Runner {
       sp.location_iterations = its;
       sp.message = msg;
       bool unexplained = false;
+      std::string located_message;
       // A located fold whose own trivial multiplier is off (the split of
       // its double multiplier 1) is judged by the mean of the pair
       // (FoldPairDistance). (Retrying it with smaller steps, as before,
@@ -1152,6 +1159,7 @@ class Runner {
           sp.message = m.str();
         }
       }
+      located_message = sp.message;
       if (ts.expected_delta > 0 &&
           (std::abs(sp.delta_unstable) != ts.expected_delta || !reliable ||
            at_off > o_.trivial_tol)) {
@@ -1173,12 +1181,59 @@ class Runner {
         // adaptation, not the step, restores the multipliers.
         if (reliable) any_unexplained = true;
       }
-      found.push_back({sg, std::move(sp), unexplained});
+      found.push_back({sg, std::move(sp), unexplained, true, std::max(ts.expected_delta, 0),
+                       at_off <= o_.trivial_tol, located_message});
       if (any_unexplained && can_retry) return true;  // the step is retried
     }
     std::sort(found.begin(), found.end(),
               [](const Found& x, const Found& y) { return x.sigma < y.sigma; });
+    if (reliable && !can_retry && Reconcile(a, &found)) {
+      any_unexplained = false;
+      for (const Found& f : found) any_unexplained = any_unexplained || (f.unexplained && f.located);
+    }
     return any_unexplained;
+  }
+
+  // Two or more located PD/LPC/NS in one step change n_unstable between a
+  // and b by the sum of their changes (on the car's folds at 5 deg near
+  // 463.5216 N m a multiplier passes through +1 at the fold and through -1
+  // 0.01 s of period later, within one step however halved: n_unstable is
+  // the same at both ends). Then each is judged by the stability between
+  // them: n_unstable of orbits corrected at the midpoints between
+  // consecutive ones (sorted by arclength), which must all be reliable.
+  // Only the judgement changes, not the step (this runs after the step's
+  // retries, when a mismatch no longer makes it retry: the path is the
+  // same). True if it judged them.
+  bool Reconcile(const State& a, std::vector<Found>* found) {
+    std::vector<Found*> located;
+    for (Found& f : *found)
+      if (f.located && f.expected_delta > 0) located.push_back(&f);
+    if (located.size() < 2) return false;
+    std::vector<int> n = {a.floquet.n_unstable};
+    for (size_t i = 0; i + 1 < located.size(); ++i) {
+      State mid;
+      std::string why;
+      const double sigma = 0.5 * (located[i]->sigma + located[i + 1]->sigma);
+      if (!eng_->Step(a, sigma, &mid, false, &why) || mid.floquet.trivial_distance > o_.trivial_tol)
+        return false;
+      n.push_back(mid.floquet.n_unstable);
+    }
+    n.push_back(located.back()->sp.n_unstable_after);  // b's
+    for (size_t i = 0; i < located.size(); ++i) {
+      Found& f = *located[i];
+      const int delta = n[i + 1] - n[i];
+      f.sp.n_unstable_before = n[i];
+      f.sp.n_unstable_after = n[i + 1];
+      f.sp.delta_unstable = delta;
+      f.unexplained = std::abs(delta) != f.expected_delta || !f.at_reliable;
+      std::ostringstream m;
+      if (!f.located_message.empty()) m << f.located_message << "; ";
+      m << located.size() << " in one step: n_unstable " << n[i] << " -> " << n[i + 1]
+        << " by the orbits corrected between them";
+      if (f.unexplained) m << " (expected +-" << f.expected_delta << ")";
+      f.sp.message = m.str();
+    }
+    return true;
   }
 
   // A PD/LPC/NS candidate next to an unreliable orbit, not located: its
@@ -1496,9 +1551,8 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
   for (auto c = changes.rbegin(); c != changes.rend(); ++c) {
     const int nb = c->n_unstable_before, na = c->n_unstable_after;
     const int delta = std::abs(na - nb);
-    if (!((delta == 1 && (c->through == "+1" || c->through == "-1")) ||
-          (delta == 2 && c->through == "complex"))) {
-      note(*c, "not located (not one real multiplier or one complex pair through the circle)");
+    if (delta != 1 && delta != 2) {
+      note(*c, "not located (n_unstable changes by more than one multiplier or pair)");
       continue;
     }
     // The multiplier that crosses: the max(nb, na)-th non-trivial one by
@@ -1579,15 +1633,28 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
       continue;
     }
     OrbitSpecialPoint sp;
-    sp.type = c->through == "+1"   ? PointType::kFoldOfCycles
-              : c->through == "-1" ? PointType::kPeriodDoubling
-                                   : PointType::kNeimarkSacker;
+    sp.point = eng.MakePoint(at, true);
+    const double test = crossing(sp.point.orbit, &fat);
+    // The type by the multiplier on the circle at the located orbit (not by
+    // the change's `through`, the multiplier nearest the circle at its side:
+    // past a fold the one through +1 can be followed by one through -1
+    // within a step of the branch, the car's near 463.5209 N m at 5 deg).
+    const Complex mu = fat.multipliers[k];
+    const bool pair = std::abs(mu.imag()) > 1e-12 * std::abs(mu);
+    if (pair != (delta == 2)) {
+      std::ostringstream m;
+      m << "not located (the multiplier on the circle at the located orbit, " << mu.real()
+        << (mu.imag() < 0.0 ? "-" : "+") << std::abs(mu.imag()) << "i, is not "
+        << (delta == 2 ? "one of a complex pair" : "real") << ")";
+      note(*c, m.str());
+      continue;
+    }
+    sp.type = pair ? PointType::kNeimarkSacker
+                   : mu.real() > 0.0 ? PointType::kFoldOfCycles : PointType::kPeriodDoubling;
     sp.test_name = sp.type == PointType::kFoldOfCycles     ? "estimated_fold_of_cycles"
                    : sp.type == PointType::kPeriodDoubling ? "estimated_period_doubling"
                                                            : "estimated_neimark_sacker";
     sp.status = conv ? SpecialPointStatus::kConverged : SpecialPointStatus::kGuess;
-    sp.point = eng.MakePoint(at, true);
-    const double test = crossing(sp.point.orbit, &fat);
     const double test_coarse = [&] {
       const FloquetResult f =
           SplitMeshMultipliers(vf, sp.point.orbit, split / 2, options.tol_stability);

@@ -135,18 +135,28 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
 std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBranch& branch) {
   std::vector<EstimatedStabilityChange> out;
   int prev = -1;  // the last point with a known stability
+  bool unknown = false;  // points of unknown stability since prev
   for (int i = 0; i < static_cast<int>(branch.points.size()); ++i) {
     const OrbitPoint& pt = branch.points[static_cast<size_t>(i)];
-    if (!pt.multipliers_reliable && pt.n_unstable_estimated < 0) continue;
+    // A PD, LPC or NS point has a multiplier on the circle: its own count
+    // is either side's (the change at it is the special point itself).
+    if (pt.type == PointType::kPeriodDoubling || pt.type == PointType::kFoldOfCycles ||
+        pt.type == PointType::kNeimarkSacker)
+      continue;
+    if (!pt.multipliers_reliable && pt.n_unstable_estimated < 0) {
+      unknown = true;
+      continue;
+    }
     if (prev >= 0) {
       const OrbitPoint& a = branch.points[static_cast<size_t>(prev)];
       const int na = a.multipliers_reliable ? a.n_unstable : a.n_unstable_estimated;
       const int nb = pt.multipliers_reliable ? pt.n_unstable : pt.n_unstable_estimated;
-      const bool detected = a.multipliers_reliable && pt.multipliers_reliable && i == prev + 1;
+      const bool detected = a.multipliers_reliable && pt.multipliers_reliable && !unknown;
       if (na != nb && !detected)
         out.push_back({prev, i, na, nb, Through(pt.multipliers_reliable ? a : pt)});
     }
     prev = i;
+    unknown = false;
   }
   return out;
 }

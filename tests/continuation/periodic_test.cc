@@ -151,6 +151,39 @@ struct QuinticNormalForm {
   void Switching(const Vec<T, 2>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
 
+// The quintic normal form driving a mode that turns half a turn per period
+// ((a, b) = R(theta / 2) (xi, eta), as in StiffCrossingNormalForm) with
+// xi' = (r^2 - r1^2) xi, eta' = -eta: its multipliers are -exp((r^2 -
+// r1^2) T) and -exp(-T). Along the branch from the outer orbit r^2 is
+// monotone through the fold at r^2 = 1/2; with r1^2 = 1/2 - 1e-4 the mode
+// crosses -1 (unstable -> stable) 1e-4 in r^2 after the fold's multiplier
+// crossed +1 (stable -> unstable): n_unstable 1, 2, 1.
+struct QuinticWithTwistedMode {
+  static constexpr int kDim = 4, kNumParams = 1, kNumSwitching = 0;
+  double r1sq = 0.5 - 1e-4;
+  std::vector<VariableInfo> States() const {
+    return {{"x", "1", ""}, {"y", "1", ""}, {"a", "1", ""}, {"b", "1", ""}};
+  }
+  std::vector<VariableInfo> Params() const { return {{"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 4>& x, const Vec<T, 1>& p, Vec<T, 4>* dx) const {
+    using std::sqrt;
+    const T r2 = x[0] * x[0] + x[1] * x[1], r = sqrt(r2);
+    const T g = p[0] + r2 - r2 * r2, om = 1.0 + 0.2 * r2;
+    (*dx)[0] = g * x[0] - om * x[1];
+    (*dx)[1] = om * x[0] + g * x[1];
+    const T l1 = r2 - r1sq, l2 = T(-1.0);
+    const T ct = x[0] / r, st = x[1] / r, half = 0.5 * om;
+    const T m = 0.5 * (l1 + l2), d = 0.5 * (l1 - l2);
+    (*dx)[2] = -half * x[3] + (m + d * ct) * x[2] + d * st * x[3];
+    (*dx)[3] = half * x[2] + d * st * x[2] + (m - d * ct) * x[3];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 4>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
+};
+
 // Two uncoupled oscillators; the second one's growth rate is mu - 0.1.
 struct TwoOscillators {
   static constexpr int kDim = 4, kNumParams = 1, kNumSwitching = 0;
@@ -765,6 +798,59 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   for (const auto& m : last.multipliers) largest = std::max(largest, std::abs(m));
   EXPECT_NEAR(largest, std::exp(2.0 * r2 * (1.0 - 2.0 * r2) * last.period), 1e-8);
   EXPECT_EQ(r.branch.points.back().n_unstable, 1);
+}
+
+// A fold of cycles and a period doubling 1e-4 apart in r^2
+// (QuinticWithTwistedMode) in one step: n_unstable is 1 at both its ends,
+// which explains neither (+1 at the fold, -1 at the PD). Halving the step
+// separates them here (with the retries on, a step end lands between);
+// on the car's branch at 5 deg (PD and LPC 0.01 s of period apart near 463.5216
+// N m) the halvings did not, and once they are spent (here at once:
+// max_unexplained_retries 0) each is judged by the orbit corrected between
+// them (n_unstable 2): both are reported, each with its own change, at
+// their exact places (fold at mu = -1/4, r^2 = 1/2; PD at r^2 = r1^2).
+TEST(PeriodicOrbits, FoldAndPeriodDoublingInOneStepAreEachJudgedByTheOrbitBetween) {
+  const QuinticWithTwistedMode nf;
+  const VectorField vf = MakeVectorField(nf);
+  PeriodicOrbit start;
+  start.mesh = UniformMesh(40);
+  start.ncol = 4;
+  start.params = VectorXd::Constant(1, 0.0);
+  start.period = 2.0 * kPi / 1.2;
+  start.profile = MatrixXd::Zero(4, 161);
+  for (int k = 0; k < 161; ++k) {
+    const double th = 2.0 * kPi * start.NodeTime(k);
+    start.profile(0, k) = std::cos(th);
+    start.profile(1, k) = std::sin(th);
+  }
+  PeriodicOptions o;
+  o.param_index = 0;
+  o.ds = -0.02;
+  o.ds_max = 0.05;
+  o.p_min = -1.0;
+  o.p_max = 0.1;
+  o.max_steps = 60;
+  o.max_unexplained_retries = 0;
+  const PeriodicResult r =
+      ContinuePeriodicOrbits(vf, start, o, [](const OrbitPoint& p) { return p.amplitude > 0.3; });
+  EXPECT_EQ(r.status, ContinuationStatus::kObserverStopped) << r.message;
+  EXPECT_TRUE(r.diagnostics.unexplained.empty())
+      << (r.diagnostics.unexplained.empty() ? "" : r.diagnostics.unexplained[0]);
+  EXPECT_EQ(r.diagnostics.unexplained_retries, 0);
+  const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
+  const OrbitSpecialPoint* pd = FindSpecial(r, PointType::kPeriodDoubling);
+  ASSERT_NE(lpc, nullptr);
+  ASSERT_NE(pd, nullptr);
+  // In one step: the same step number.
+  EXPECT_EQ(lpc->point.step, pd->point.step);
+  EXPECT_NEAR(lpc->point.param, -0.25, 1e-9);
+  EXPECT_EQ(lpc->n_unstable_before, 1);
+  EXPECT_EQ(lpc->n_unstable_after, 2);
+  EXPECT_EQ(pd->n_unstable_before, 2);
+  EXPECT_EQ(pd->n_unstable_after, 1);
+  // r^2 on the circle r: amplitude^2 (the collocation error ~1e-12).
+  EXPECT_NEAR(pd->point.amplitude * pd->point.amplitude, nf.r1sq, 1e-8);
+  EXPECT_NE(pd->message.find("2 in one step"), std::string::npos) << pd->message;
 }
 
 // Without the deflation (deflate_trivial = false), at the located fold the

@@ -781,6 +781,59 @@ TEST(CarOrbits, StabilityReturnIsLocatedOnEachSteepSegmentWhereCvodeHasItOnTheCi
   }
 }
 
+// At 5 deg the branch turns at Md = 463.521571 (T = 44.72 s, on its way to
+// the vertical segment): there a multiplier passes through -1 (PD) and,
+// 0.011 s of period later, the fold's through +1 (LPC), within one step
+// however often it is halved, so n_unstable is 1 at both ends of that step.
+// Each is judged by the orbit corrected between them (n_unstable 0) and
+// reported: PD 1 -> 0, LPC 0 -> 1. Independent reference: CVODE's
+// monodromy of each labelled (refined) orbit agrees with the collocation's
+// and has the multiplier on the circle, -1 and +1, to within the
+// refinement's shift of the orbit at its fixed period (measured
+// -1.0000490 and 0.9998813; asserted 1e-3, against the neighbouring
+// points' dominant moduli of 1.5 and 6.9).
+TEST(CarOrbits, Gamma5PeriodDoublingAndFoldInOneStepAreReportedAsCvodeHasThem) {
+  const OrbitStudyResult& r = Study5();
+  ASSERT_FALSE(r.branches.empty());
+  const PeriodicBranch& branch = r.branches[0].result.branch;
+  const OrbitSpecialPoint* pd = nullptr;
+  const OrbitSpecialPoint* lpc = nullptr;
+  for (const OrbitSpecialPoint& sp : branch.special_points) {
+    if (std::abs(sp.point.param - 463.521571) > 1e-5 || std::abs(sp.point.period - 44.72) > 0.02)
+      continue;
+    if (sp.type == PointType::kPeriodDoubling) pd = &sp;
+    if (sp.type == PointType::kFoldOfCycles) lpc = &sp;
+  }
+  ASSERT_NE(pd, nullptr);
+  ASSERT_NE(lpc, nullptr);
+  EXPECT_EQ(pd->n_unstable_before, 1);
+  EXPECT_EQ(pd->n_unstable_after, 0);
+  EXPECT_EQ(lpc->n_unstable_before, 0);
+  EXPECT_EQ(lpc->n_unstable_after, 1);
+  EXPECT_EQ(pd->point.step, lpc->point.step);  // in one step
+  EXPECT_LT(pd->point.period, lpc->point.period);
+  EXPECT_NE(pd->message.find("2 in one step"), std::string::npos) << pd->message;
+  int checked = 0;
+  for (const LabelledOrbit& lo : r.labelled) {
+    if (lo.special_point < 0) continue;
+    const OrbitSpecialPoint& sp = branch.special_points[static_cast<size_t>(lo.special_point)];
+    if (&sp != pd && &sp != lpc) continue;
+    ASSERT_TRUE(lo.checked);
+    EXPECT_TRUE(lo.check.agree) << lo.check.message;
+    const double target = &sp == pd ? -1.0 : 1.0;
+    // CVODE's multipliers with the trivial one deflated (first), per
+    // segment where the check compared so, else over the whole orbit.
+    const Eigen::VectorXcd& cv = lo.check.agree_per_segment ? lo.check.segment_deflated_integration
+                                                            : lo.check.deflated_integration;
+    ASSERT_EQ(cv.size(), 5);
+    double best = std::numeric_limits<double>::infinity();
+    for (int i = 1; i < 5; ++i) best = std::min(best, std::abs(cv[i] - target));
+    EXPECT_LT(best, 1e-3) << lo.label << " T " << lo.point.period;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 2);
+}
+
 // The labelled orbits of the 5 deg branch's near-vertical segment at
 // 463.5209 N m (four grazings within 1e-7 N m; T = 76 to 95 s). On two
 // (T = 90 and 95 s, |M| ~5e18 and 6e16) the plain multipliers lose the

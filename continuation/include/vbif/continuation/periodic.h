@@ -705,8 +705,8 @@ OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
                              OrbitConstraint constraint = OrbitConstraint::kParameter);
 
 // Locates the stability changes of EstimatedStabilityChanges
-// (periodic_export.h) where one real multiplier (through +1 or -1) or one
-// complex pair crosses the unit circle by the estimate. The crossing
+// (periodic_export.h) where n_unstable changes by one (a real multiplier
+// crosses the unit circle) or two (a complex pair) by the estimate. The crossing
 // multiplier is the max(n_before, n_after)-th non-trivial one of
 // SplitMeshMultipliers(split), whose ln|mu| changes sign: between the
 // adjacent pair of points (from the change's `before` to `at`, across any
@@ -715,10 +715,11 @@ OrbitCorrection CorrectOrbit(const VectorField& vf, const PeriodicOrbit& orbit,
 // the arclength plane orthogonal to the secant). The split mesh's transfer
 // matrices need only the intervals' condensation, which stays regular where
 // a non-trivial multiplier is 1. Each located one is inserted into the
-// branch (points and special points, between the pair) as an LPC (through
-// +1: generically a fold of cycles, though on the car's steep segments the
-// branch's parameter turns there by less than its discretisation error), PD
-// (-1) or NS (complex), test name "estimated_<test>", the split mesh's
+// branch (points and special points, between the pair) by the multiplier on
+// the circle at the located orbit: an LPC at +1 (generically a fold of
+// cycles, though on the car's steep segments the branch's parameter turns
+// there by less than its discretisation error), a PD at -1, an NS for a
+// complex pair (else it is not located), test name "estimated_<test>", the split mesh's
 // multipliers as multipliers_estimated (n_unstable_estimated -1: on the
 // circle); its message gives ln|mu| of the same multiplier on the mesh split
 // split / 2 times, about 2^(2 ncol - 1) times the location's error in it

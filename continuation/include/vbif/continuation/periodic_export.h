@@ -52,8 +52,10 @@ std::string OrbitSpecialPointsJson(const std::vector<const PeriodicBranch*>& bra
 // where they are not and it is settled), at least one of them an estimate,
 // and the two counts differ; or both reliable with points of unknown
 // stability between them (which the detection does not bracket). A change
-// between two adjacent reliable points is the detection's (PD, LPC, NS),
-// not listed here. Points of unknown stability lie between `before` and
+// between two reliable points with no point of unknown stability between is
+// the detection's (PD, LPC, NS), not listed here. PD, LPC and NS points
+// themselves (a multiplier on the circle: their own count is either side's)
+// are skipped. Points of unknown stability lie between `before` and
 // `at` (indices into branch.points; `at` is the first point known after the
 // change).
 // `through` says how the estimate's non-trivial multiplier nearest the
