@@ -297,11 +297,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     }
     int unreliable = 0, est_stable = 0, est_unstable = 0;
     for (const OrbitPoint& pt : pts) {
-      // (An LPC, PD or NS with unreliable multipliers is a located
-      // estimated change, on the circle: listed above.)
-      if (pt.multipliers_reliable || pt.type == PointType::kFoldOfCycles ||
-          pt.type == PointType::kPeriodDoubling || pt.type == PointType::kNeimarkSacker)
-        continue;
+      // (A PD, LPC or NS has a multiplier on the circle: listed above.)
+      if (pt.multipliers_reliable || IsCycleBifurcation(pt.type)) continue;
       ++unreliable;
       if (pt.n_unstable_estimated == 0) ++est_stable;
       if (pt.n_unstable_estimated > 0) ++est_unstable;

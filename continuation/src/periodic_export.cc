@@ -140,9 +140,7 @@ std::vector<EstimatedStabilityChange> EstimatedStabilityChanges(const PeriodicBr
     const OrbitPoint& pt = branch.points[static_cast<size_t>(i)];
     // A PD, LPC or NS point has a multiplier on the circle: its own count
     // is either side's (the change at it is the special point itself).
-    if (pt.type == PointType::kPeriodDoubling || pt.type == PointType::kFoldOfCycles ||
-        pt.type == PointType::kNeimarkSacker)
-      continue;
+    if (IsCycleBifurcation(pt.type)) continue;
     if (!pt.multipliers_reliable && pt.n_unstable_estimated < 0) {
       unknown = true;
       continue;

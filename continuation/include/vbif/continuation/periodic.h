@@ -544,6 +544,13 @@ struct OrbitPoint {
   int newton_iterations = 0;
 };
 
+// A PD, LPC or NS: a bifurcation of cycles, whose orbit has a non-trivial
+// multiplier on the unit circle (its own n_unstable is either side's).
+inline bool IsCycleBifurcation(PointType type) {
+  return type == PointType::kPeriodDoubling || type == PointType::kFoldOfCycles ||
+         type == PointType::kNeimarkSacker;
+}
+
 struct OrbitSpecialPoint {
   PointType type = PointType::kRegular;
   // "period_doubling", "fold_of_cycles", "neimark_sacker", "end_point",

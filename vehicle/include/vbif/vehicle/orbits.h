@@ -60,7 +60,7 @@ struct OrbitStudyOptions {
   // multipliers_estimated, n_unstable_estimated; README).
   bool estimate_unreliable = true;
   // Then LocateEstimatedStabilityChanges (split 8) on every branch: each
-  // change of the estimated stability between adjacent points is located
+  // change of the estimated stability by one multiplier or pair is located
   // and becomes a special point (LPC, PD or NS, test "estimated_...") and
   // so a labelled orbit.
   bool locate_estimated = true;
