@@ -94,6 +94,20 @@ struct UnstableNormalForm {
   void Switching(const Vec<T, 3>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
 
+// A mode (a, b) = R(theta / 2) (xi, eta) that turns half a turn per turn
+// of the orbit (theta the orbit's angle, cos and sin of it given, theta' =
+// 2 half), with xi' = l1 xi, eta' = l2 eta: R(theta/2) diag(l1, l2)
+// R(-theta/2) needs cos theta and sin theta only. Over a period (a, b) is
+// mapped by -R diag(exp int l1, exp int l2) R^-1: multipliers -exp(int l1)
+// and -exp(int l2).
+template <class T>
+void TwistedMode(const T& a, const T& b, const T& ct, const T& st, const T& half, const T& l1,
+                 const T& l2, T* da, T* db) {
+  const T m = 0.5 * (l1 + l2), d = 0.5 * (l1 - l2);
+  *da = -half * b + (m + d * ct) * a + d * st * b;
+  *db = half * a + d * st * a + (m - d * ct) * b;
+}
+
 // The planar normal form (a = -1: r^2 = mu, theta' = w + c mu, T = 2 pi /
 // (w + c mu)) driving, along the orbit x, y, z = a = b = 0, two stiff modes
 // whose rates swing with x (+-kappa sqrt(mu), one sign on each half of the
@@ -101,10 +115,8 @@ struct UnstableNormalForm {
 // period is 0):
 //   z' = (kappa x + mu - mu0) z: the multiplier exp((mu - mu0) T), through +1
 //     at mu0;
-//   (a, b) = R(theta / 2) (xi, eta), xi' = (kappa x + mu - mu1) xi, eta' =
-//     -eta, written in x, y (R(theta/2) L R(-theta/2) needs cos theta = x / r
-//     and sin theta = y / r only): half a turn per period, so the
-//     multipliers are -exp((mu - mu1) T) (through -1 at mu1) and -exp(-T).
+//   (a, b) a TwistedMode with l1 = kappa x + mu - mu1, l2 = -1: the
+//     multipliers -exp((mu - mu1) T) (through -1 at mu1) and -exp(-T).
 // The multipliers cross the circle at mu0 and mu1 exactly, whatever kappa;
 // a coarse mesh (h kappa sqrt(mu) T ~ 10) places the crossings elsewhere.
 struct StiffCrossingNormalForm {
@@ -122,11 +134,8 @@ struct StiffCrossingNormalForm {
     (*dx)[0] = p[0] * x[0] - w * x[1] + (-x[0] - c * x[1]) * r2;
     (*dx)[1] = w * x[0] + p[0] * x[1] + (c * x[0] - x[1]) * r2;
     (*dx)[2] = (kappa * x[0] + p[0] - mu0) * x[2];
-    const T l1 = kappa * x[0] + p[0] - mu1, l2 = T(-1.0);
-    const T ct = x[0] / r, st = x[1] / r, half = 0.5 * (w + c * r2);
-    const T m = 0.5 * (l1 + l2), d = 0.5 * (l1 - l2);
-    (*dx)[3] = -half * x[4] + (m + d * ct) * x[3] + d * st * x[4];
-    (*dx)[4] = half * x[3] + d * st * x[3] + (m - d * ct) * x[4];
+    TwistedMode(x[3], x[4], T(x[0] / r), T(x[1] / r), T(0.5 * (w + c * r2)),
+                T(kappa * x[0] + p[0] - mu1), T(-1.0), &(*dx)[3], &(*dx)[4]);
     return EvalStatus::kOk;
   }
   template <class T>
@@ -151,10 +160,8 @@ struct QuinticNormalForm {
   void Switching(const Vec<T, 2>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
 
-// The quintic normal form driving a mode that turns half a turn per period
-// ((a, b) = R(theta / 2) (xi, eta), as in StiffCrossingNormalForm) with
-// xi' = (r^2 - r1^2) xi, eta' = -eta: its multipliers are -exp((r^2 -
-// r1^2) T) and -exp(-T). Along the branch from the outer orbit r^2 is
+// The quintic normal form driving a TwistedMode with l1 = r^2 - r1^2, l2 =
+// -1: its multipliers are -exp((r^2 - r1^2) T) and -exp(-T). Along the branch from the outer orbit r^2 is
 // monotone through the fold at r^2 = 1/2; with r1^2 = 1/2 - 1e-4 the mode
 // crosses -1 (unstable -> stable) 1e-4 in r^2 after the fold's multiplier
 // crossed +1 (stable -> unstable): n_unstable 1, 2, 1.
@@ -173,11 +180,8 @@ struct QuinticWithTwistedMode {
     const T g = p[0] + r2 - r2 * r2, om = 1.0 + 0.2 * r2;
     (*dx)[0] = g * x[0] - om * x[1];
     (*dx)[1] = om * x[0] + g * x[1];
-    const T l1 = r2 - r1sq, l2 = T(-1.0);
-    const T ct = x[0] / r, st = x[1] / r, half = 0.5 * om;
-    const T m = 0.5 * (l1 + l2), d = 0.5 * (l1 - l2);
-    (*dx)[2] = -half * x[3] + (m + d * ct) * x[2] + d * st * x[3];
-    (*dx)[3] = half * x[2] + d * st * x[2] + (m - d * ct) * x[3];
+    TwistedMode(x[2], x[3], T(x[0] / r), T(x[1] / r), T(0.5 * om), T(r2 - r1sq), T(-1.0),
+                &(*dx)[2], &(*dx)[3]);
     return EvalStatus::kOk;
   }
   template <class T>
