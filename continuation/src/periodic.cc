@@ -1569,27 +1569,30 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
       if (!f->ok || f->multipliers.size() <= k) return std::numeric_limits<double>::quiet_NaN();
       return std::log(std::abs(f->multipliers[k]));
     };
-    // The adjacent pair where that multiplier crosses (the points between
-    // before and at, if any, are of unknown stability: their estimate is
-    // not settled, but its sign is what the location follows).
+    // The pair of consecutive points where that multiplier crosses (the
+    // points between before and at, if any, are of unknown stability: their
+    // estimate is not settled, but its sign is what the location follows;
+    // a PD, LPC or NS point among them, on the circle already, is skipped).
     FloquetResult fat;
-    int ia = -1;
+    int ia = -1, ib = -1, last = -1;
     double ga = std::numeric_limits<double>::quiet_NaN(), prev = ga;
     for (int i = c->before; i <= c->at; ++i) {
+      if (i != c->before && i != c->at && IsCycleBifurcation(pts[i].type)) continue;
       const double gi = crossing(pts[i].orbit, &fat);
-      if (i > c->before && prev * gi < 0.0) {
-        ia = i - 1;
+      if (last >= 0 && prev * gi < 0.0) {
+        ia = last, ib = i;
         ga = prev;
         break;
       }
       prev = gi;
+      last = i;
     }
     if (ia < 0) {
       note(*c, "not located (the multipliers on the split mesh do not bracket the crossing)");
       continue;
     }
     const OrbitPoint& a = pts[ia];
-    const OrbitPoint& b = pts[ia + 1];
+    const OrbitPoint& b = pts[ib];
     const int pidx = ValidateRun(vf, options, a.orbit, "orbit");
     if (pidx != branch->param_index) Invalid("options.param_index is not the branch's");
     PeriodicDiagnostics diag;
@@ -1692,8 +1695,10 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
     ok << "located as " << ToString(sp.type) << " at " << sp.point.param << " (period "
        << sp.point.period << ")";
     note(*c, ok.str());
-    // Into the branch, between a and b (a and b are not used after this).
-    const int pos = ia + 1;
+    // Into the branch between a and b, in arclength order (a and b are not
+    // used after this).
+    int pos = ia + 1;
+    while (pos < ib && pts[pos].s <= sp.point.s) ++pos;
     for (OrbitSpecialPoint& q : branch->special_points)
       if (q.index >= pos) ++q.index;
     pts.insert(pts.begin() + pos, sp.point);
