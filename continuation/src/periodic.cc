@@ -1563,9 +1563,10 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
       note(*c, "not located (n_unstable out of range)");
       continue;
     }
-    const auto crossing = [&](const PeriodicOrbit& o, FloquetResult* f) {
+    // ln|mu_k| on the mesh split `times` times (NaN where not computed).
+    const auto crossing = [&](const PeriodicOrbit& o, FloquetResult* f, int times) {
       if (o.profile.cols() == 0) return std::numeric_limits<double>::quiet_NaN();
-      *f = SplitMeshMultipliers(vf, o, split, options.tol_stability);
+      *f = SplitMeshMultipliers(vf, o, times, options.tol_stability);
       if (!f->ok || f->multipliers.size() <= k) return std::numeric_limits<double>::quiet_NaN();
       return std::log(std::abs(f->multipliers[k]));
     };
@@ -1578,7 +1579,7 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
     double ga = std::numeric_limits<double>::quiet_NaN(), prev = ga;
     for (int i = c->before; i <= c->at; ++i) {
       if (i != c->before && i != c->at && IsCycleBifurcation(pts[i].type)) continue;
-      const double gi = crossing(pts[i].orbit, &fat);
+      const double gi = crossing(pts[i].orbit, &fat, split);
       if (last >= 0 && prev * gi < 0.0) {
         ia = last, ib = i;
         ga = prev;
@@ -1599,7 +1600,7 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
     Engine eng(vf, pidx, a.orbit, options, &diag);
     const auto g = [&](const State& s) {
       FloquetResult f;
-      return crossing(eng.sys().Unpack(s.u, eng.params()), &f);
+      return crossing(eng.sys().Unpack(s.u, eng.params()), &f, split);
     };
     // The secant from a to b (on a's mesh), as the arclength direction.
     State sa, sb;
@@ -1637,7 +1638,7 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
     }
     OrbitSpecialPoint sp;
     sp.point = eng.MakePoint(at, true);
-    const double test = crossing(sp.point.orbit, &fat);
+    const double test = crossing(sp.point.orbit, &fat, split);
     // The type by the multiplier on the circle at the located orbit (not by
     // the change's `through`, the multiplier nearest the circle at its side:
     // past a fold the one through +1 can be followed by one through -1
@@ -1658,12 +1659,8 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
                    : sp.type == PointType::kPeriodDoubling ? "estimated_period_doubling"
                                                            : "estimated_neimark_sacker";
     sp.status = conv ? SpecialPointStatus::kConverged : SpecialPointStatus::kGuess;
-    const double test_coarse = [&] {
-      const FloquetResult f =
-          SplitMeshMultipliers(vf, sp.point.orbit, split / 2, options.tol_stability);
-      return f.ok && f.multipliers.size() > k ? std::log(std::abs(f.multipliers[k]))
-                                             : std::numeric_limits<double>::quiet_NaN();
-    }();
+    FloquetResult coarse;
+    const double test_coarse = crossing(sp.point.orbit, &coarse, split / 2);
     sp.point.type = sp.type;
     sp.point.step = b.step;
     const double w = sig / len;
