@@ -497,6 +497,37 @@ TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
   EXPECT_NE(c.message.find("not attainable"), std::string::npos) << c.message;
 }
 
+// The end point at 550 N m, beyond the front wheel's reversal: the labelled
+// orbit's refinement on meshes moved onto the switching crossings fails
+// there at every size (Newton), and it is refined on the equidistributed
+// mesh alone. Its trivial multiplier does not converge with the mesh: here
+// 3.6e-4 and 3.9e-4 off on 240 and 480 intervals (Newton fails on 960), on
+// the fig9bg path 4.95e-4, 3.98e-4, 3.84e-4, 3.86e-4 on 240 to 1920 (a
+// smooth orbit's would fall ~2^7 per doubling on Radau points), and the
+// message says so.
+// The collocation monodromy, like CVODE's (the test above), is not defined
+// through the standstill, where the field is not Lipschitz.
+TEST(CarOrbits, StandstillEndPointRefinesWithoutConvergingItsTrivialMultiplier) {
+  OrbitStudyOptions o;
+  o.from = 486.0;
+  o.to = 489.0;
+  o.continue_to = 550.0;
+  o.steady.seeds = 2;
+  o.check_monodromy = false;
+  o.estimate_unreliable = false;
+  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), kGamma10, o);
+  const LabelledOrbit* ep = nullptr;
+  for (const LabelledOrbit& lo : r.labelled)
+    if (lo.label == "EP" && lo.point.param == 550.0) ep = &lo;
+  ASSERT_NE(ep, nullptr);
+  EXPECT_TRUE(ep->refined) << ep->message;
+  EXPECT_GE(ep->point.orbit.ntst(), 480);
+  EXPECT_NE(ep->message.find("trivial multiplier off by"), std::string::npos) << ep->message;
+  EXPECT_NE(ep->message.find(" on 240, "), std::string::npos) << ep->message;  // two sizes or more
+  // Far from the goal (1e-7): above 1e-5 on the finest mesh.
+  EXPECT_GT(ep->point.trivial_distance, 1e-5) << ep->message;
+}
+
 // The passage through the near-singular stretch does not hang on the
 // round-off of the start: the same branch from a Hopf point moved at
 // round-off (1e-11 relative, both signs) also ends at 550.

@@ -26,7 +26,8 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 // collocation monodromy that the CVODE check compares.
 bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max_ntst,
             double trivial_goal, const std::vector<OrbitConstraint>& constraints,
-            const PeriodicOptions& po, OrbitPoint* out, std::string* why) {
+            const PeriodicOptions& po, OrbitPoint* out, std::string* why,
+            std::vector<std::pair<int, double>>* trivial_by_ntst) {
   PeriodicOptions o = po;
   o.p_min = -std::numeric_limits<double>::infinity();
   o.p_max = std::numeric_limits<double>::infinity();
@@ -46,7 +47,18 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
   bool have = false;
   for (int nt = ntst;; nt *= 2) {
     OrbitPoint p;
-    if (!correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) return have;
+    // Where the mesh moved onto the switching crossings does not correct
+    // (the front tire's standstill passages: Newton fails at every size
+    // there), the equidistributed one alone.
+    if (!correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
+      if (!correct(AdaptMesh(base, nt), &p)) return have;
+      *out = p;
+      have = true;
+      base = p.orbit;
+      trivial_by_ntst->push_back({nt, p.trivial_distance});
+      if (p.trivial_distance <= trivial_goal || 2 * nt > max_ntst) return true;
+      continue;
+    }
     for (int k = 0; k < 3; ++k) {
       // Re-adapted on the fine solution; the crossings land on mesh points.
       OrbitPoint q;
@@ -57,6 +69,7 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     *out = p;
     have = true;
     base = p.orbit;
+    trivial_by_ntst->push_back({nt, p.trivial_distance});
     if (p.trivial_distance <= trivial_goal || 2 * nt > max_ntst) return true;
   }
 }
@@ -242,13 +255,25 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         at_md ? std::vector<OrbitConstraint>{OrbitConstraint::kParameter}
                  : std::vector<OrbitConstraint>{OrbitConstraint::kPeriod, OrbitConstraint::kParameter};
     const int max_nt = std::max(nt, std::min(options.max_refine_ntst, nt * 8));
+    std::vector<std::pair<int, double>> trivial;
     if (Refine(vf, lo.point.orbit, nt, max_nt, 0.1 * options.monodromy_tol, constraints, po, &refined,
-               &why)) {
+               &why, &trivial)) {
       refined.type = lo.point.type;
       refined.step = lo.point.step;
       refined.s = lo.point.s;
       lo.point = refined;
       lo.refined = true;
+      // Where the trivial multiplier stays off (the collocation monodromy
+      // does not converge with the mesh): how it went.
+      if (trivial.size() >= 2 && trivial.back().second > 0.1 * options.monodromy_tol) {
+        std::ostringstream m;
+        m.precision(3);
+        m << "trivial multiplier off by";
+        for (size_t i = 0; i < trivial.size(); ++i)
+          m << (i ? ", " : " ") << trivial[i].second << " on " << trivial[i].first;
+        m << " intervals";
+        lo.message = m.str();
+      }
     } else {
       lo.message = "refinement failed: " + why;
     }
