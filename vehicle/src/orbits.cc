@@ -268,7 +268,7 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       if (trivial.size() >= 2 && trivial.back().second > 0.1 * options.monodromy_tol) {
         std::ostringstream m;
         m.precision(3);
-        m << "trivial multiplier off by";
+        m << "the plain trivial multiplier off by";
         for (size_t i = 0; i < trivial.size(); ++i)
           m << (i ? ", " : " ") << trivial[i].second << " on " << trivial[i].first;
         m << " intervals";
