@@ -47,24 +47,19 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
   bool have = false;
   for (int nt = ntst;; nt *= 2) {
     OrbitPoint p;
-    // Where the mesh moved onto the switching crossings does not correct
-    // (the front tire's standstill passages: Newton fails at every size
-    // there), the equidistributed one alone.
-    if (!correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
-      if (!correct(AdaptMesh(base, nt), &p)) return have;
-      *out = p;
-      have = true;
-      base = p.orbit;
-      trivial_by_ntst->push_back({nt, p.trivial_distance});
-      if (p.trivial_distance <= trivial_goal || 2 * nt > max_ntst) return true;
-      continue;
-    }
-    for (int k = 0; k < 3; ++k) {
-      // Re-adapted on the fine solution; the crossings land on mesh points.
-      OrbitPoint q;
-      if (!correct(AdaptMesh(vf, p.orbit), &q)) break;
-      p = q;
-      if (SwitchingMeshDistance(vf, p.orbit) <= 1e-8 && k >= 1) break;
+    // On the mesh moved onto the switching crossings; where that does not
+    // correct (the front tire's standstill passages: Newton fails on it at
+    // every size), on the equidistributed one alone.
+    if (correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
+      for (int k = 0; k < 3; ++k) {
+        // Re-adapted on the fine solution; the crossings land on mesh points.
+        OrbitPoint q;
+        if (!correct(AdaptMesh(vf, p.orbit), &q)) break;
+        p = q;
+        if (SwitchingMeshDistance(vf, p.orbit) <= 1e-8 && k >= 1) break;
+      }
+    } else if (!correct(AdaptMesh(base, nt), &p)) {
+      return have;
     }
     *out = p;
     have = true;
