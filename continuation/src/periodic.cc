@@ -1230,7 +1230,10 @@ class Runner {
       if (!f.located_message.empty()) m << f.located_message << "; ";
       m << located.size() << " in one step: n_unstable " << n[i] << " -> " << n[i + 1]
         << " by the orbits corrected between them";
-      if (f.unexplained) m << " (expected +-" << f.expected_delta << ")";
+      if (std::abs(delta) != f.expected_delta) m << " (expected +-" << f.expected_delta << ")";
+      if (!f.at_reliable)
+        m << "; its own trivial multiplier off by " << f.sp.point.trivial_distance
+          << " (above trivial_tol)";
       f.sp.message = m.str();
     }
     return true;
