@@ -190,27 +190,22 @@ FloquetResult ClassifyMultipliers(const Eigen::VectorXcd& multipliers, double to
 
 namespace {
 
-// Factors sys at the orbit (FactorAtOrbit, the period row where the
-// parameter's is singular); false with r->message saying why not.
-bool FactorForMultipliers(CollocationSystem* sys, const PeriodicOrbit& orbit, FloquetResult* r) {
-  switch (internal::FactorAtOrbit(*sys, sys->Pack(orbit), orbit.params, true)) {
-    case internal::OrbitFactor::kOk: return true;
-    case internal::OrbitFactor::kUndefined:
-      r->message = "the vector field is undefined on the orbit";
-      return false;
-    case internal::OrbitFactor::kFailed: break;
-  }
-  r->message = "singular collocation system";
-  return false;
-}
-
 // FloquetMultipliers with the collocation system of the orbit (param_index
 // valid) built and factored at it by the caller, who may use it further
 // (its transfer matrices: CheckMonodromy).
 FloquetResult FloquetOfSystem(const VectorField& vf, const PeriodicOrbit& orbit,
                               CollocationSystem* sys, double tol_stability, bool deflate_trivial) {
   FloquetResult r;
-  if (!FactorForMultipliers(sys, orbit, &r)) return r;
+  // Factored at the orbit (the period row where the parameter's is singular).
+  switch (internal::FactorAtOrbit(*sys, sys->Pack(orbit), orbit.params, true)) {
+    case internal::OrbitFactor::kOk: break;
+    case internal::OrbitFactor::kUndefined:
+      r.message = "the vector field is undefined on the orbit";
+      return r;
+    case internal::OrbitFactor::kFailed:
+      r.message = "singular collocation system";
+      return r;
+  }
   bool product = false;
   r = internal::SystemMultipliers(
       *sys, tol_stability, 1e3, deflate_trivial,

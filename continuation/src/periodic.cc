@@ -1209,6 +1209,7 @@ class Runner {
     for (Found& f : *found)
       if (f.located && f.expected_delta > 0) located.push_back(&f);
     if (located.size() < 2) return false;
+    const SolveCounter count(&res_->diagnostics, &res_->diagnostics.location_solves);
     std::vector<int> n = {a.floquet.n_unstable};
     for (size_t i = 0; i + 1 < located.size(); ++i) {
       State mid;

@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -13,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "vbif_process.h"
 
@@ -163,6 +165,36 @@ TEST(OrbitsCli, ReportsTheLocatedEstimatedStabilityChange) {
     EXPECT_EQ(j["delta_unstable"], -1);
   }
   EXPECT_EQ(found, 1);
+  // The summary's count of the points whose trivial multiplier is lost,
+  // from the CSV: the located PD (on the circle) is not among them.
+  {
+    std::istringstream csv(Slurp(dir + "/orbits-1.csv"));
+    std::string line, cell;
+    std::getline(csv, line);
+    std::vector<std::string> head;
+    for (std::istringstream h(line); std::getline(h, cell, ',');) head.push_back(cell);
+    const auto col = [&](const std::string& name) {
+      return static_cast<size_t>(std::find(head.begin(), head.end(), name) - head.begin());
+    };
+    const size_t rel = col("multipliers_reliable"), type = col("type"), est = col("n_unstable_estimated");
+    ASSERT_LT(est, head.size());
+    int lost = 0, stable = 0, unstable = 0;
+    while (std::getline(csv, line)) {
+      std::vector<std::string> f;
+      for (std::istringstream r(line); std::getline(r, cell, ',');) f.push_back(cell);
+      ASSERT_EQ(f.size(), head.size()) << line;
+      if (f[rel] != "0" || f[type] == "PD" || f[type] == "LPC" || f[type] == "NS") continue;
+      ++lost;
+      stable += f[est] == "0";
+      unstable += f[est] != "nan" && f[est] != "0";
+    }
+    ASSERT_GT(lost, 10);
+    std::ostringstream want;
+    want << lost << " point(s) with the trivial multiplier lost (multipliers_reliable 0); estimated"
+         << " on the mesh split 4 times: " << stable << " stable, " << unstable << " unstable, "
+         << lost - stable - unstable << " not settled";
+    EXPECT_NE(r.out.find(want.str()), std::string::npos) << want.str() << "\n" << r.out;
+  }
   const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
   ASSERT_EQ(run["branches"].size(), 1u);
   const auto& loc = run["branches"][0]["estimated_change_locations"];
