@@ -306,6 +306,9 @@ int EstimateUnreliableStability(const VectorField& vf, PeriodicBranch* branch, i
   if (split < 1) Invalid("split must be >= 1");
   int estimated = 0;
   const auto estimate = [&](OrbitPoint* p) {
+    // A PD/LPC/NS located on the split mesh keeps the multipliers it was
+    // located by (on the circle: n_unstable_estimated -1).
+    if (IsCycleBifurcation(p->type) && p->multipliers_estimated.size() > 0) return;
     p->multipliers_estimated.resize(0);
     p->n_unstable_estimated = -1;
     if (p->multipliers_reliable || p->orbit.profile.cols() == 0) return;
@@ -776,12 +779,18 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   // disagree, while the collocation resolves the orbit (its trivial
   // multiplier within tol of 1) or the matrices agree (the multipliers are
   // ill-conditioned, as next to a fold of cycles, where the trivial one is
-  // split by ~sqrt(d)): tighter tolerances, while CVODE succeeds and its
-  // matrix converges, the first run that agrees ending it.
+  // split by ~sqrt(d)), or, with multiple shooting, the segments' factors
+  // agree (the plain multipliers of the assembled matrices can be far off
+  // while those deflated per segment keep the factors' accuracy: on the
+  // car's LPC and PD 3e-4 s of period apart at 463.5209 N m, gamma = 5 deg,
+  // factors 6e-11 apart, and the multipliers deflated per segment 4.8e-6
+  // at rtol 1e-11, 1.0e-6 at 1e-12): tighter tolerances, while CVODE
+  // succeeds and its matrix converges, the first run that agrees ending it.
   const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
   CvodeOptions tight = cvode;
   for (int k = 0; k < 2 && !c.agree && c.integration.ok && c.collocation.ok &&
-                  (c.collocation.trivial_distance <= tol || c.matrix_difference <= tol) &&
+                  (c.collocation.trivial_distance <= tol || c.matrix_difference <= tol ||
+                   (c.segments > 1 && c.segment_difference <= tol)) &&
                   c.closure <= kLeftOrbit * scale && tight.rtol >= 1e-12 * (1.0 - 1e-9);
        ++k) {
     tight.rtol /= 10.0;

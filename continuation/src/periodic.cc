@@ -623,22 +623,24 @@ class SolveCounter {
   int start_;
 };
 
-// Illinois on sigma in (0, hi) for fn(State from a) = 0. *out is the last
+// Illinois on sigma in (lo, hi) for fn(State from a) = 0. *out is the last
 // corrected trial; it is left untouched (empty for a fresh State) and false
 // is returned when no trial corrected.
 // b is the corrected state at sigma = hi (the step's end), the initial
 // guess of every trial is interpolated between the bracket's corrected
-// states (a at 0, b at hi, then the trials): the trials solve the same
-// equations as from the predictor, in fewer Newton iterations. full =
-// false: fn needs no tangent or multipliers; the trials skip them and the
-// returned *out gets them by one more corrector from its own solution.
+// states (a at 0 or `lower` at lo, b at hi, then the trials): the trials
+// solve the same equations as from the predictor, in fewer Newton
+// iterations. full = false: fn needs no tangent or multipliers; the trials
+// skip them and the returned *out gets them by one more corrector from its
+// own solution. ga = fn at the bracket's lower end, gb at b.
 bool LocateRoot(Engine* eng, const PeriodicOptions& o, PeriodicDiagnostics* diag, const State& a,
                 const State& b, double hi, double ga, double gb,
                 const std::function<double(const State&)>& fn, bool full, State* out, double* sig,
-                double* lo_out, double* hi_out, int* its, std::string* msg) {
+                double* lo_out, double* hi_out, int* its, std::string* msg, double lo = 0.0,
+                const State* lower = nullptr) {
   const SolveCounter count(diag, &diag->location_solves);
-  double lo = 0.0, flo = ga, fhi = gb;
-  VectorXd ulo = a.u, uhi = b.u, guess;
+  double flo = ga, fhi = gb;
+  VectorXd ulo = lower ? lower->u : a.u, uhi = b.u, guess;
   int side = 0;
   bool have = false;
   *its = 0;
@@ -702,6 +704,24 @@ bool LocateRoot(Engine* eng, const PeriodicOptions& o, PeriodicDiagnostics* diag
   return hi - lo <= tol;
 }
 
+// ln|mu_k| of SplitMeshMultipliers(split) of the orbit (index 0 is the
+// trivial multiplier, then the others by decreasing modulus: the k-th
+// non-trivial one), NaN where it is not computed; *f gets the multipliers.
+double SplitCrossing(const VectorField& vf, const PeriodicOrbit& o, int k, int split,
+                     double tol_stability, FloquetResult* f) {
+  if (o.profile.cols() == 0) return std::numeric_limits<double>::quiet_NaN();
+  *f = SplitMeshMultipliers(vf, o, split, tol_stability);
+  if (!f->ok || f->multipliers.size() <= k) return std::numeric_limits<double>::quiet_NaN();
+  return std::log(std::abs(f->multipliers[k]));
+}
+
+// The type of the point where the multiplier mu is on the unit circle: NS
+// for one of a complex pair, else LPC at +1, PD at -1.
+PointType CircleCrossingType(Complex mu) {
+  if (std::abs(mu.imag()) > 1e-12 * std::abs(mu)) return PointType::kNeimarkSacker;
+  return mu.real() > 0.0 ? PointType::kFoldOfCycles : PointType::kPeriodDoubling;
+}
+
 // A test function of a State, with its special-point type and name.
 struct TestSpec {
   PointType type;
@@ -716,7 +736,7 @@ class Runner {
  public:
   Runner(const VectorField& vf, Engine* eng, const PeriodicOptions& o, const OrbitObserver& obs,
          PeriodicResult* res)
-      : eng_(eng), o_(o), obs_(obs), res_(res) {
+      : vf_(vf), eng_(eng), o_(o), obs_(obs), res_(res) {
     if (o.detect_pd)
       tests_.push_back({PointType::kPeriodDoubling, "period_doubling",
                         [](const State& s) { return s.pd; }, 1, true});
@@ -1086,10 +1106,26 @@ class Runner {
       if (can_retry && reliable && ts.type != PointType::kNeimarkSacker && mismatch(ts) &&
           ts.value(a) * ts.value(b) < 0.0)
         return true;
+    // Two or more PD/LPC/NS candidates in a step next to an unreliable
+    // orbit, once its retries are spent: where the split mesh gives both
+    // ends the same n_unstable (an excursion of the stability within the
+    // step, which no estimate between the branch's points can see; the car
+    // at 5 deg near 463.520866 N m on the 0.85 ds path, where the step's end
+    // has its trivial multiplier off by 0.017), they are located and judged
+    // as between reliable orbits (Reconcile), by the split mesh's counts.
+    Ends ends{{a.floquet.n_unstable, false}, {b.floquet.n_unstable, false}};
+    bool judged = reliable;
+    if (!reliable && !can_retry && o_.reconcile_split >= 2) {
+      int candidates = 0;
+      for (const TestSpec& ts : tests_)
+        if (ts.expected_delta > 0 && ts.value(a) * ts.value(b) < 0.0) ++candidates;
+      judged = candidates >= 2 && SplitCount(a, &ends.a) && SplitCount(b, &ends.b) &&
+               ends.a.n == ends.b.n;
+    }
     for (const TestSpec& ts : tests_) {
       const double ga = ts.value(a), gb = ts.value(b);
       if (!(ga * gb < 0.0)) continue;
-      if (!reliable && mismatch(ts)) {
+      if (!judged && mismatch(ts)) {
         // An NS only where a or b has its pair nearest mu_i mu_j = 1 complex.
         if (ts.type != PointType::kNeimarkSacker ||
             NsPairIsComplex(a.floquet.multipliers, a.floquet.trivial_index) ||
@@ -1187,7 +1223,7 @@ class Runner {
     }
     std::sort(found.begin(), found.end(),
               [](const Found& x, const Found& y) { return x.sigma < y.sigma; });
-    if (reliable && !can_retry && Reconcile(a, &found)) {
+    if (judged && !can_retry && Reconcile(a, b, sigma_b, ends, &found)) {
       any_unexplained = false;
       for (const Found& f : found) any_unexplained = any_unexplained || (f.unexplained && f.located);
     }
@@ -1200,44 +1236,174 @@ class Runner {
   // 0.01 s of period later, within one step however halved: n_unstable is
   // the same at both ends). Then each is judged by the stability between
   // them: n_unstable of orbits corrected at the midpoints between
-  // consecutive ones (sorted by arclength), which must all be reliable.
-  // Only the judgement changes, not the step (this runs after the step's
-  // retries, when a mismatch no longer makes it retry: the path is the
-  // same). True if it judged them.
-  bool Reconcile(const State& a, std::vector<Found>* found) {
+  // consecutive ones (sorted by arclength). Where a midpoint's own
+  // multipliers are unreliable, its n_unstable is that of
+  // SplitMeshMultipliers(reconcile_split), which must have the trivial
+  // multiplier within trivial_tol; and a located point whose own orbit's
+  // multipliers are unreliable (its test function's zero is then not where
+  // the multiplier is on the circle) is located again, between the
+  // midpoints next to it, where the crossing multiplier of the split mesh
+  // is on the circle, and typed by it (at 5 deg near 463.52087 N m a
+  // multiplier falls from 45 to -62 within a step, through +1 and -1 a few
+  // 1e-4 s of period apart, where the branch's trivial multiplier is off by
+  // 0.16 to 0.57). Only the judgement changes, not the step (this runs after
+  // the step's retries, when a mismatch no longer makes it retry: the path
+  // is the same). True if it judged them.
+  // n_unstable at a step's ends, each by its own multipliers or (by_split)
+  // by the split mesh's where they are unreliable.
+  struct Count {
+    int n = 0;
+    bool by_split = false;
+  };
+  struct Ends {
+    Count a, b;
+  };
+
+  // *c from s's own multipliers where reliable, else from
+  // SplitMeshMultipliers(reconcile_split) if its trivial multiplier is
+  // within trivial_tol; false if neither.
+  bool SplitCount(const State& s, Count* c) {
+    c->n = s.floquet.n_unstable;
+    c->by_split = false;
+    if (s.floquet.trivial_distance <= o_.trivial_tol) return true;
+    if (o_.reconcile_split < 2) return false;
+    const FloquetResult f = SplitMeshMultipliers(vf_, Orbit(s), o_.reconcile_split, o_.tol_stability);
+    if (!f.ok || f.trivial_distance > o_.trivial_tol) return false;
+    c->n = f.n_unstable;
+    c->by_split = true;
+    return true;
+  }
+
+  bool Reconcile(const State& a, const State& b, double sigma_b, const Ends& ends,
+                 std::vector<Found>* found) {
     std::vector<Found*> located;
     for (Found& f : *found)
       if (f.located && f.expected_delta > 0) located.push_back(&f);
     if (located.size() < 2) return false;
-    const SolveCounter count(&res_->diagnostics, &res_->diagnostics.location_solves);
-    std::vector<int> n = {a.floquet.n_unstable};
-    for (size_t i = 0; i + 1 < located.size(); ++i) {
-      State mid;
+    const int split = o_.reconcile_split;
+    const size_t m = located.size();
+    // The brackets' ends (a, the midpoints, b) at their sigma, with n_unstable.
+    std::vector<State> end(m + 1);
+    std::vector<double> sig(m + 1);
+    std::vector<int> n(m + 1);
+    std::vector<bool> by_split(m + 1, false);
+    end[0] = a, sig[0] = 0.0, n[0] = ends.a.n, by_split[0] = ends.a.by_split;
+    end[m] = b, sig[m] = sigma_b, n[m] = ends.b.n, by_split[m] = ends.b.by_split;
+    for (size_t i = 1; i < m; ++i) {
       std::string why;
-      const double sigma = 0.5 * (located[i]->sigma + located[i + 1]->sigma);
-      if (!eng_->Step(a, sigma, &mid, false, &why) || mid.floquet.trivial_distance > o_.trivial_tol)
-        return false;
-      n.push_back(mid.floquet.n_unstable);
+      sig[i] = 0.5 * (located[i - 1]->sigma + located[i]->sigma);
+      {
+        const SolveCounter count(&res_->diagnostics, &res_->diagnostics.location_solves);
+        if (!eng_->Step(a, sig[i], &end[i], false, &why)) return false;
+      }
+      Count c;
+      if (!SplitCount(end[i], &c)) return false;
+      n[i] = c.n;
+      by_split[i] = c.by_split;
     }
-    n.push_back(located.back()->sp.n_unstable_after);  // b's
-    for (size_t i = 0; i < located.size(); ++i) {
+    for (size_t i = 0; i < m; ++i) {
       Found& f = *located[i];
       const int delta = n[i + 1] - n[i];
+      std::string relocated;
+      if (!f.at_reliable && split >= 2 && std::abs(delta) == f.expected_delta)
+        relocated =
+            Relocate(a, end[i], sig[i], end[i + 1], sig[i + 1], std::max(n[i], n[i + 1]), &f);
       f.sp.n_unstable_before = n[i];
       f.sp.n_unstable_after = n[i + 1];
       f.sp.delta_unstable = delta;
       f.unexplained = std::abs(delta) != f.expected_delta || !f.at_reliable;
-      std::ostringstream m;
-      if (!f.located_message.empty()) m << f.located_message << "; ";
-      m << located.size() << " in one step: n_unstable " << n[i] << " -> " << n[i + 1]
-        << " by the orbits corrected between them";
-      if (std::abs(delta) != f.expected_delta) m << " (expected +-" << f.expected_delta << ")";
+      std::ostringstream msg;
+      if (!f.located_message.empty()) msg << f.located_message << "; ";
+      msg << m << " in one step: n_unstable " << n[i] << " -> " << n[i + 1]
+          << " by the orbits corrected between them";
+      if (by_split[i] || by_split[i + 1])
+        msg << " (where their own multipliers are unreliable, on the mesh split " << split
+            << " times)";
+      if (std::abs(delta) != f.expected_delta) msg << " (expected +-" << f.expected_delta << ")";
+      if (!relocated.empty()) msg << "; " << relocated;
       if (!f.at_reliable)
-        m << "; its own trivial multiplier off by " << f.sp.point.trivial_distance
-          << " (above trivial_tol)";
-      f.sp.message = m.str();
+        msg << "; its own trivial multiplier off by " << f.sp.point.trivial_distance
+            << " (above trivial_tol)";
+      f.sp.message = msg.str();
     }
     return true;
+  }
+
+  PeriodicOrbit Orbit(const State& s) { return eng_->sys().Unpack(s.u, eng_->params()); }
+
+  // Locates *f again between lower (at sigma lo from a) and upper (at hi)
+  // where ln|mu_k| of SplitMeshMultipliers(reconcile_split) is zero (see
+  // Reconcile). On success *f is the located point, with those multipliers
+  // as its multipliers_estimated, and at_reliable; the returned text says
+  // what was done (or why not).
+  std::string Relocate(const State& a, const State& lower, double lo, const State& upper,
+                       double hi, int k, Found* f) {
+    const int split = o_.reconcile_split;
+    FloquetResult fl, fu, fat;
+    const auto g = [&](const State& s) {
+      FloquetResult r;
+      return SplitCrossing(vf_, Orbit(s), k, split, o_.tol_stability, &r);
+    };
+    const double gl = SplitCrossing(vf_, Orbit(lower), k, split, o_.tol_stability, &fl);
+    const double gu = SplitCrossing(vf_, Orbit(upper), k, split, o_.tol_stability, &fu);
+    std::ostringstream m;
+    if (!(gl * gu < 0.0)) {
+      m << "not located again: ln|mu_" << k << "| on the mesh split " << split << " times is "
+        << gl << " and " << gu << " at the ends of its bracket";
+      return m.str();
+    }
+    State at;
+    double sg = hi, blo = lo, bhi = hi;
+    int its = 0;
+    std::string why;
+    const bool conv = LocateRoot(eng_, o_, &res_->diagnostics, a, upper, hi, gl, gu, g, false, &at,
+                                 &sg, &blo, &bhi, &its, &why, lo, lo > 0.0 ? &lower : nullptr);
+    if (its == 0 || at.u.size() == 0) {
+      m << "not located again (" << (why.empty() ? std::string("no trial corrected") : why) << ")";
+      return m.str();
+    }
+    OrbitSpecialPoint& sp = f->sp;
+    OrbitPoint pt = eng_->MakePoint(at, true);
+    const double test = SplitCrossing(vf_, pt.orbit, k, split, o_.tol_stability, &fat);
+    if (!(fat.trivial_distance <= o_.trivial_tol)) {
+      m << "not located again: on the mesh split " << split
+        << " times the located orbit's trivial multiplier is off by " << fat.trivial_distance;
+      return m.str();
+    }
+    const PointType type = CircleCrossingType(fat.multipliers[k]);
+    if ((type == PointType::kNeimarkSacker) != (f->expected_delta == 2)) {
+      m << "not located again: the multiplier on the circle there, " << fat.multipliers[k]
+        << ", is not " << (f->expected_delta == 2 ? "one of a complex pair" : "real");
+      return m.str();
+    }
+    m << "located again on the multipliers of the mesh split " << split << " times (ln|mu_" << k
+      << "| = " << test << ")";
+    if (type != sp.type) m << ", where the multiplier on the circle makes it " << ToString(type);
+    if (!why.empty()) m << "; " << why;
+    const double pa = eng_->Param(a), pb = eng_->Param(upper);
+    const double plo = pa + (pb - pa) * (blo / hi), phi = pa + (pb - pa) * (bhi / hi);
+    sp.type = type;
+    sp.test_name = type == PointType::kFoldOfCycles     ? "fold_of_cycles"
+                   : type == PointType::kPeriodDoubling ? "period_doubling"
+                                                        : "neimark_sacker";
+    sp.status = conv ? SpecialPointStatus::kConverged : SpecialPointStatus::kGuess;
+    sp.point = std::move(pt);
+    sp.point.type = type;
+    sp.point.step = step_ + 1;
+    sp.point.s = s_ + sg;
+    sp.point.ds = sg;
+    sp.point.multipliers_estimated = fat.multipliers;
+    sp.point.n_unstable_estimated = -1;  // on the circle
+    sp.tangent = at.t;
+    sp.param_lo = std::min(plo, phi);
+    sp.param_hi = std::max(plo, phi);
+    sp.s_lo = s_ + blo;
+    sp.s_hi = s_ + bhi;
+    sp.test_value = test;
+    sp.location_iterations += its;
+    f->sigma = sg;
+    f->at_reliable = true;
+    return m.str();
   }
 
   // A PD/LPC/NS candidate next to an unreliable orbit, not located: its
@@ -1293,6 +1459,7 @@ class Runner {
     }
   }
 
+  const VectorField& vf_;
   Engine* eng_;
   PeriodicOptions o_;
   OrbitObserver obs_;
@@ -1392,6 +1559,7 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   if (!(product_floquet_above > 1.0)) return fail("product_floquet_above must be > 1");
   if (!(trivial_tol > 0.0)) return fail("trivial_tol must be > 0");
   if (max_unexplained_retries < 0) return fail("max_unexplained_retries must be >= 0");
+  if (reconcile_split < 0 || reconcile_split == 1) return fail("reconcile_split must be 0 or >= 2");
   if (max_backtracks < 0) return fail("max_backtracks must be >= 0");
   if (backtrack_steps < 1) return fail("backtrack_steps must be >= 1");
   if (!(location_tol > 0.0)) return fail("location_tol must be > 0");
@@ -1569,10 +1737,7 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
     }
     // ln|mu_k| on the mesh split `times` times (NaN where not computed).
     const auto crossing = [&](const PeriodicOrbit& o, FloquetResult* f, int times) {
-      if (o.profile.cols() == 0) return std::numeric_limits<double>::quiet_NaN();
-      *f = SplitMeshMultipliers(vf, o, times, options.tol_stability);
-      if (!f->ok || f->multipliers.size() <= k) return std::numeric_limits<double>::quiet_NaN();
-      return std::log(std::abs(f->multipliers[k]));
+      return SplitCrossing(vf, o, k, times, options.tol_stability, f);
     };
     // The pair of consecutive points where that multiplier crosses (the
     // points between before and at, if any, are of unknown stability: their
@@ -1648,7 +1813,7 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
     // past a fold the one through +1 can be followed by one through -1
     // within a step of the branch, the car's near 463.5209 N m at 5 deg).
     const Complex mu = fat.multipliers[k];
-    const bool pair = std::abs(mu.imag()) > 1e-12 * std::abs(mu);
+    const bool pair = CircleCrossingType(mu) == PointType::kNeimarkSacker;
     if (pair != (delta == 2)) {
       std::ostringstream m;
       m << "not located (the multiplier on the circle at the located orbit, " << mu.real()
@@ -1657,8 +1822,7 @@ int LocateEstimatedStabilityChanges(const VectorField& vf, PeriodicBranch* branc
       note(*c, m.str());
       continue;
     }
-    sp.type = pair ? PointType::kNeimarkSacker
-                   : mu.real() > 0.0 ? PointType::kFoldOfCycles : PointType::kPeriodDoubling;
+    sp.type = CircleCrossingType(mu);
     sp.test_name = sp.type == PointType::kFoldOfCycles     ? "estimated_fold_of_cycles"
                    : sp.type == PointType::kPeriodDoubling ? "estimated_period_doubling"
                                                            : "estimated_neimark_sacker";

@@ -812,38 +812,39 @@ TEST(CarOrbits, StabilityReturnIsLocatedOnEachSteepSegmentWhereCvodeHasItOnTheCi
   }
 }
 
-// At 5 deg the branch turns at Md = 463.521571 (T = 44.72 s, on its way to
-// the vertical segment): there a multiplier passes through -1 (PD) and,
-// 0.011 s of period later, the fold's through +1 (LPC), within one step
-// however often it is halved, so n_unstable is 1 at both ends of that step.
-// Each is judged by the orbit corrected between them (n_unstable 0) and
-// reported: PD 1 -> 0, LPC 0 -> 1. Independent reference: CVODE's
-// monodromy of each labelled (refined) orbit agrees with the collocation's
-// and has the multiplier on the circle, -1 and +1, to within the
-// refinement's shift of the orbit at its fixed period (measured
-// -1.0000490 and 0.9998813; asserted 1e-3, against the neighbouring
-// points' dominant moduli of 1.5 and 6.9).
-TEST(CarOrbits, Gamma5PeriodDoublingAndFoldInOneStepAreReportedAsCvodeHasThem) {
-  const OrbitStudyResult& r = Study5();
+// A PD and an LPC of the 5 deg branch within one step (n_unstable the same
+// at both ends of it), near md and period: each with its own change, and
+// CVODE's monodromy of each labelled (refined) orbit agreeing with the
+// collocation's, with the multiplier on the circle (-1, +1) to `circle`.
+struct OneStepPair {
+  double md, period;
+  int pd_before, pd_after, lpc_before, lpc_after;
+  bool pd_first;
+  const char* message;  // in both points' messages
+  double circle;
+};
+void ExpectOneStepPair(const OrbitStudyResult& r, const OneStepPair& e) {
+  SCOPED_TRACE(e.period);
   ASSERT_FALSE(r.branches.empty());
   const PeriodicBranch& branch = r.branches[0].result.branch;
   const OrbitSpecialPoint* pd = nullptr;
   const OrbitSpecialPoint* lpc = nullptr;
   for (const OrbitSpecialPoint& sp : branch.special_points) {
-    if (std::abs(sp.point.param - 463.521571) > 1e-5 || std::abs(sp.point.period - 44.72) > 0.02)
+    if (std::abs(sp.point.param - e.md) > 1e-5 || std::abs(sp.point.period - e.period) > 0.02)
       continue;
     if (sp.type == PointType::kPeriodDoubling) pd = &sp;
     if (sp.type == PointType::kFoldOfCycles) lpc = &sp;
   }
   ASSERT_NE(pd, nullptr);
   ASSERT_NE(lpc, nullptr);
-  EXPECT_EQ(pd->n_unstable_before, 1);
-  EXPECT_EQ(pd->n_unstable_after, 0);
-  EXPECT_EQ(lpc->n_unstable_before, 0);
-  EXPECT_EQ(lpc->n_unstable_after, 1);
+  EXPECT_EQ(pd->n_unstable_before, e.pd_before);
+  EXPECT_EQ(pd->n_unstable_after, e.pd_after);
+  EXPECT_EQ(lpc->n_unstable_before, e.lpc_before);
+  EXPECT_EQ(lpc->n_unstable_after, e.lpc_after);
   EXPECT_EQ(pd->point.step, lpc->point.step);  // in one step
-  EXPECT_LT(pd->point.period, lpc->point.period);
-  EXPECT_NE(pd->message.find("2 in one step"), std::string::npos) << pd->message;
+  EXPECT_EQ(pd->point.period < lpc->point.period, e.pd_first);
+  for (const OrbitSpecialPoint* sp : {pd, lpc})
+    EXPECT_NE(sp->message.find(e.message), std::string::npos) << sp->message;
   int checked = 0;
   for (const LabelledOrbit& lo : r.labelled) {
     if (lo.special_point < 0) continue;
@@ -859,10 +860,49 @@ TEST(CarOrbits, Gamma5PeriodDoublingAndFoldInOneStepAreReportedAsCvodeHasThem) {
     ASSERT_EQ(cv.size(), 5);
     double best = std::numeric_limits<double>::infinity();
     for (int i = 1; i < 5; ++i) best = std::min(best, std::abs(cv[i] - target));
-    EXPECT_LT(best, 1e-3) << lo.label << " T " << lo.point.period;
+    EXPECT_LT(best, e.circle) << lo.label << " T " << lo.point.period;
     ++checked;
   }
   EXPECT_EQ(checked, 2);
+}
+
+// Two turns of the 5 deg branch on its way to the vertical segment.
+// - Md = 463.521571 (T = 44.72 s): a multiplier passes through -1 (PD) and,
+//   0.011 s of period later, the fold's through +1 (LPC), within one step
+//   however often it is halved. Each is judged by the orbit corrected
+//   between them (n_unstable 0): PD 1 -> 0, LPC 0 -> 1. CVODE's multiplier
+//   on the circle: -1.0000490 and 0.9998813, to within the refinement's
+//   shift of the orbit at its fixed period (asserted 1e-3, against the
+//   neighbouring points' dominant moduli of 1.5 and 6.9).
+// - Md = 463.520866 (T = 51.91 s): a real multiplier falls from 45 to -62
+//   within one step, through +1 (LPC, 1 -> 0) and 3e-4 s of period later
+//   through -1 (PD, 0 -> 1). The orbits where the branch's test functions
+//   vanish have unreliable plain multipliers (the trivial one off by 0.57
+//   and 0.16: a multiplier sweeping past +1 makes the eigenvalues very
+//   ill-conditioned, condition number ~1e9). They are judged by the split
+//   mesh's multipliers of the orbit between them and located again where
+//   the crossing multiplier of the split mesh is on the circle
+//   (PeriodicOptions::reconcile_split; with 0 both are dropped as
+//   unexplained: checked), its multipliers reported as multipliers_estimated.
+//   CVODE agrees per shooting segment at rtol 1e-13; its multiplier there
+//   is 1.00011 and -0.99989: the multiplier moves by ~1e2 over 0.016 s of
+//   period, so 1e-3 of it is ~1.5e-7 s of period.
+TEST(CarOrbits, Gamma5TwoStabilityChangesWithinOneStepAreReportedAsCvodeHasThem) {
+  const OrbitStudyResult& r = Study5();
+  ExpectOneStepPair(r, {463.521571, 44.72, 1, 0, 0, 1, true, "2 in one step", 1e-3});
+  ExpectOneStepPair(r, {463.520866, 51.9115, 0, 1, 1, 0, false,
+                        "located again on the multipliers of the mesh split 8 times", 1e-3});
+  for (const OrbitSpecialPoint& sp : r.branches[0].result.branch.special_points) {
+    if (std::abs(sp.point.period - 51.9115) > 1e-3 || !IsCycleBifurcation(sp.type)) continue;
+    EXPECT_FALSE(sp.point.multipliers_reliable);
+    // The split mesh's: the trivial one first (within trivial_tol, as the
+    // location requires; 1.7e-6 measured), then the one on the circle (its
+    // ln|mu| is the located zero, to 1e-10 in arclength).
+    ASSERT_GE(sp.point.multipliers_estimated.size(), 2);
+    EXPECT_LT(std::abs(sp.point.multipliers_estimated[0] - 1.0), 1e-2);
+    EXPECT_NEAR(sp.point.multipliers_estimated[1].real(),
+                sp.type == PointType::kFoldOfCycles ? 1.0 : -1.0, 1e-6);
+  }
 }
 
 // The labelled orbits of the 5 deg branch's near-vertical segment at

@@ -20,10 +20,21 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 // the refined solution until the crossings stay on mesh points (they move
 // with the solution); the constraints are tried in order (a special point
 // on a fold or on the near-vertical segment is singular at fixed Md, not at
-// fixed T). Then, while the trivial multiplier is off by more than
-// `trivial_goal` and ntst <= max_ntst / 2, the same on twice the intervals:
-// the trivial multiplier's distance from 1 is the a-posteriori error of the
-// collocation monodromy that the CVODE check compares.
+// fixed T). Then, while the orbit's error indicator is above
+// `trivial_goal` and ntst <= max_ntst / 2, the same on twice the intervals.
+// The indicator is the larger of the trivial multiplier's distance from 1
+// (as the orbit reports it) and |M f - f| / |f| with f = f(u(0)) (the exact
+// monodromy M maps the orbit's direction to itself): both are errors of the
+// collocation monodromy that the CVODE check compares, along the orbit's
+// direction. Either alone can hide the error: next to a fold of cycles the
+// reported trivial multiplier is the deflated one, which is no error
+// indicator (on the car's LPC at 463.520866 N m, gamma = 5 deg, on 240
+// intervals it was off by 2e-10, |M f - f| / |f| 2.5e-4, and the check
+// found the factors 1.3e-5 from CVODE's), and the plain one is off by
+// ~sqrt(d) for an error d of M (5e-6 on the car's 5 deg LPC at 463.578 N m
+// against 5e-11 for the other two: it would refine every fold to
+// max_ntst). *trivial_by_ntst gets the plain trivial multiplier's distance
+// from 1 on each mesh.
 bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max_ntst,
             double trivial_goal, const std::vector<OrbitConstraint>& constraints,
             const PeriodicOptions& po, OrbitPoint* out, std::string* why,
@@ -64,8 +75,17 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     *out = p;
     have = true;
     base = p.orbit;
-    trivial_by_ntst->push_back({nt, p.trivial_distance});
-    if (p.trivial_distance <= trivial_goal || 2 * nt > max_ntst) return true;
+    const FloquetResult f = FloquetMultipliers(vf, p.orbit, po.param_index, po.tol_stability, false);
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    double indicator = kInf;
+    Eigen::VectorXd f0(vf.dim());
+    if (f.ok && vf.F(p.orbit.profile.col(0), p.orbit.params, &f0) == EvalStatus::kOk &&
+        f0.norm() > 0.0) {
+      const double residual = (f.monodromy * f0 - f0).norm() / f0.norm();
+      if (std::isfinite(residual)) indicator = std::max(p.trivial_distance, residual);
+    }
+    trivial_by_ntst->push_back({nt, f.ok ? f.trivial_distance : kInf});
+    if (indicator <= trivial_goal || 2 * nt > max_ntst) return true;
   }
 }
 

@@ -165,7 +165,10 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 // finer one's non-trivial multiplier nearest the unit circle farther from
 // it (in |ln |mu||) than the two sets differ there (their difference is
 // the coarser one's error, a bound on the finer one's where the
-// discretisation converges); -1 where not. A separate estimate: it changes
+// discretisation converges); -1 where not. A PD, LPC or NS point that
+// already carries multipliers_estimated (located on the split mesh: by
+// LocateEstimatedStabilityChanges, or located again by the continuation,
+// PeriodicOptions::reconcile_split) keeps them. A separate estimate: it changes
 // nothing else on the branch (no detection, no step control). Returns the
 // number of points estimated. Throws std::invalid_argument ("branch",
 // "split") on a null branch or split < 1.
@@ -460,11 +463,24 @@ struct PeriodicOptions {
   // (PeriodicDiagnostics::unexplained says where and why in both cases).
   // Neither is located before the last retry (an NS is: whether its pair is
   // complex decides), and one next to an unreliable orbit never is (its
-  // bracket is what unexplained gives then). A located LPC is judged by its
+  // bracket is what unexplained gives then), unless two or more are in one
+  // step that the split mesh judges (reconcile_split). A located LPC is judged by its
   // own trivial multiplier or, where that is off, by the mean of its two
   // multipliers nearest 1 (at a fold the multiplier 1 is double: the
   // collocation error d splits it by ~sqrt(d), their mean by O(d)).
   int max_unexplained_retries = 3;
+  // Two or more PD/LPC/NS located in one step (after its retries) are
+  // judged by the orbits corrected between them (n_unstable on each side).
+  // Where those orbits' own multipliers are unreliable, by
+  // SplitMeshMultipliers with this split instead (its trivial multiplier
+  // within trivial_tol); a located one whose own orbit is unreliable is
+  // located again, where the crossing multiplier of the split mesh is on the
+  // circle (its multipliers_estimated). Two or more candidates in a step
+  // with an unreliable end are located and judged so too where the split
+  // mesh gives both ends the same n_unstable (a stability excursion within
+  // the step, which EstimateUnreliableStability between the branch's points
+  // cannot see). 0: none of this (such points are dropped as unexplained).
+  int reconcile_split = 8;
   // Backtracking: a step that fails below ds_min (where the run would stop
   // with kStepTooSmall) resumes from the accepted point k backtrack_steps
   // steps before the last one at the k-th backtrack of the run, with the
