@@ -1137,10 +1137,28 @@ class Runner {
       double sg = sigma_b, lo = 0, hi = sigma_b;
       int its = 0;
       std::string msg;
-      const bool conv =
+      bool conv =
           LocateRoot(eng_, o_, &res_->diagnostics, a, b, sigma_b, ga, gb, ts.value,
                      ts.needs_floquet, &at, &sg, &lo, &hi, &its, &msg);
-      if (its == 0 || at.u.size() == 0) continue;
+      if (its == 0 || at.u.size() == 0) {
+        // No trial corrected (the car's front-wheel standstill passages at
+        // 5 deg on the 0.7 ds path, where the wheel speed's minimum crosses
+        // zero). A PD/LPC/NS is dropped, saying so; a nonsmooth event is
+        // still one, reported at the end of the step nearer the crossing.
+        const std::string why = "location failed" + (msg.empty() ? std::string() : ": " + msg);
+        if (ts.expected_delta > 0) {
+          found.push_back(Unlocated(ts, a, b, sigma_b, why + " (not located)"));
+          continue;
+        }
+        const bool at_a = std::abs(ga) <= std::abs(gb);
+        at = at_a ? a : b;
+        sg = at_a ? 0.0 : sigma_b;
+        lo = 0.0;
+        hi = sigma_b;
+        conv = false;
+        msg = why + "; the orbit at the " + (at_a ? "start" : "end") +
+              " of the step, the nearer one by the test function";
+      }
       if (ts.type == PointType::kNeimarkSacker &&
           !NsPairIsComplex(at.floquet.multipliers, at.floquet.trivial_index))
         continue;  // neutral saddle of the Poincare map
@@ -1408,7 +1426,8 @@ class Runner {
 
   // A PD/LPC/NS candidate next to an unreliable orbit, not located: its
   // bracket (a, b) and why it is dropped.
-  Found Unlocated(const TestSpec& ts, const State& a, const State& b, double sigma_b) {
+  Found Unlocated(const TestSpec& ts, const State& a, const State& b, double sigma_b,
+                  const std::string& reason = "") {
     Found f;
     f.sigma = sigma_b;
     f.unexplained = true;
@@ -1422,10 +1441,13 @@ class Runner {
     f.sp.n_unstable_after = b.floquet.n_unstable;
     f.sp.delta_unstable = f.sp.n_unstable_after - f.sp.n_unstable_before;
     std::ostringstream m;
-    m << "n_unstable changes by " << f.sp.delta_unstable << " (expected +-" << ts.expected_delta
-      << "), trivial multiplier off by up to "
-      << std::max(a.floquet.trivial_distance, b.floquet.trivial_distance)
-      << " (above trivial_tol; not located)";
+    if (!reason.empty())
+      m << reason;
+    else
+      m << "n_unstable changes by " << f.sp.delta_unstable << " (expected +-" << ts.expected_delta
+        << "), trivial multiplier off by up to "
+        << std::max(a.floquet.trivial_distance, b.floquet.trivial_distance)
+        << " (above trivial_tol; not located)";
     f.sp.message = m.str();
     const int n = eng_->nn();
     f.sp.point.period = b.u[n];  // for the message

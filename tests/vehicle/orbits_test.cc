@@ -661,6 +661,54 @@ const OrbitStudyResult& Study5Unchecked() {
   return r;
 }
 
+// Where a wheel speed first reaches zero along the orbits (the issue's
+// event: the minimum over the orbit of Omega_f, then of Omega_r, crossing
+// zero on the 5 deg branch's vertical segment at 463.5209 N m) an NSM is
+// recorded on every path. On the path with the first step times 0.7 no
+// trial of the Omega_f event's location corrects (the front tire sticks on
+// its nearly stopped wheel there); the event used to be dropped without a
+// word. It is now reported at the step's end nearer the crossing (by the
+// test function), as a guess, saying so; the step (T 78.866 to 78.837 s)
+// brackets where the default path locates it (78.844 s). Both paths'
+// Omega_r events are located, 9e-4 s of period and 1e-9 N m apart: the
+// paths' meshes differ, and the collocation does not resolve these
+// standstill orbits (README); asserted 0.01 s and 5e-8 N m.
+TEST(CarOrbits, WheelStandstillEventsAreRecordedOnEveryPath) {
+  const OrbitBranchRun& b = Study5Unchecked().branches[0];
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  PeriodicOptions o = DefaultOrbitOptions5();
+  o.p_min = 460.0;
+  o.p_max = 464.0;
+  o.ds *= 0.7;
+  const PeriodicResult r = ContinueOrbitsFromHopf(vf, b.hopf, o);
+  EXPECT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  const auto find = [](const PeriodicBranch& br, const std::string& test) {
+    const OrbitSpecialPoint* hit = nullptr;
+    for (const OrbitSpecialPoint& sp : br.special_points)
+      if (sp.type == PointType::kNonsmooth && sp.test_name == test && hit == nullptr) hit = &sp;
+    return hit;
+  };
+  for (const std::string test : {"graze_min:Omega_f", "graze_min:Omega_r"}) {
+    SCOPED_TRACE(test);
+    const OrbitSpecialPoint* here = find(r.branch, test);
+    const OrbitSpecialPoint* there = find(b.result.branch, test);
+    ASSERT_NE(there, nullptr);
+    ASSERT_NE(here, nullptr);
+    EXPECT_NEAR(here->point.param, there->point.param, 5e-8);
+    if (here->status == SpecialPointStatus::kConverged) {
+      EXPECT_NEAR(here->point.period, there->point.period, 0.01);
+      continue;
+    }
+    EXPECT_EQ(test, "graze_min:Omega_f");
+    EXPECT_NE(here->message.find("location failed"), std::string::npos) << here->message;
+    // Within the step it ends (the point before it in the branch).
+    ASSERT_GE(here->index, 1);
+    const double t0 = r.branch.points[static_cast<size_t>(here->index - 1)].period;
+    EXPECT_GE(there->point.period, std::min(t0, here->point.period));
+    EXPECT_LE(there->point.period, std::max(t0, here->point.period));
+  }
+}
+
 // Where the branch's multipliers have lost the trivial one (the steep
 // segments after the grazing points, ntst 80: 5 deg at 463.5209 N m, 10 deg
 // at 488.5133, 15 deg at 515.18), the study reports the estimate of
