@@ -254,6 +254,33 @@ TEST(CombinedSlipFromVelocity, FiniteAndContinuousThroughZeroWheelSpeed) {
   EXPECT_NEAR(p.forces.Fy, m.forces.Fy, 1e-6);
 }
 
+// Where a wheel turns back while its tire sticks (the car's front wheel on
+// its standstill orbits: r Omega, v_x, v_y pass through 0 together, the
+// slips s / |r Omega| staying inside the ellipse), the forces have the
+// same limit from both sides but the aligning moment flips sign with the
+// rolling direction ((B31) with (B11)): the field jumps by 2 Mz in the yaw
+// and lateral equations however close to standstill, so the orbit's
+// monodromy needs a saltation matrix there (README). In total sliding Mz = 0
+// and nothing jumps (FiniteAndContinuousThroughZeroWheelSpeed).
+TEST(CombinedSlipFromVelocity, AligningMomentFlipsThroughStandstillWhileSticking) {
+  const TireParams tp;
+  const double sx = 0.01, sy = 0.02;  // inside the ellipse at kFz
+  for (double eps : {1e-3, 1e-9, 1e-15}) {
+    // Forward: r Omega = eps, s = (r Omega - v_x, -v_y) = eps (sx, sy);
+    // backward: r Omega = -eps, the same s / |r Omega|.
+    const TireState<double> fw =
+        CombinedSlipFromVelocity(tp, kFz, eps * (1.0 - sx), -eps * sy, eps);
+    const TireState<double> bw =
+        CombinedSlipFromVelocity(tp, kFz, -eps * (1.0 + sx), -eps * sy, -eps);
+    ASSERT_FALSE(fw.total_sliding);
+    ASSERT_FALSE(bw.total_sliding);
+    EXPECT_NEAR(fw.forces.Fx, bw.forces.Fx, 1e-9 * std::abs(fw.forces.Fx)) << eps;
+    EXPECT_NEAR(fw.forces.Fy, bw.forces.Fy, 1e-9 * std::abs(fw.forces.Fy)) << eps;
+    EXPECT_GT(std::abs(fw.forces.Mz), 1.0) << eps;  // N m: a jump of O(a Fy)
+    EXPECT_NEAR(bw.forces.Mz, -fw.forces.Mz, 1e-9 * std::abs(fw.forces.Mz)) << eps;
+  }
+}
+
 TEST(CombinedSlipFromVelocity, UndefinedOnlyAtStandstill) {
   TireParams tp;
   const TireState<double> st = CombinedSlipFromVelocity(tp, kFz, 0.0, 0.0, 0.0);
