@@ -198,6 +198,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                         {"multipliers", Mults(lo.point.multipliers)},
                         {"trivial_distance", Jnum(lo.point.trivial_distance)},
                         {"multipliers_deflated_per_segment", lo.deflated_per_segment()},
+                        {"multipliers_saltated", lo.saltated},
                         {"ntst", lo.point.orbit.ntst()},
                         {"refined", lo.refined},
                         {"rear_saturates", lo.rear_saturates},

@@ -291,6 +291,136 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 
 namespace {
 
+// dx/dtau of mesh interval j's Lagrange interpolant (its ncol + 1 nodes) at
+// tau, which may lie outside the interval (extrapolation); j is taken
+// modulo the intervals, tau shifted by the period with it.
+VectorXd IntervalDerivative(const PeriodicOrbit& o, int j, double tau) {
+  const int nt = o.ntst(), m = o.ncol;
+  while (j < 0) j += nt, tau += 1.0;
+  while (j >= nt) j -= nt, tau -= 1.0;
+  const double t0 = o.mesh[j], h = o.mesh[j + 1] - o.mesh[j];
+  std::vector<double> t(m + 1);
+  for (int i = 0; i <= m; ++i) t[i] = t0 + h * i / m;
+  VectorXd d = VectorXd::Zero(o.profile.rows());
+  for (int i = 0; i <= m; ++i) {
+    double li = 0.0;  // L_i'(tau)
+    for (int l = 0; l <= m; ++l) {
+      if (l == i) continue;
+      double prod = 1.0 / (t[i] - t[l]);
+      for (int q = 0; q <= m; ++q)
+        if (q != i && q != l) prod *= (tau - t[q]) / (t[i] - t[q]);
+      li += prod;
+    }
+    d += li * o.profile.col(j * m + i);
+  }
+  return d;
+}
+
+}  // namespace
+
+SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
+                                    double tol_stability) {
+  ValidateOrbit(vf, orbit);
+  SaltationResult r;
+  const int n = vf.dim(), ns = vf.num_switching(), nt = orbit.ntst(), m = orbit.ncol;
+  if (nt < 3) {
+    r.floquet.message = "needs at least 3 mesh intervals";
+    return r;
+  }
+  CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
+  if (sys.Linearize(sys.Pack(orbit), orbit.params) != EvalStatus::kOk || !sys.Factor()) {
+    r.floquet.message = "the collocation system cannot be factored at the orbit";
+    return r;
+  }
+  const std::vector<MatrixXd> transfer = sys.TransferMatrices();
+  if (!internal::AllFinite(transfer)) {
+    r.floquet.message = "non-finite transfer matrices";
+    return r;
+  }
+  std::vector<MatrixXd> factors;
+  VectorXd ha(ns), hb(ns), hx(ns), hp(ns), hm(ns);
+  for (int j = 0; j < nt; ++j) {
+    factors.push_back(transfer[j]);
+    if (ns == 0) continue;
+    vf.Switching(orbit.profile.col(j * m), orbit.params, &ha);
+    vf.Switching(orbit.profile.col((j + 1) * m), orbit.params, &hb);
+    for (int k = 0; k < ns; ++k) {
+      // A crossing within (t_j, t_j+1], once (one at a mesh point is the
+      // interval's that ends there).
+      if (!((ha[k] < 0.0 && hb[k] >= 0.0) || (ha[k] > 0.0 && hb[k] <= 0.0))) continue;
+      ++r.crossings;
+      double lo = orbit.mesh[j], hi = orbit.mesh[j + 1];
+      const double sign_lo = ha[k] < 0.0 ? -1.0 : 1.0;
+      for (int it = 0; it < 60 && hb[k] != 0.0; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        vf.Switching(orbit.Evaluate(mid), orbit.params, &hx);
+        ((hx[k] < 0.0 ? -1.0 : 1.0) == sign_lo ? lo : hi) = mid;
+      }
+      const double tc = hb[k] == 0.0 ? orbit.mesh[j + 1] : 0.5 * (lo + hi);
+      // The field's limits either side along the orbit: at a mesh point the
+      // derivatives of the interpolants of the intervals that end and start
+      // there; inside an interval (whose interpolant straddles the jump),
+      // those of its neighbours extrapolated to the crossing. A crossing at
+      // the interval's start (a round-off sign at the mesh point) is the
+      // previous one's end.
+      const double hj = orbit.mesh[j + 1] - orbit.mesh[j];
+      const bool at_start = tc - orbit.mesh[j] <= 1e-9 * hj;
+      const bool at_end = orbit.mesh[j + 1] - tc <= 1e-9 * hj;
+      const int c = at_start ? j - 1 : j;  // the interval the crossing ends or lies in
+      const bool at_mesh_point = at_start || at_end;
+      const VectorXd fm = IntervalDerivative(orbit, at_mesh_point ? c : c - 1, tc) / orbit.period;
+      const VectorXd fp = IntervalDerivative(orbit, c + 1, tc) / orbit.period;
+      // The switching function's gradient there (central differences).
+      const VectorXd xc = orbit.Evaluate(tc);
+      VectorXd g(n);
+      for (int i = 0; i < n; ++i) {
+        const double d = 1e-7 * std::max(1.0, std::abs(xc[i]));
+        VectorXd xp = xc, xm = xc;
+        xp[i] += d;
+        xm[i] -= d;
+        vf.Switching(xp, orbit.params, &hp);
+        vf.Switching(xm, orbit.params, &hm);
+        g[i] = (hp[k] - hm[k]) / (2.0 * d);
+      }
+      const double gm = g.dot(fm), gp = g.dot(fp);
+      // Transversal from both sides; a grazing or sliding passage gets none.
+      if (!(gm * gp > 0.0) || !(std::abs(gm) > 1e-8 * g.norm() * fm.norm()) || !fm.allFinite() ||
+          !fp.allFinite()) {
+        ++r.skipped;
+        continue;
+      }
+      const double jump = (fp - fm).norm() / std::max(fm.norm(), fp.norm());
+      r.largest_jump = std::max(r.largest_jump, jump);
+      ++r.saltations;
+      // S = I + (f+ - f-) g^T / (g^T f-) (Leine and Nijmeijer, Dynamics and
+      // Bifurcations of Non-Smooth Mechanical Systems, 2004, ch. 2).
+      MatrixXd sm = MatrixXd::Identity(n, n) + (fp - fm) * g.transpose() / gm;
+      // After the crossing interval's transfer matrix (before T_j where the
+      // crossing is at t_j).
+      factors.insert(c == j ? factors.end() : factors.end() - 1, std::move(sm));
+    }
+  }
+  const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
+  VectorXcd mu;
+  if (pe.converged) {
+    mu = pe.values;
+  } else {
+    MatrixXd prod = MatrixXd::Identity(n, n);
+    for (const MatrixXd& f : factors) prod = f * prod;
+    Eigen::EigenSolver<MatrixXd> es(prod, false);
+    if (es.info() != Eigen::Success) {
+      r.floquet.message = "the eigenvalue solver failed";
+      return r;
+    }
+    mu = es.eigenvalues();
+  }
+  r.floquet = ClassifyMultipliers(mu, tol_stability);
+  if (r.floquet.ok) r.floquet.message = "ok";
+  return r;
+}
+
+namespace {
+
 // The modulus of the non-trivial multiplier nearest the unit circle
 // (internal::NearestUnitCircle); 1 for n = 1.
 double NearestCircle(const VectorXcd& mu) {

@@ -188,6 +188,32 @@ struct QuinticWithTwistedMode {
   void Switching(const Vec<T, 4>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
 
+// r' = r (1 - r^2), theta' = w0 + c theta with theta = atan2(y, x) in
+// (-pi, pi]: on the orbit r = 1 the angular speed jumps from w0 + c pi to
+// w0 - c pi where it crosses the negative x axis (the switching function
+// y, which it also crosses at theta = 0, where the field is continuous).
+// T = ln((w0 + c pi) / (w0 - c pi)) / c; the radial multiplier exp(-2 T).
+struct SawtoothOscillator {
+  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 1;
+  double w0 = 1.0, c = 0.1;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {{"y", "1", ""}}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>&, Vec<T, 2>* dx) const {
+    using std::atan2;
+    const T rad = 1.0 - (x[0] * x[0] + x[1] * x[1]);
+    const T om = w0 + c * atan2(x[1], x[0]);
+    (*dx)[0] = rad * x[0] - om * x[1];
+    (*dx)[1] = rad * x[1] + om * x[0];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 2>& x, const Vec<T, 1>&, Vec<T, 1>* h) const {
+    (*h)[0] = x[1];
+  }
+};
+
 // Two uncoupled oscillators; the second one's growth rate is mu - 0.1.
 struct TwoOscillators {
   static constexpr int kDim = 4, kNumParams = 1, kNumSwitching = 0;
@@ -1557,6 +1583,71 @@ TEST(PeriodicOptions, InvalidInputThrowsNamingTheField) {
   }
   HopfResult not_converged;
   EXPECT_THROW(ContinueOrbitsFromHopf(vf, not_converged, ok), std::invalid_argument);
+}
+
+// Where the field jumps across a switching surface, the flow's monodromy
+// includes the saltation matrix S = I + (f+ - f-) g^T / (g^T f-) (Leine and
+// Nijmeijer 2004), which the collocation's transfer matrices alone miss.
+// On SawtoothOscillator's exact orbit (mesh points at its two crossings of
+// y = 0): exact multipliers 1 and exp(-2 T). Without S the trivial one comes
+// out as the ratio of the angular speeds across the jump, (w0 - c pi) /
+// (w0 + c pi) = 0.522 or its inverse; with it, 1 to the discretisation's
+// error, which converges: on Gauss points as h^4 (the one-sided limits'
+// extrapolation; 9.1e-7, 6.4e-8, 4.2e-9 on 40, 80, 160 intervals), on Radau
+// points as h^2 (2.8e-5, 7.1e-6, 1.8e-6: its last collocation point is
+// the jump itself). The radial multiplier exp(-2 T) to 1e-8.
+TEST(SaltatedMultipliers, RestoreTheTrivialMultiplierAcrossAJumpOfTheField) {
+  const SawtoothOscillator so;
+  const VectorField vf = MakeVectorField(so);
+  const double w0 = so.w0, c = so.c;
+  const double t1 = std::log((kPi + w0 / c) / (w0 / c)) / c;  // theta from 0 to pi
+  const double period = std::log((w0 + c * kPi) / (w0 - c * kPi)) / c;
+  const auto orbit = [&](int half, CollocationPoints points) {
+    PeriodicOrbit o;
+    o.ncol = 4;
+    o.points = points;
+    o.mesh.resize(2 * half + 1);
+    for (int j = 0; j <= half; ++j) {
+      o.mesh[j] = (t1 / period) * j / half;
+      o.mesh[half + j] = t1 / period + (1.0 - t1 / period) * j / half;
+    }
+    o.period = period;
+    o.params = VectorXd::Zero(1);
+    o.profile.resize(2, 2 * half * o.ncol + 1);
+    for (int k = 0; k < o.profile.cols(); ++k) {
+      const double t = o.NodeTime(k) * period;
+      const double th = t <= t1 ? (w0 / c) * (std::exp(c * t) - 1.0)
+                                : (-kPi + w0 / c) * std::exp(c * (t - t1)) - w0 / c;
+      o.profile.col(k) << std::cos(th), std::sin(th);
+    }
+    return o;
+  };
+  const double ratio = (w0 - c * kPi) / (w0 + c * kPi);
+  const auto expect = [&](const PeriodicOrbit& o, double trivial_bound) {
+    SCOPED_TRACE(o.ntst());
+    const FloquetResult plain = FloquetMultipliers(vf, o, 0, 1e-6, false);
+    ASSERT_TRUE(plain.ok) << plain.message;
+    const std::complex<double> lost = plain.multipliers[0];
+    EXPECT_LT(std::min(std::abs(lost - ratio), std::abs(lost - 1.0 / ratio)), 1e-3)
+        << plain.multipliers.transpose();
+    const SaltationResult sr = SaltatedMultipliers(vf, o);
+    ASSERT_TRUE(sr.floquet.ok) << sr.floquet.message;
+    EXPECT_EQ(sr.crossings, 2);
+    EXPECT_EQ(sr.saltations, 2);
+    EXPECT_EQ(sr.skipped, 0);
+    // |f+ - f-| / |f| at the jump: 2 c pi / (w0 + c pi).
+    EXPECT_NEAR(sr.largest_jump, 2.0 * c * kPi / (w0 + c * kPi), 1e-6);
+    EXPECT_LT(sr.floquet.trivial_distance, trivial_bound) << sr.floquet.multipliers.transpose();
+    ASSERT_EQ(sr.floquet.multipliers.size(), 2);
+    const double radial = sr.floquet.multipliers[1 - sr.floquet.trivial_index].real();
+    EXPECT_NEAR(radial, std::exp(-2.0 * period), 1e-8 * std::exp(-2.0 * period));
+  };
+  expect(orbit(40, CollocationPoints::kGauss), 1e-6);
+  expect(orbit(80, CollocationPoints::kRadau), 1e-5);
+  // The convergence on Radau points: halving h divides the error by ~4.
+  const double d1 = SaltatedMultipliers(vf, orbit(20, CollocationPoints::kRadau)).floquet.trivial_distance;
+  const double d2 = SaltatedMultipliers(vf, orbit(40, CollocationPoints::kRadau)).floquet.trivial_distance;
+  EXPECT_GT(d1 / d2, 3.0) << d1 << " " << d2;
 }
 
 }  // namespace

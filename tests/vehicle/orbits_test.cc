@@ -500,14 +500,18 @@ TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
 // The end point at 550 N m, beyond the front wheel's reversal: the labelled
 // orbit's refinement on meshes moved onto the switching crossings fails
 // there at every size (Newton), and it is refined on the equidistributed
-// mesh alone. Its trivial multiplier does not converge with the mesh: here
-// 3.6e-4 and 3.9e-4 off on 240 and 480 intervals (Newton fails on 960), on
-// the fig9bg path 4.95e-4, 3.98e-4, 3.84e-4, 3.86e-4 on 240 to 1920 (a
-// smooth orbit's would fall ~2^7 per doubling on Radau points), and the
-// message says so.
-// The collocation monodromy, like CVODE's (the test above), is not defined
-// through the standstill, where the field is not Lipschitz.
-TEST(CarOrbits, StandstillEndPointRefinesWithoutConvergingItsTrivialMultiplier) {
+// mesh alone. Its plain trivial multiplier does not converge with the mesh:
+// here 3.6e-4 and 3.9e-4 off on 240 and 480 intervals (Newton fails on
+// 960), on the fig9bg path 4.95e-4, 3.98e-4, 3.84e-4, 3.86e-4 on 240 to
+// 1920 (a smooth orbit's would fall ~2^7 per doubling on Radau points), and
+// the message says so. The reason: the field jumps where the front wheel
+// turns back while its tire sticks (the aligning moment flips sign,
+// CombinedSlipFromVelocity.AligningMomentFlipsThroughStandstillWhileSticking),
+// and the transfer matrices miss the saltation matrix there. With it
+// (SaltatedMultipliers) the trivial multiplier is off by 2.6e-5 here and
+// 6e-6 on the fig9bg path's 1920 intervals: reported so, against the exact
+// 1 (asserted 1e-4, where the plain one stays above 3e-4 on every mesh).
+TEST(CarOrbits, StandstillEndPointNeedsTheSaltationWhereTheFrontWheelTurnsBack) {
   OrbitStudyOptions o;
   o.from = 486.0;
   o.to = 489.0;
@@ -524,8 +528,13 @@ TEST(CarOrbits, StandstillEndPointRefinesWithoutConvergingItsTrivialMultiplier) 
   EXPECT_GE(ep->point.orbit.ntst(), 480);
   EXPECT_NE(ep->message.find("trivial multiplier off by"), std::string::npos) << ep->message;
   EXPECT_NE(ep->message.find(" on 240, "), std::string::npos) << ep->message;  // two sizes or more
-  // Far from the goal (1e-7): above 1e-5 on the finest mesh.
-  EXPECT_GT(ep->point.trivial_distance, 1e-5) << ep->message;
+  const FloquetResult plain =
+      FloquetMultipliers(MakeVectorField(SingleTrack5()), ep->point.orbit, 0, 1e-6, false);
+  EXPECT_GT(plain.trivial_distance, 3e-4);
+  EXPECT_TRUE(ep->saltated) << ep->message;
+  EXPECT_NE(ep->message.find("saltation"), std::string::npos) << ep->message;
+  EXPECT_LT(ep->point.trivial_distance, 1e-4) << ep->message;
+  EXPECT_TRUE(ep->point.stable);
 }
 
 // The passage through the near-singular stretch does not hang on the
@@ -988,9 +997,18 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
     } else {
       EXPECT_FALSE(lo.check.agree) << lo.check.message;
       EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
-      // Their trivial multiplier is lost (refinement failed): the stability
-      // is flagged, with the branch's estimate beside it.
-      EXPECT_FALSE(lo.point.multipliers_reliable) << lo.message;
+      // Their trivial multiplier is lost on the branch's mesh (refinement
+      // failed). Where the saltation matrices at the wheels' reversals bring
+      // it back (T = 76.46 s: 0.054 -> 7.4e-4), those multipliers are
+      // reported, with the stability the branch's estimate has; else the
+      // stability is flagged. The estimate is beside it either way.
+      if (lo.saltated) {
+        EXPECT_TRUE(lo.point.multipliers_reliable) << lo.message;
+        EXPECT_NE(lo.message.find("saltation"), std::string::npos) << lo.message;
+        EXPECT_EQ(lo.point.n_unstable, lo.point.n_unstable_estimated) << lo.message;
+      } else {
+        EXPECT_FALSE(lo.point.multipliers_reliable) << lo.message;
+      }
       EXPECT_EQ(lo.point.multipliers_estimated.size(), 5);
       ++standstill;
     }

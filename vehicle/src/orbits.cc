@@ -293,6 +293,34 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       lo.message = "refinement failed: " + why;
     }
     const PeriodicOrbit& o = lo.point.orbit;
+    // Where the plain trivial multiplier stays off: the field may jump at a
+    // switching crossing (the front wheel turning back while its tire
+    // sticks: the aligning moment flips sign with the rolling direction),
+    // where the flow's monodromy has a saltation matrix that the transfer
+    // matrices alone miss. Reported with them where they bring the trivial
+    // multiplier ten times closer to 1.
+    if (o.profile.cols() > 0 && o.ntst() >= 3) {
+      const FloquetResult plain = FloquetMultipliers(vf, o, po.param_index, po.tol_stability, false);
+      if (plain.ok && plain.trivial_distance > 0.1 * options.monodromy_tol) {
+        const SaltationResult sr = SaltatedMultipliers(vf, o, po.tol_stability);
+        if (sr.floquet.ok && sr.saltations > 0 &&
+            sr.floquet.trivial_distance < 0.1 * plain.trivial_distance) {
+          std::ostringstream m;
+          m.precision(3);
+          m << "multipliers with the saltation matrices at the orbit's " << sr.saltations
+            << " switching crossing(s) (the field jumps by up to " << sr.largest_jump
+            << " of |f| there): the trivial one off by " << sr.floquet.trivial_distance
+            << " (without them " << plain.trivial_distance << ")";
+          lo.message = lo.message.empty() ? m.str() : lo.message + "; " + m.str();
+          lo.point.multipliers = sr.floquet.multipliers;
+          lo.point.trivial_distance = sr.floquet.trivial_distance;
+          lo.point.n_unstable = sr.floquet.n_unstable;
+          lo.point.stable = sr.floquet.n_unstable == 0;
+          lo.point.multipliers_reliable = sr.floquet.trivial_distance <= po.trivial_tol;
+          lo.saltated = true;
+        }
+      }
+    }
     if (lo.point.switching_max.size() >= 2) {
       lo.rear_saturates = lo.point.switching_max[SingleTrack5::kAdhesionRear] >= 0.0;
       lo.front_saturates = lo.point.switching_max[SingleTrack5::kAdhesionFront] >= 0.0;

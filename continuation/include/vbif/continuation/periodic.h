@@ -157,6 +157,32 @@ Eigen::VectorXcd DeflatedProductMultipliers(const std::vector<Eigen::MatrixXd>& 
 FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& orbit, int split,
                                    double tol_stability = 1e-6);
 
+// The collocation multipliers of `orbit` with a saltation matrix at each
+// transversal crossing of a switching surface (between the transfer
+// matrices of the crossing's interval and the next): S = I + (f+ - f-) g^T
+// / (g^T f-), g the switching function's gradient (central differences),
+// f-, f+ the field's limits either side along the orbit (the neighbouring
+// intervals' interpolants extrapolated to the crossing). Where the field
+// jumps across the surface, the monodromy of the flow includes S, which
+// the product of the transfer matrices alone misses: its trivial multiplier
+// stays off by about the jump however fine the mesh (the car's front wheel
+// turning back while its tire sticks, where the aligning moment flips
+// sign; README). Where the field is continuous S is I to the
+// extrapolation's error. The multipliers by the product eigensolver over
+// the transfer matrices and the saltation matrices, not deflated (the
+// trivial one's distance from 1 is the error indicator); a grazing or
+// sliding passage (g^T f- and g^T f+ not of one sign) gets none (skipped).
+struct SaltationResult {
+  FloquetResult floquet;
+  int crossings = 0;   // transversal or not
+  int saltations = 0;  // matrices inserted
+  int skipped = 0;     // crossings not transversal from both sides
+  // Largest |f+ - f-| / max(|f-|, |f+|) over the saltations.
+  double largest_jump = 0.0;
+};
+SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
+                                    double tol_stability = 1e-6);
+
 // The stability of the branch's orbits whose multipliers are not reliable
 // (multipliers_reliable false, profile kept; points and special points):
 // SplitMeshMultipliers with split and 2 split, the finer ones reported as

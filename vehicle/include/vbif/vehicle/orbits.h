@@ -78,6 +78,10 @@ struct LabelledOrbit {
   int special_point = -1;  // index in the branch's special_points, -1 for a requested value
   OrbitPoint point;    // the refined orbit with its multipliers
   bool refined = false;
+  // point's multipliers are SaltatedMultipliers' (the plain trivial one
+  // stayed off, and the saltation matrices at the switching crossings bring
+  // it ten times closer to 1: the field jumps there).
+  bool saltated = false;
   std::string message;
   // Tires over the orbit: whether each exceeds its adhesion ellipse (enters
   // total sliding) somewhere, and the largest switching values.
