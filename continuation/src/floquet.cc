@@ -316,31 +316,24 @@ VectorXd IntervalDerivative(const PeriodicOrbit& o, int j, double tau) {
   return d;
 }
 
-}  // namespace
-
-SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
-                                    double tol_stability) {
-  ValidateOrbit(vf, orbit);
-  SaltationResult r;
+// The collocation's transfer matrices with the saltation matrix of each
+// transversal switching crossing folded into the interval the crossing lies
+// in or ends (S T_j; SaltatedMultipliers): one factor per interval, so that
+// the products over shooting segments compare with CVODE's factors that
+// apply the same matrices at its own crossings (CheckMonodromy). r's counts
+// set, r.floquet untouched; empty where the orbit has fewer than 3
+// intervals (r.floquet.message says why).
+std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit& orbit,
+                                      const std::vector<MatrixXd>& transfer, SaltationResult* r) {
   const int n = vf.dim(), ns = vf.num_switching(), nt = orbit.ntst(), m = orbit.ncol;
   if (nt < 3) {
-    r.floquet.message = "needs at least 3 mesh intervals";
-    return r;
+    r->floquet.message = "needs at least 3 mesh intervals";
+    return {};
   }
-  CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
-  if (sys.Linearize(sys.Pack(orbit), orbit.params) != EvalStatus::kOk || !sys.Factor()) {
-    r.floquet.message = "the collocation system cannot be factored at the orbit";
-    return r;
-  }
-  const std::vector<MatrixXd> transfer = sys.TransferMatrices();
-  if (!internal::AllFinite(transfer)) {
-    r.floquet.message = "non-finite transfer matrices";
-    return r;
-  }
-  std::vector<MatrixXd> factors;
+  std::vector<MatrixXd> factors = transfer;
   VectorXd ha(ns), hb(ns), hx(ns), hp(ns), hm(ns);
+  r->jumps = VectorXd::Zero(ns);
   for (int j = 0; j < nt; ++j) {
-    factors.push_back(transfer[j]);
     if (ns == 0) continue;
     vf.Switching(orbit.profile.col(j * m), orbit.params, &ha);
     vf.Switching(orbit.profile.col((j + 1) * m), orbit.params, &hb);
@@ -348,7 +341,7 @@ SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& 
       // A crossing within (t_j, t_j+1], once (one at a mesh point is the
       // interval's that ends there).
       if (!((ha[k] < 0.0 && hb[k] >= 0.0) || (ha[k] > 0.0 && hb[k] <= 0.0))) continue;
-      ++r.crossings;
+      ++r->crossings;
       double lo = orbit.mesh[j], hi = orbit.mesh[j + 1];
       const double sign_lo = ha[k] < 0.0 ? -1.0 : 1.0;
       for (int it = 0; it < 60 && hb[k] != 0.0; ++it) {
@@ -386,36 +379,76 @@ SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& 
       // Transversal from both sides; a grazing or sliding passage gets none.
       if (!(gm * gp > 0.0) || !(std::abs(gm) > 1e-8 * g.norm() * fm.norm()) || !fm.allFinite() ||
           !fp.allFinite()) {
-        ++r.skipped;
+        ++r->skipped;
         continue;
       }
       const double jump = (fp - fm).norm() / std::max(fm.norm(), fp.norm());
-      r.largest_jump = std::max(r.largest_jump, jump);
-      ++r.saltations;
+      r->largest_jump = std::max(r->largest_jump, jump);
+      r->jumps[k] = std::max(r->jumps[k], jump);
+      ++r->saltations;
       // S = I + (f+ - f-) g^T / (g^T f-) (Leine and Nijmeijer, Dynamics and
-      // Bifurcations of Non-Smooth Mechanical Systems, 2004, ch. 2).
-      MatrixXd sm = MatrixXd::Identity(n, n) + (fp - fm) * g.transpose() / gm;
-      // After the crossing interval's transfer matrix (before T_j where the
-      // crossing is at t_j).
-      factors.insert(c == j ? factors.end() : factors.end() - 1, std::move(sm));
+      // Bifurcations of Non-Smooth Mechanical Systems, 2004, ch. 2), after
+      // the crossing interval's transfer matrix (T_j-1's where the crossing
+      // is at t_j).
+      const MatrixXd sm = MatrixXd::Identity(n, n) + (fp - fm) * g.transpose() / gm;
+      const int at = (c + nt) % nt;
+      factors[at] = sm * factors[at];
     }
   }
+  return factors;
+}
+
+// The multipliers of the product of `factors` (the periodic product
+// eigensolver, or the eigenvalues of the assembled matrix where it does not
+// converge), classified, with monodromy the assembled product.
+FloquetResult ProductFloquet(const std::vector<MatrixXd>& factors, double tol_stability) {
+  FloquetResult r;
+  if (factors.empty()) {
+    r.message = "no factors";
+    return r;
+  }
+  MatrixXd prod = MatrixXd::Identity(factors[0].rows(), factors[0].cols());
+  for (const MatrixXd& f : factors) prod = f * prod;
   const ProductEigenvalues pe = PeriodicProductEigenvalues(factors);
   VectorXcd mu;
   if (pe.converged) {
     mu = pe.values;
   } else {
-    MatrixXd prod = MatrixXd::Identity(n, n);
-    for (const MatrixXd& f : factors) prod = f * prod;
     Eigen::EigenSolver<MatrixXd> es(prod, false);
     if (es.info() != Eigen::Success) {
-      r.floquet.message = "the eigenvalue solver failed";
+      r.message = "the eigenvalue solver failed";
       return r;
     }
     mu = es.eigenvalues();
   }
-  r.floquet = ClassifyMultipliers(mu, tol_stability);
-  if (r.floquet.ok) r.floquet.message = "ok";
+  r = ClassifyMultipliers(mu, tol_stability);
+  r.monodromy = std::move(prod);
+  r.message = r.ok ? "ok" : "non-finite multipliers";
+  return r;
+}
+
+}  // namespace
+
+SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
+                                    double tol_stability) {
+  ValidateOrbit(vf, orbit);
+  SaltationResult r;
+  if (orbit.ntst() < 3) {
+    r.floquet.message = "needs at least 3 mesh intervals";
+    return r;
+  }
+  CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
+  if (sys.Linearize(sys.Pack(orbit), orbit.params) != EvalStatus::kOk || !sys.Factor()) {
+    r.floquet.message = "the collocation system cannot be factored at the orbit";
+    return r;
+  }
+  const std::vector<MatrixXd> transfer = sys.TransferMatrices();
+  if (!internal::AllFinite(transfer)) {
+    r.floquet.message = "non-finite transfer matrices";
+    return r;
+  }
+  const std::vector<MatrixXd> factors = SaltatedFactors(vf, orbit, transfer, &r);
+  r.floquet = ProductFloquet(factors, tol_stability);
   return r;
 }
 
@@ -582,6 +615,94 @@ namespace {
 // the comparison is then not attainable, and tighter tolerances do not help.
 constexpr double kLeftOrbit = 1e-4;
 
+// The band |g_k| < kBridgeBand max |g_k| that CheckMonodromy's bridged
+// integration steps across (CheckMonodromyAt). On the car's end point at
+// 550 N m (gamma = 10 deg, 480 intervals) the bridged integration's trivial
+// multiplier stays within 1e-7 for absolute bands of 1e-4 to 1e-8 rad/s on
+// the front wheel's speed (a harness); the band's own error is O(band).
+constexpr double kBridgeBand = 1e-7;
+
+// The longest bridge, in units of the period: one step over a kink of the
+// field (where it is continuous but its Jacobian jumps) misses ~dt T |J| of
+// Phi, so only crossings that take the trajectory at most this long across
+// the band are bridged (on the car's front wheel, 1e-7 and 1e-9; its front
+// tire's adhesion surface next to it, 2e-4).
+constexpr double kBridgeLongest = 1e-6;
+
+// The collocation's saltation matrices mark a switching function's
+// crossings for bridging where the field jumps there by more than this
+// relative to |f| (CheckMonodromy).
+constexpr double kBridgeJump = 1e-2;
+
+// "g0, g3" for {0, 3}.
+std::string Indices(const std::vector<int>& ks) {
+  std::ostringstream m;
+  for (size_t i = 0; i < ks.size(); ++i) m << (i ? ", g" : "g") << ks[i];
+  return m.str();
+}
+
+// The switching functions that the orbit crosses (a sign change between
+// consecutive nodes) where the field's Jacobian at the nodes next to the
+// crossing exceeds 1e3 times its median over the orbit (the stretch
+// SingularStretch reports where CVODE fails on it).
+std::vector<int> SingularCrossings(const VectorField& vf, const PeriodicOrbit& orbit) {
+  const int n = vf.dim(), ns = vf.num_switching(), nodes = orbit.num_nodes();
+  std::vector<int> out;
+  if (ns == 0 || nodes < 4) return out;
+  std::vector<double> norms(nodes - 1, 0.0);
+  VectorXd f(n);
+  MatrixXd jx(n, n);
+  for (int k = 0; k + 1 < nodes; ++k)
+    if (vf.Jacobian(orbit.profile.col(k), orbit.params, &f, &jx) == EvalStatus::kOk)
+      norms[k] = jx.norm();
+  std::vector<double> sorted = norms;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  VectorXd a(ns), b(ns);
+  vf.Switching(orbit.profile.col(0), orbit.params, &a);
+  for (int j = 1; j < nodes; ++j) {
+    vf.Switching(orbit.profile.col(j), orbit.params, &b);
+    double peak = 0.0;
+    const int m = nodes - 1;  // node m is node 0 again
+    for (int i = j - 2; i <= j + 1; ++i) peak = std::max(peak, norms[((i % m) + m) % m]);
+    for (int k = 0; k < ns; ++k)
+      if ((a[k] < 0.0) != (b[k] < 0.0) && peak > 1e3 * median &&
+          std::find(out.begin(), out.end(), k) == out.end())
+        out.push_back(k);
+    a = b;
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+// The switching functions, not in `skip`, that vanish at the state x where
+// CVODE failed: those within 1e-6 of their largest modulus over the orbit's
+// nodes, or else the one nearest to zero within 1e-2 of it (the car's front
+// wheel turning back while its tire sticks: its speed and its adhesion
+// function both vanish there); empty if none.
+std::vector<int> VanishingSurfaces(const VectorField& vf, const PeriodicOrbit& orbit,
+                                   const VectorXd& x, const std::vector<int>& skip) {
+  const int ns = vf.num_switching();
+  if (ns == 0 || x.size() != vf.dim() || !x.allFinite()) return {};
+  VectorXd h(ns), scale = VectorXd::Zero(ns);
+  for (int j = 0; j < orbit.num_nodes(); ++j) {
+    vf.Switching(orbit.profile.col(j), orbit.params, &h);
+    scale = scale.cwiseMax(h.cwiseAbs());
+  }
+  vf.Switching(x, orbit.params, &h);
+  std::vector<int> out;
+  int best = -1;
+  double best_r = 1e-2;
+  for (int k = 0; k < ns; ++k) {
+    if (std::find(skip.begin(), skip.end(), k) != skip.end() || !(scale[k] > 0.0)) continue;
+    const double r = std::abs(h[k]) / scale[k];
+    if (r <= 1e-6) out.push_back(k);
+    if (r <= best_r) best = k, best_r = r;
+  }
+  if (out.empty() && best >= 0) out.push_back(best);
+  return out;
+}
+
 // Segments of the multiple-shooting retry (CheckMonodromy).
 constexpr int kRetrySegments = 64;
 
@@ -592,7 +713,8 @@ constexpr int kRetrySegments = 64;
 // not available), for the comparison per segment.
 MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
                                 const CvodeOptions& cvode, const FloquetResult& collocation,
-                                const std::vector<MatrixXd>& transfer, int min_segments = 1) {
+                                const std::vector<MatrixXd>& transfer, int min_segments = 1,
+                                const std::vector<int>& bridged = {}) {
   MonodromyCheck c;
   c.cvode_rtol = cvode.rtol;
   c.collocation = collocation;
@@ -614,12 +736,84 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   // field the BDF history (and its error estimate) would straddle two smooth
   // pieces; from the restart every step lies in one of them.
   const int ns = vf.num_switching();
+  // For each bridged switching function g_k, also the zeros of g_k -+
+  // delta_k, delta_k = kBridgeBand max |g_k| over the orbit's nodes: where
+  // the trajectory reaches the band |g_k| < delta_k heading for the
+  // surface, it is carried across it in one step and Phi multiplied by the
+  // crossing's saltation matrix (below).
+  const int nb = static_cast<int>(bridged.size());
+  VectorXd band = VectorXd::Zero(nb);
+  if (nb > 0) {
+    VectorXd h(ns);
+    for (int k = 0; k < orbit.num_nodes(); ++k) {
+      vf.Switching(orbit.profile.col(k), params, &h);
+      for (int b = 0; b < nb; ++b) band[b] = std::max(band[b], std::abs(h[bridged[b]]));
+    }
+    band *= kBridgeBand;
+  }
   if (ns > 0) {
-    prob.num_roots = ns;
-    prob.roots = [&vf, n, params](double, const VectorXd& y, VectorXd* g) {
-      vf.Switching(y.head(n), params, g);
+    prob.num_roots = ns + 2 * nb;
+    prob.roots = [&vf, n, ns, nb, &band, &bridged, params](double, const VectorXd& y,
+                                                            VectorXd* g) {
+      VectorXd h(ns);
+      vf.Switching(y.head(n), params, &h);
+      g->head(ns) = h;
+      for (int b = 0; b < nb; ++b) {
+        (*g)[ns + 2 * b] = h[bridged[b]] - band[b];
+        (*g)[ns + 2 * b + 1] = h[bridged[b]] + band[b];
+      }
     };
   }
+  // The bridge over the band of g_k from the state y at tau = *t (on its
+  // edge, heading for the surface): Heun's step over the time the linear
+  // approximation takes to cross the band, x_b = x_a + dt T (f(x_a) +
+  // f(x_p)) / 2 with x_p = x_a + dt T f(x_a) on the other side, and Phi <-
+  // S Phi, S = I + (f(x_b) - f(x_a)) g^T / (g^T f(x_a)) (g the switching
+  // function's gradient, central differences). The step skips the stretch
+  // where the field is not Lipschitz (the car's front tire sticking as its
+  // wheel turns back, |J| ~ 1 / |r Omega_f|), and S carries the jump of the
+  // field across it, which the variational equations alone miss. False
+  // (and y untouched) where the state is not heading across the band
+  // within kBridgeLongest of the period (grazing, or a slow crossing) or the
+  // field is undefined.
+  const auto bridge_at = [&](double* t, VectorXd* y) {
+    const VectorXd xa = y->head(n);
+    VectorXd h(ns), hp(ns), hm(ns), fa(n), fp(n), fb(n);
+    vf.Switching(xa, params, &h);
+    if (vf.F(xa, params, &fa) != EvalStatus::kOk) return false;
+    for (int b = 0; b < nb; ++b) {
+      const int k = bridged[b];
+      if (!(std::abs(std::abs(h[k]) - band[b]) <= 1e-3 * band[b])) continue;
+      VectorXd g(n);
+      for (int i = 0; i < n; ++i) {
+        const double d = 1e-7 * std::max(1.0, std::abs(xa[i]));
+        VectorXd xp = xa, xm = xa;
+        xp[i] += d;
+        xm[i] -= d;
+        vf.Switching(xp, params, &hp);
+        vf.Switching(xm, params, &hm);
+        g[i] = (hp[k] - hm[k]) / (2.0 * d);
+      }
+      const double gf = g.dot(fa);
+      if (!(h[k] * gf < 0.0)) continue;  // leaving the surface
+      const double dt = 2.0 * std::abs(h[k]) / (period * std::abs(gf));
+      if (!(dt <= kBridgeLongest)) continue;
+      const VectorXd xp = xa + dt * period * fa;
+      vf.Switching(xp, params, &hp);
+      if (!(hp[k] * h[k] < 0.0) || vf.F(xp, params, &fp) != EvalStatus::kOk) continue;
+      const VectorXd xb = xa + 0.5 * dt * period * (fa + fp);
+      if (vf.F(xb, params, &fb) != EvalStatus::kOk) continue;
+      const MatrixXd sm = MatrixXd::Identity(n, n) + (fb - fa) * g.transpose() / gf;
+      Eigen::Map<MatrixXd> phi(y->data() + n, n, n);
+      const MatrixXd next = sm * phi;
+      phi = next;
+      y->head(n) = xb;
+      *t += dt;
+      ++c.bridges;
+      return true;
+    }
+    return false;
+  };
   CvodeIntegrator integrator;
   // One segment [t0, t1] from the orbit's state x0 with Phi = I: *phi its
   // monodromy, *closure ||x(t1) - u(t1)||_inf; false with c.message set.
@@ -639,6 +833,9 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       const CvodeResult cr = integrator.Integrate(prob, t, y, t1, {}, co);
       if (!cr.ok()) {
         c.message = "CVODE failed: " + cr.message;
+        c.cvode_failed_at = cr.t;
+        c.cvode_failure = cr.status;
+        c.cvode_failed_state = cr.x.head(n);
         const VectorXd on_orbit = orbit.Evaluate(std::clamp(cr.t, 0.0, 1.0));
         failed_off = (cr.x.head(n) - on_orbit).lpNorm<Eigen::Infinity>();
         c.limitation = SingularStretch(vf, orbit, cr.t, cr.x.head(n));
@@ -654,6 +851,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
         return false;
       }
       t = cr.t;
+      if (nb > 0 && bridge_at(&t, &y) && !(t < t1)) break;
     }
     const VectorXd end = t1 == 1.0 ? VectorXd(orbit.profile.col(0)) : orbit.Evaluate(t1);
     *closure = (y.head(n) - end).lpNorm<Eigen::Infinity>();
@@ -678,6 +876,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
     factors.assign(k, MatrixXd());
     c.closure = 0.0;
     c.restarts = 0;
+    c.bridges = 0;
     c.segments = k;
     steps_left = cvode.max_steps;
     for (int q = 0; q < k; ++q) {
@@ -874,12 +1073,71 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     for (const MatrixXd& f : transfer)
       if (!f.allFinite()) transfer.clear();
   }
-  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, transfer);
+  // Where the plain trivial multiplier is off and the saltation matrices at
+  // the orbit's switching crossings bring it ten times closer to 1 (the
+  // field jumps there: SaltatedMultipliers), the collocation side is the
+  // saltated one, and CVODE applies saltation matrices at its own crossings
+  // (bridges) so that both are the monodromy of the flow.
+  FloquetResult coll = collocation;
+  std::vector<MatrixXd> factors = transfer;
+  bool saltated = false;
+  int saltations = 0;
+  std::vector<int> bridged;  // the switching functions whose crossings CVODE bridges
+  if (collocation.ok && collocation.trivial_distance > 0.1 * tol && !transfer.empty() &&
+      vf.num_switching() > 0) {
+    SaltationResult sr;
+    std::vector<MatrixXd> sf = SaltatedFactors(vf, orbit, transfer, &sr);
+    if (sr.saltations > 0 && internal::AllFinite(sf)) {
+      FloquetResult f = ProductFloquet(sf, 1e-6);
+      if (f.ok && f.trivial_distance < 0.1 * collocation.trivial_distance) {
+        coll = std::move(f);
+        factors = std::move(sf);
+        saltated = true;
+        saltations = sr.saltations;
+        // Those where the field jumps (by more than the interpolants'
+        // extrapolation error at a kink, ~1e-3 of |f| on the car's orbits),
+        // and those crossed where the field is not Lipschitz (CVODE would
+        // fail there: the car's front wheel turning back while its tire
+        // sticks, whose crossings the saltation matrices are for).
+        bridged = SingularCrossings(vf, orbit);
+        for (int k = 0; k < vf.num_switching(); ++k)
+          if (sr.jumps[k] > kBridgeJump &&
+              std::find(bridged.begin(), bridged.end(), k) == bridged.end())
+            bridged.push_back(k);
+      }
+    }
+  }
+  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
   // Into the message's first clause, before any "; not attainable".
   const auto remark = [](MonodromyCheck* m, const std::string& text) {
     const size_t cut = m->message.find("; not attainable");
     m->message.insert(cut == std::string::npos ? m->message.size() : cut, text);
   };
+  // CVODE failed on a stretch where the field is not Lipschitz (the orbit
+  // passes through a point where |J| is unbounded: the car's front tire
+  // sticking while its wheel turns back, |J| ~ 1 / |r Omega_f|): again with
+  // bridges across the switching surfaces that vanish at the state where it
+  // failed, which step over the singular point; and so on while it fails so
+  // elsewhere.
+  std::string unbridged;
+  // Not where CVODE ran out of steps: it crawled on (a sliding passage
+  // along a surface rather than across it, which a bridge cannot carry).
+  for (int round = 0; round < vf.num_switching() && !c.integration.ok && !c.limitation.empty() &&
+                      c.cvode_failure != CvodeStatus::kMaxSteps;
+       ++round) {
+    const std::vector<int> more = VanishingSurfaces(vf, orbit, c.cvode_failed_state, bridged);
+    if (more.empty()) break;
+    bridged.insert(bridged.end(), more.begin(), more.end());
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
+    if (unbridged.empty())
+      unbridged = std::string(bridged.size() > more.size() ? "; bridging fewer, " : "; without, ") +
+                  c.message.substr(0, c.message.find("; not attainable"));
+    // Stuck where it was (the surfaces there are not crossed, e.g. a
+    // sliding passage): no further round.
+    const bool same = !d.integration.ok && std::abs(d.cvode_failed_at - c.cvode_failed_at) <= 1e-6;
+    c = std::move(d);
+    if (same) break;
+  }
   const auto best = [](const MonodromyCheck& m) {
     return std::min(m.multiplier_difference, m.deflated_difference);
   };
@@ -894,7 +1152,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   // if it agrees or comes closer.
   const int retry = std::min(kRetrySegments, orbit.ntst());
   if (!c.agree && c.integration.ok && c.collocation.ok && c.segments < retry) {
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, collocation, transfer, retry);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, retry, bridged);
     if (d.integration.ok && (d.agree || best(d) < best(c))) {
       std::ostringstream more;
       more.precision(3);
@@ -925,7 +1183,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
        ++k) {
     tight.rtol /= 10.0;
     tight.atol /= 10.0;
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, collocation, transfer, c.segments);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, coll, factors, c.segments, bridged);
     if (!d.integration.ok) break;
     const MatrixXd& m0 = c.integration.monodromy;
     const MatrixXd& m1 = d.integration.monodromy;
@@ -944,6 +1202,20 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   // The conditioning of M as the product of the collocation's transfer
   // matrices: where the two disagree, whether errors of the factors can be
   // what differs.
+  c.collocation_saltated = saltated;
+  c.bridged = bridged;
+  if (saltated || c.bridges > 0) {
+    std::ostringstream more;
+    if (saltated)
+      more << " (the collocation's multipliers with the saltation matrices at its " << saltations
+           << " switching crossing(s): plain, the trivial one is off by "
+           << collocation.trivial_distance << ")";
+    if (c.bridges > 0)
+      more << " (CVODE stepped across " << c.bridges
+           << " crossing(s) of the switching surface(s) " << Indices(bridged)
+           << " with their saltation matrices" << unbridged << ")";
+    remark(&c, more.str());
+  }
   if (!transfer.empty()) c.product_condition = ProductCondition(transfer);
   if (!c.agree && !std::isnan(c.product_condition)) {
     std::ostringstream more;

@@ -1650,6 +1650,55 @@ TEST(SaltatedMultipliers, RestoreTheTrivialMultiplierAcrossAJumpOfTheField) {
   EXPECT_GT(d1 / d2, 3.0) << d1 << " " << d2;
 }
 
+// The CVODE check of such an orbit: the collocation's plain trivial
+// multiplier is off (0.52), the saltated one is not, so the check compares
+// the saltated multipliers, and CVODE, whose variational equations alone
+// would lose the same factor, steps across the crossings of the surface
+// where the collocation saw the field jump (y = 0) with the crossings'
+// saltation matrices. Both then give the flow's multipliers 1 and exp(-2 T)
+// (the closed form), to the tolerance.
+TEST(SaltatedMultipliers, MonodromyCheckBridgesTheJumpWithItsSaltationMatrix) {
+  const SawtoothOscillator so;
+  const VectorField vf = MakeVectorField(so);
+  const double w0 = so.w0, c = so.c;
+  const double t1 = std::log((kPi + w0 / c) / (w0 / c)) / c;
+  const double period = std::log((w0 + c * kPi) / (w0 - c * kPi)) / c;
+  PeriodicOrbit o;
+  o.ncol = 4;
+  const int half = 80;
+  o.mesh.resize(2 * half + 1);
+  for (int j = 0; j <= half; ++j) {
+    o.mesh[j] = (t1 / period) * j / half;
+    o.mesh[half + j] = t1 / period + (1.0 - t1 / period) * j / half;
+  }
+  o.period = period;
+  o.params = VectorXd::Zero(1);
+  o.profile.resize(2, 2 * half * o.ncol + 1);
+  for (int k = 0; k < o.profile.cols(); ++k) {
+    const double t = o.NodeTime(k) * period;
+    const double th = t <= t1 ? (w0 / c) * (std::exp(c * t) - 1.0)
+                              : (-kPi + w0 / c) * std::exp(c * (t - t1)) - w0 / c;
+    o.profile.col(k) << std::cos(th), std::sin(th);
+  }
+  CvodeOptions co;
+  co.rtol = 1e-11;
+  co.atol = 1e-13;
+  const MonodromyCheck m = CheckMonodromy(vf, o, 1e-6, co);
+  EXPECT_TRUE(m.collocation_saltated) << m.message;
+  ASSERT_EQ(m.bridged.size(), 1u) << m.message;
+  EXPECT_EQ(m.bridged[0], 0);
+  EXPECT_GE(m.bridges, 1) << m.message;
+  EXPECT_NE(m.message.find("saltation"), std::string::npos) << m.message;
+  ASSERT_TRUE(m.integration.ok) << m.message;
+  EXPECT_TRUE(m.agree) << m.message;
+  ASSERT_EQ(m.integration.multipliers.size(), 2);
+  // CVODE's own: the trivial one to 1e-6 (the band's O(1e-7) and the
+  // tolerance), the radial one to 1e-6 relative.
+  EXPECT_LT(m.integration.trivial_distance, 1e-6) << m.integration.multipliers.transpose();
+  const double radial = m.integration.multipliers[1 - m.integration.trivial_index].real();
+  EXPECT_NEAR(radial, std::exp(-2.0 * period), 1e-6 * std::exp(-2.0 * period));
+}
+
 }  // namespace
 }  // namespace vbif
 

@@ -486,15 +486,29 @@ TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
   // There the front wheel turns back while its tire sticks: the adhesion
   // force's Jacobian grows like the stiffness over |r Omega_f| as r Omega_f
   // passes through zero, and CVODE's steps collapse on it (at any rtol from
-  // 1e-8 to 1e-11; 1e-8 here for the test's time). The check says why.
+  // 1e-8 to 1e-11; 1e-8 here for the test's time). The check then
+  // integrates again stepping across the surfaces that vanish where it
+  // failed (the front wheel's speed and its tire's adhesion function) with
+  // their saltation matrices, and gets round: its trivial multiplier within
+  // 1e-4 of 1 (4.5e-5 at this rtol; the collocation's plain one, without
+  // the saltation, is off by 6e-4 on these 80 intervals, and 3.9e-4 however
+  // fine the mesh), its other multipliers stable as the collocation's. The
+  // collocation does not resolve this orbit to 1e-6, and the check says so.
   CvodeOptions cv;
   cv.rtol = 1e-8;
   cv.atol = 1e-10;
   cv.max_steps = 1000000;
   const MonodromyCheck c = CheckMonodromy(vf, last.orbit, 1e-6, cv);
-  EXPECT_FALSE(c.integration.ok) << c.message;
-  EXPECT_NE(c.limitation.find("not Lipschitz"), std::string::npos) << c.message;
-  EXPECT_NE(c.message.find("not attainable"), std::string::npos) << c.message;
+  ASSERT_TRUE(c.integration.ok) << c.message;
+  EXPECT_GE(c.bridges, 1) << c.message;
+  EXPECT_NE(std::find(c.bridged.begin(), c.bridged.end(), int{SingleTrack5::kWheelSpeedFront}),
+            c.bridged.end())
+      << c.message;
+  EXPECT_NE(c.message.find("without, CVODE failed"), std::string::npos) << c.message;
+  EXPECT_LT(c.integration.trivial_distance, 1e-4) << c.integration.multipliers.transpose();
+  EXPECT_EQ(c.integration.n_unstable, 0) << c.integration.multipliers.transpose();
+  EXPECT_FALSE(c.agree);
+  EXPECT_NE(c.limitation.find("does not resolve"), std::string::npos) << c.message;
 }
 
 // The end point at 550 N m, beyond the front wheel's reversal: the labelled
@@ -511,6 +525,13 @@ TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
 // (SaltatedMultipliers) the trivial multiplier is off by 2.6e-5 here and
 // 6e-6 on the fig9bg path's 1920 intervals: reported so, against the exact
 // 1 (asserted 1e-4, where the plain one stays above 3e-4 on every mesh).
+// CVODE, independently, confirms it: the check compares the saltated
+// multipliers and steps across the front wheel's reversal (found singular
+// from the collocation's Jacobian at its crossing) with the saltation
+// matrix there; its trivial multiplier is off by 1.5e-6 here (2e-8 on the
+// fig9bg path's orbit), the others ~1e-43 as the collocation's, and the two
+// differ by the collocation's own error (its trivial multiplier's, 2.6e-5
+// here, 6e-6 there: the check says not attainable at 1e-6 for that reason).
 TEST(CarOrbits, StandstillEndPointNeedsTheSaltationWhereTheFrontWheelTurnsBack) {
   OrbitStudyOptions o;
   o.from = 486.0;
@@ -535,6 +556,24 @@ TEST(CarOrbits, StandstillEndPointNeedsTheSaltationWhereTheFrontWheelTurnsBack) 
   EXPECT_NE(ep->message.find("saltation"), std::string::npos) << ep->message;
   EXPECT_LT(ep->point.trivial_distance, 1e-4) << ep->message;
   EXPECT_TRUE(ep->point.stable);
+  CvodeOptions cv;
+  cv.rtol = 1e-11;
+  cv.atol = 1e-13;
+  cv.max_steps = 1000000;
+  const MonodromyCheck c =
+      CheckMonodromy(MakeVectorField(SingleTrack5()), ep->point.orbit, 1e-6, cv);
+  EXPECT_TRUE(c.collocation_saltated) << c.message;
+  ASSERT_TRUE(c.integration.ok) << c.message;
+  EXPECT_NE(std::find(c.bridged.begin(), c.bridged.end(), int{SingleTrack5::kWheelSpeedFront}),
+            c.bridged.end())
+      << c.message;
+  EXPECT_GE(c.bridges, 1);
+  EXPECT_LT(c.integration.trivial_distance, 1e-5) << c.integration.multipliers.transpose();
+  EXPECT_EQ(c.integration.n_unstable, 0);
+  // Within twice the collocation's own error (the same bridges without the
+  // saltation matrix give a trivial multiplier 3.4e-4 off, a harness).
+  EXPECT_LE(c.multiplier_difference, 2.0 * ep->point.trivial_distance) << c.message;
+  EXPECT_FALSE(c.limitation.empty()) << c.message;
 }
 
 // The passage through the near-singular stretch does not hang on the
@@ -971,7 +1010,7 @@ TEST(CarOrbits, Gamma5TwoStabilityChangesWithinOneStepAreReportedAsCvodeHasThem)
 // segment to 3e-9 and 1.1e-10: 1, -1.07e17, ... and 1, -4.6e-7, ...; the
 // second orbit is stable. Those are reported (their trivial multiplier,
 // a product of Rayleigh quotients, within 1e-13 and 5e-12 of 1: the bound
-// 1e-9 keeps three decades). On the other two CVODE fails at the front
+// 1e-9 keeps three decades). On the other two the orbit passes the front
 // tire's standstill, where the field is not Lipschitz: not attainable.
 TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
   const OrbitStudyResult& r = Study5();
@@ -995,8 +1034,21 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
         EXPECT_NE(lo.message.find("n_unstable 1)"), std::string::npos) << lo.message;
       }
     } else {
+      // CVODE either stalls at the standstill (T = 78.84 s: it runs out of
+      // steps there, crawling along the surfaces rather than across, which
+      // no bridge carries) or gets round stepping across it (T = 76.46 s),
+      // where the two sides disagree on an orbit the collocation resolves to
+      // 7e-4 at best, on multipliers of condition number ~1e8: not
+      // attainable either way, and the check says why.
       EXPECT_FALSE(lo.check.agree) << lo.check.message;
-      EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
+      EXPECT_FALSE(lo.check.limitation.empty()) << lo.check.message;
+      if (lo.check.integration.ok) {
+        EXPECT_GE(lo.check.bridges, 1) << lo.check.message;
+        EXPECT_NE(lo.check.message.find("saltation matrices"), std::string::npos)
+            << lo.check.message;
+      } else {
+        EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
+      }
       // Their trivial multiplier is lost on the branch's mesh (refinement
       // failed). Where the saltation matrices at the wheels' reversals bring
       // it back (T = 76.46 s: 0.054 -> 7.4e-4), those multipliers are

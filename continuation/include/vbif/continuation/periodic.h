@@ -179,6 +179,8 @@ struct SaltationResult {
   int skipped = 0;     // crossings not transversal from both sides
   // Largest |f+ - f-| / max(|f-|, |f+|) over the saltations.
   double largest_jump = 0.0;
+  // The same per switching function (0 where it has none).
+  Eigen::VectorXd jumps;
 };
 SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
                                     double tol_stability = 1e-6);
@@ -238,6 +240,27 @@ struct MonodromyCheck {
   // CVODE restarts at zeros of the switching functions (the integration is
   // restarted at every one, so that no step straddles a kink of the field).
   int restarts = 0;
+  // Where the check integrates with bridges (CheckMonodromy: where CVODE
+  // fails on a stretch where the field is not Lipschitz, or where the
+  // collocation's multipliers are taken with saltation matrices): the
+  // crossings of a switching surface that CVODE stepped across in one Heun
+  // step from the edge of a band |g_k| < 1e-7 max |g_k|, its variational
+  // matrix multiplied by the crossing's saltation matrix
+  // S = I + (f+ - f-) g^T / (g^T f-) (0 without bridges).
+  int bridges = 0;
+  // The collocation side is SaltatedMultipliers' (its transfer matrices
+  // with the saltation matrices of its switching crossings folded in; the
+  // per-segment comparison with those factors): chosen where the plain
+  // trivial multiplier is off by more than 0.1 tol and the saltation
+  // matrices bring it ten times closer to 1.
+  bool collocation_saltated = false;
+  // tau, the state and the status where CVODE failed (NaN, empty,
+  // kSuccess where it did not), and the switching
+  // functions whose crossings were bridged.
+  double cvode_failed_at = std::numeric_limits<double>::quiet_NaN();
+  Eigen::VectorXd cvode_failed_state;
+  CvodeStatus cvode_failure = CvodeStatus::kSuccess;
+  std::vector<int> bridged;
   // The same with the trivial multiplier deflated from each matrix by the
   // orbit's direction f(x(0)) (the trivial eigenvector of the exact
   // monodromy): its Rayleigh quotient and the eigenvalues of the matrix on
@@ -338,6 +361,16 @@ struct MonodromyCheck {
 // not the collocation's, can be what differs (the car's PD next to its fold
 // of cycles at 488.5177 N m: matrix difference 1.9e-7 at rtol 1e-11, 5e-8
 // at 1e-12).
+// Where the field jumps or is not Lipschitz at a switching crossing: where
+// the plain trivial multiplier is off by more than 0.1 tol and the
+// saltation matrices bring it ten times closer to 1 (SaltatedMultipliers),
+// the collocation side is the saltated one, and CVODE bridges the crossings
+// of the surfaces where the collocation saw a jump above 1e-2 |f| or a
+// Jacobian above 1e3 times its median; where a run fails on a singular
+// stretch (not by running out of steps), again bridging the surfaces that
+// vanish where it failed (MonodromyCheck::bridges): so that both sides are
+// the flow's monodromy, saltation included (README: the car's front wheel
+// turning back while its tire sticks).
 // Throws like FloquetMultipliers, and std::invalid_argument ("tol") unless tol > 0.
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol = 1e-6,
                               const CvodeOptions& cvode = [] {
