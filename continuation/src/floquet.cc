@@ -316,6 +316,23 @@ VectorXd IntervalDerivative(const PeriodicOrbit& o, int j, double tau) {
   return d;
 }
 
+// The gradient of switching function k at x (central differences, steps
+// 1e-7 max(1, |x_i|)).
+VectorXd SwitchingGradient(const VectorField& vf, const VectorXd& x, const VectorXd& params, int k) {
+  const int n = vf.dim(), ns = vf.num_switching();
+  VectorXd g(n), hp(ns), hm(ns);
+  for (int i = 0; i < n; ++i) {
+    const double d = 1e-7 * std::max(1.0, std::abs(x[i]));
+    VectorXd xp = x, xm = x;
+    xp[i] += d;
+    xm[i] -= d;
+    vf.Switching(xp, params, &hp);
+    vf.Switching(xm, params, &hm);
+    g[i] = (hp[k] - hm[k]) / (2.0 * d);
+  }
+  return g;
+}
+
 // The collocation's transfer matrices with the saltation matrix of each
 // transversal switching crossing folded into the interval the crossing lies
 // in or ends (S T_j; SaltatedMultipliers): one factor per interval, so that
@@ -331,7 +348,7 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
     return {};
   }
   std::vector<MatrixXd> factors = transfer;
-  VectorXd ha(ns), hb(ns), hx(ns), hp(ns), hm(ns);
+  VectorXd ha(ns), hb(ns), hx(ns);
   r->jumps = VectorXd::Zero(ns);
   for (int j = 0; j < nt; ++j) {
     if (ns == 0) continue;
@@ -363,18 +380,8 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
       const bool at_mesh_point = at_start || at_end;
       const VectorXd fm = IntervalDerivative(orbit, at_mesh_point ? c : c - 1, tc) / orbit.period;
       const VectorXd fp = IntervalDerivative(orbit, c + 1, tc) / orbit.period;
-      // The switching function's gradient there (central differences).
-      const VectorXd xc = orbit.Evaluate(tc);
-      VectorXd g(n);
-      for (int i = 0; i < n; ++i) {
-        const double d = 1e-7 * std::max(1.0, std::abs(xc[i]));
-        VectorXd xp = xc, xm = xc;
-        xp[i] += d;
-        xm[i] -= d;
-        vf.Switching(xp, orbit.params, &hp);
-        vf.Switching(xm, orbit.params, &hm);
-        g[i] = (hp[k] - hm[k]) / (2.0 * d);
-      }
+      // The switching function's gradient there.
+      const VectorXd g = SwitchingGradient(vf, orbit.Evaluate(tc), orbit.params, k);
       const double gm = g.dot(fm), gp = g.dot(fp);
       // Transversal from both sides; a grazing or sliding passage gets none.
       if (!(gm * gp > 0.0) || !(std::abs(gm) > 1e-8 * g.norm() * fm.norm()) || !fm.allFinite() ||
@@ -778,22 +785,13 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   // field is undefined.
   const auto bridge_at = [&](double* t, VectorXd* y) {
     const VectorXd xa = y->head(n);
-    VectorXd h(ns), hp(ns), hm(ns), fa(n), fp(n), fb(n);
+    VectorXd h(ns), hp(ns), fa(n), fp(n), fb(n);
     vf.Switching(xa, params, &h);
     if (vf.F(xa, params, &fa) != EvalStatus::kOk) return false;
     for (int b = 0; b < nb; ++b) {
       const int k = bridged[b];
       if (!(std::abs(std::abs(h[k]) - band[b]) <= 1e-3 * band[b])) continue;
-      VectorXd g(n);
-      for (int i = 0; i < n; ++i) {
-        const double d = 1e-7 * std::max(1.0, std::abs(xa[i]));
-        VectorXd xp = xa, xm = xa;
-        xp[i] += d;
-        xm[i] -= d;
-        vf.Switching(xp, params, &hp);
-        vf.Switching(xm, params, &hm);
-        g[i] = (hp[k] - hm[k]) / (2.0 * d);
-      }
+      const VectorXd g = SwitchingGradient(vf, xa, params, k);
       const double gf = g.dot(fa);
       if (!(h[k] * gf < 0.0)) continue;  // leaving the surface
       const double dt = 2.0 * std::abs(h[k]) / (period * std::abs(gf));

@@ -214,6 +214,33 @@ struct SawtoothOscillator {
   }
 };
 
+// SawtoothOscillator's exact orbit (r = 1) on `half` equal intervals either
+// side of its jump, mesh points at its two crossings of y = 0: theta from 0
+// to pi over t1, then from -pi back to 0.
+PeriodicOrbit SawtoothOrbit(const SawtoothOscillator& so, int half, CollocationPoints points) {
+  const double w0 = so.w0, c = so.c, pi = std::numbers::pi;
+  const double t1 = std::log((pi + w0 / c) / (w0 / c)) / c;
+  const double period = std::log((w0 + c * pi) / (w0 - c * pi)) / c;
+  PeriodicOrbit o;
+  o.ncol = 4;
+  o.points = points;
+  o.mesh.resize(2 * half + 1);
+  for (int j = 0; j <= half; ++j) {
+    o.mesh[j] = (t1 / period) * j / half;
+    o.mesh[half + j] = t1 / period + (1.0 - t1 / period) * j / half;
+  }
+  o.period = period;
+  o.params = Eigen::VectorXd::Zero(1);
+  o.profile.resize(2, 2 * half * o.ncol + 1);
+  for (int k = 0; k < o.profile.cols(); ++k) {
+    const double t = o.NodeTime(k) * period;
+    const double th = t <= t1 ? (w0 / c) * (std::exp(c * t) - 1.0)
+                              : (-pi + w0 / c) * std::exp(c * (t - t1)) - w0 / c;
+    o.profile.col(k) << std::cos(th), std::sin(th);
+  }
+  return o;
+}
+
 // Two uncoupled oscillators; the second one's growth rate is mu - 0.1.
 struct TwoOscillators {
   static constexpr int kDim = 4, kNumParams = 1, kNumSwitching = 0;
@@ -1600,27 +1627,9 @@ TEST(SaltatedMultipliers, RestoreTheTrivialMultiplierAcrossAJumpOfTheField) {
   const SawtoothOscillator so;
   const VectorField vf = MakeVectorField(so);
   const double w0 = so.w0, c = so.c;
-  const double t1 = std::log((kPi + w0 / c) / (w0 / c)) / c;  // theta from 0 to pi
   const double period = std::log((w0 + c * kPi) / (w0 - c * kPi)) / c;
   const auto orbit = [&](int half, CollocationPoints points) {
-    PeriodicOrbit o;
-    o.ncol = 4;
-    o.points = points;
-    o.mesh.resize(2 * half + 1);
-    for (int j = 0; j <= half; ++j) {
-      o.mesh[j] = (t1 / period) * j / half;
-      o.mesh[half + j] = t1 / period + (1.0 - t1 / period) * j / half;
-    }
-    o.period = period;
-    o.params = VectorXd::Zero(1);
-    o.profile.resize(2, 2 * half * o.ncol + 1);
-    for (int k = 0; k < o.profile.cols(); ++k) {
-      const double t = o.NodeTime(k) * period;
-      const double th = t <= t1 ? (w0 / c) * (std::exp(c * t) - 1.0)
-                                : (-kPi + w0 / c) * std::exp(c * (t - t1)) - w0 / c;
-      o.profile.col(k) << std::cos(th), std::sin(th);
-    }
-    return o;
+    return SawtoothOrbit(so, half, points);
   };
   const double ratio = (w0 - c * kPi) / (w0 + c * kPi);
   const auto expect = [&](const PeriodicOrbit& o, double trivial_bound) {
@@ -1660,26 +1669,8 @@ TEST(SaltatedMultipliers, RestoreTheTrivialMultiplierAcrossAJumpOfTheField) {
 TEST(SaltatedMultipliers, MonodromyCheckBridgesTheJumpWithItsSaltationMatrix) {
   const SawtoothOscillator so;
   const VectorField vf = MakeVectorField(so);
-  const double w0 = so.w0, c = so.c;
-  const double t1 = std::log((kPi + w0 / c) / (w0 / c)) / c;
-  const double period = std::log((w0 + c * kPi) / (w0 - c * kPi)) / c;
-  PeriodicOrbit o;
-  o.ncol = 4;
-  const int half = 80;
-  o.mesh.resize(2 * half + 1);
-  for (int j = 0; j <= half; ++j) {
-    o.mesh[j] = (t1 / period) * j / half;
-    o.mesh[half + j] = t1 / period + (1.0 - t1 / period) * j / half;
-  }
-  o.period = period;
-  o.params = VectorXd::Zero(1);
-  o.profile.resize(2, 2 * half * o.ncol + 1);
-  for (int k = 0; k < o.profile.cols(); ++k) {
-    const double t = o.NodeTime(k) * period;
-    const double th = t <= t1 ? (w0 / c) * (std::exp(c * t) - 1.0)
-                              : (-kPi + w0 / c) * std::exp(c * (t - t1)) - w0 / c;
-    o.profile.col(k) << std::cos(th), std::sin(th);
-  }
+  const double period = std::log((so.w0 + so.c * kPi) / (so.w0 - so.c * kPi)) / so.c;
+  const PeriodicOrbit o = SawtoothOrbit(so, 80, CollocationPoints::kGauss);
   CvodeOptions co;
   co.rtol = 1e-11;
   co.atol = 1e-13;
