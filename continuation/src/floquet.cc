@@ -1116,7 +1116,9 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   // sticking while its wheel turns back, |J| ~ 1 / |r Omega_f|): again with
   // bridges across the switching surfaces that vanish at the state where it
   // failed, which step over the singular point; and so on while it fails so
-  // elsewhere.
+  // and further surfaces vanish where it stops (the car's NSM at T = 76.46 s,
+  // gamma = 5 deg, gets round once the rear wheel's speed, which vanishes
+  // there too, is bridged as well).
   std::string unbridged;
   // Not where CVODE ran out of steps: it crawled on (a sliding passage
   // along a surface rather than across it, which a bridge cannot carry).
@@ -1130,11 +1132,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     if (unbridged.empty())
       unbridged = std::string(bridged.size() > more.size() ? "; bridging fewer, " : "; without, ") +
                   c.message.substr(0, c.message.find("; not attainable"));
-    // Stuck where it was (the surfaces there are not crossed, e.g. a
-    // sliding passage): no further round.
-    const bool same = !d.integration.ok && std::abs(d.cvode_failed_at - c.cvode_failed_at) <= 1e-6;
     c = std::move(d);
-    if (same) break;
   }
   const auto best = [](const MonodromyCheck& m) {
     return std::min(m.multiplier_difference, m.deflated_difference);
