@@ -573,6 +573,39 @@ double ClusterDifference(const VectorXcd& a, const VectorXcd& b, double d, int* 
   return worst;
 }
 
+// |J| at the orbit's nodes (the last, node 0 again, left out; 0 where the
+// field is undefined) and their median.
+struct NodeJacobians {
+  std::vector<double> norms;
+  double median = 0.0;
+};
+NodeJacobians JacobianNorms(const VectorField& vf, const PeriodicOrbit& orbit) {
+  const int n = vf.dim(), nodes = orbit.num_nodes();
+  NodeJacobians r;
+  if (nodes < 2) return r;
+  r.norms.assign(nodes - 1, 0.0);
+  VectorXd f(n);
+  MatrixXd jx(n, n);
+  for (int k = 0; k + 1 < nodes; ++k)
+    if (vf.Jacobian(orbit.profile.col(k), orbit.params, &f, &jx) == EvalStatus::kOk)
+      r.norms[k] = jx.norm();
+  std::vector<double> sorted = r.norms;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  r.median = sorted[sorted.size() / 2];
+  return r;
+}
+
+// max |g_k| over the orbit's nodes, per switching function.
+VectorXd SwitchingScale(const VectorField& vf, const PeriodicOrbit& orbit) {
+  const int ns = vf.num_switching();
+  VectorXd h(ns), scale = VectorXd::Zero(ns);
+  for (int j = 0; j < orbit.num_nodes(); ++j) {
+    vf.Switching(orbit.profile.col(j), orbit.params, &h);
+    scale = scale.cwiseMax(h.cwiseAbs());
+  }
+  return scale;
+}
+
 // Why an integrator's steps can collapse on an orbit: where the field's
 // Jacobian peaks along it near tau_fail (the largest |J_x|_F at the nodes
 // within 1 % of the period, or at the integrator's last state x_fail, above
@@ -582,23 +615,19 @@ double ClusterDifference(const VectorXcd& a, const VectorXcd& b, double d, int* 
 // Omega|). Empty otherwise.
 std::string SingularStretch(const VectorField& vf, const PeriodicOrbit& orbit, double tau_fail,
                             const VectorXd& x_fail) {
-  const int n = vf.dim(), nodes = orbit.num_nodes();
+  const int n = vf.dim();
+  const NodeJacobians nj = JacobianNorms(vf, orbit);
+  if (nj.norms.empty()) return "";
+  double near = 0.0;
+  for (size_t k = 0; k < nj.norms.size(); ++k) {
+    const double d = std::abs(orbit.NodeTime(static_cast<int>(k)) - tau_fail);
+    if (std::min(d, 1.0 - d) <= 0.01) near = std::max(near, nj.norms[k]);
+  }
   VectorXd f(n);
   MatrixXd jx(n, n);
-  std::vector<double> norms;
-  double near = 0.0;
-  for (int k = 0; k + 1 < nodes; ++k) {
-    if (vf.Jacobian(orbit.profile.col(k), orbit.params, &f, &jx) != EvalStatus::kOk) continue;
-    const double j = jx.norm();
-    norms.push_back(j);
-    const double d = std::abs(orbit.NodeTime(k) - tau_fail);
-    if (std::min(d, 1.0 - d) <= 0.01) near = std::max(near, j);
-  }
   const bool defined = vf.Jacobian(x_fail, orbit.params, &f, &jx) == EvalStatus::kOk;
   const double at_fail = defined ? jx.norm() : std::numeric_limits<double>::infinity();
-  if (norms.empty()) return "";
-  std::nth_element(norms.begin(), norms.begin() + norms.size() / 2, norms.end());
-  const double median = norms[norms.size() / 2];
+  const double median = nj.median;
   const double peak = std::max(near, at_fail);
   if (!(peak > 1e3 * median)) return "";
   std::ostringstream m;
@@ -653,18 +682,12 @@ std::string Indices(const std::vector<int>& ks) {
 // crossing exceeds 1e3 times its median over the orbit (the stretch
 // SingularStretch reports where CVODE fails on it).
 std::vector<int> SingularCrossings(const VectorField& vf, const PeriodicOrbit& orbit) {
-  const int n = vf.dim(), ns = vf.num_switching(), nodes = orbit.num_nodes();
+  const int ns = vf.num_switching(), nodes = orbit.num_nodes();
   std::vector<int> out;
   if (ns == 0 || nodes < 4) return out;
-  std::vector<double> norms(nodes - 1, 0.0);
-  VectorXd f(n);
-  MatrixXd jx(n, n);
-  for (int k = 0; k + 1 < nodes; ++k)
-    if (vf.Jacobian(orbit.profile.col(k), orbit.params, &f, &jx) == EvalStatus::kOk)
-      norms[k] = jx.norm();
-  std::vector<double> sorted = norms;
-  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  const double median = sorted[sorted.size() / 2];
+  const NodeJacobians nj = JacobianNorms(vf, orbit);
+  const std::vector<double>& norms = nj.norms;
+  const double median = nj.median;
   VectorXd a(ns), b(ns);
   vf.Switching(orbit.profile.col(0), orbit.params, &a);
   for (int j = 1; j < nodes; ++j) {
@@ -691,11 +714,8 @@ std::vector<int> VanishingSurfaces(const VectorField& vf, const PeriodicOrbit& o
                                    const VectorXd& x, const std::vector<int>& skip) {
   const int ns = vf.num_switching();
   if (ns == 0 || x.size() != vf.dim() || !x.allFinite()) return {};
-  VectorXd h(ns), scale = VectorXd::Zero(ns);
-  for (int j = 0; j < orbit.num_nodes(); ++j) {
-    vf.Switching(orbit.profile.col(j), orbit.params, &h);
-    scale = scale.cwiseMax(h.cwiseAbs());
-  }
+  const VectorXd scale = SwitchingScale(vf, orbit);
+  VectorXd h(ns);
   vf.Switching(x, orbit.params, &h);
   std::vector<int> out;
   int best = -1;
@@ -751,12 +771,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   const int nb = static_cast<int>(bridged.size());
   VectorXd band = VectorXd::Zero(nb);
   if (nb > 0) {
-    VectorXd h(ns);
-    for (int k = 0; k < orbit.num_nodes(); ++k) {
-      vf.Switching(orbit.profile.col(k), params, &h);
-      for (int b = 0; b < nb; ++b) band[b] = std::max(band[b], std::abs(h[bridged[b]]));
-    }
-    band *= kBridgeBand;
+    const VectorXd scale = SwitchingScale(vf, orbit);
+    for (int b = 0; b < nb; ++b) band[b] = kBridgeBand * scale[bridged[b]];
   }
   if (ns > 0) {
     prob.num_roots = ns + 2 * nb;
