@@ -459,6 +459,11 @@ SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& 
   return r;
 }
 
+bool SaltationPreferred(double plain_trivial_distance, const SaltationResult& saltated, double tol) {
+  return plain_trivial_distance > 0.1 * tol && saltated.saltations > 0 && saltated.floquet.ok &&
+         saltated.floquet.trivial_distance < 0.1 * plain_trivial_distance;
+}
+
 namespace {
 
 // The modulus of the non-trivial multiplier nearest the unit circle
@@ -1102,9 +1107,9 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     SaltationResult sr;
     std::vector<MatrixXd> sf = SaltatedFactors(vf, orbit, transfer, &sr);
     if (sr.saltations > 0 && internal::AllFinite(sf)) {
-      FloquetResult f = ProductFloquet(sf, 1e-6);
-      if (f.ok && f.trivial_distance < 0.1 * collocation.trivial_distance) {
-        coll = std::move(f);
+      sr.floquet = ProductFloquet(sf, 1e-6);
+      if (SaltationPreferred(collocation.trivial_distance, sr, tol)) {
+        coll = sr.floquet;
         factors = std::move(sf);
         saltated = true;
         saltations = sr.saltations;

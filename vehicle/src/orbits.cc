@@ -303,8 +303,7 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       const FloquetResult plain = FloquetMultipliers(vf, o, po.param_index, po.tol_stability, false);
       if (plain.ok && plain.trivial_distance > 0.1 * options.monodromy_tol) {
         const SaltationResult sr = SaltatedMultipliers(vf, o, po.tol_stability);
-        if (sr.floquet.ok && sr.saltations > 0 &&
-            sr.floquet.trivial_distance < 0.1 * plain.trivial_distance) {
+        if (SaltationPreferred(plain.trivial_distance, sr, options.monodromy_tol)) {
           std::ostringstream m;
           m.precision(3);
           m << "multipliers with the saltation matrices at the orbit's " << sr.saltations

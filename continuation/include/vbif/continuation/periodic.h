@@ -185,6 +185,12 @@ struct SaltationResult {
 SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& orbit,
                                     double tol_stability = 1e-6);
 
+// Whether the saltated multipliers are the ones to take (CheckMonodromy,
+// the car's labelled orbits): the plain trivial multiplier is off by more
+// than 0.1 tol, and saltation matrices (at least one) bring it ten times
+// closer to 1.
+bool SaltationPreferred(double plain_trivial_distance, const SaltationResult& saltated, double tol);
+
 // The stability of the branch's orbits whose multipliers are not reliable
 // (multipliers_reliable false, profile kept; points and special points):
 // SplitMeshMultipliers with split and 2 split, the finer ones reported as
