@@ -350,8 +350,7 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
   std::vector<MatrixXd> factors = transfer;
   VectorXd ha(ns), hb(ns), hx(ns);
   r->jumps = VectorXd::Zero(ns);
-  for (int j = 0; j < nt; ++j) {
-    if (ns == 0) continue;
+  for (int j = 0; j < nt && ns > 0; ++j) {
     vf.Switching(orbit.profile.col(j * m), orbit.params, &ha);
     vf.Switching(orbit.profile.col((j + 1) * m), orbit.params, &hb);
     for (int k = 0; k < ns; ++k) {
@@ -1216,9 +1215,6 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     remark(&d, more.str());
     c = std::move(d);
   }
-  // The conditioning of M as the product of the collocation's transfer
-  // matrices: where the two disagree, whether errors of the factors can be
-  // what differs.
   c.collocation_saltated = saltated;
   c.bridged = bridged;
   if (saltated || c.bridges > 0) {
@@ -1233,6 +1229,9 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
            << " with their saltation matrices" << unbridged << ")";
     remark(&c, more.str());
   }
+  // The conditioning of M as the product of the collocation's transfer
+  // matrices: where the two disagree, whether errors of the factors can be
+  // what differs.
   if (!transfer.empty()) c.product_condition = ProductCondition(transfer);
   if (!c.agree && !std::isnan(c.product_condition)) {
     std::ostringstream more;

@@ -568,6 +568,9 @@ TEST(CarOrbits, StandstillEndPointNeedsTheSaltationWhereTheFrontWheelTurnsBack) 
             c.bridged.end())
       << c.message;
   EXPECT_GE(c.bridges, 1);
+  // Bridged from the first run (the collocation's Jacobian peaks at that
+  // crossing), not after a failed one.
+  EXPECT_EQ(c.message.find("CVODE failed"), std::string::npos) << c.message;
   EXPECT_LT(c.integration.trivial_distance, 1e-5) << c.integration.multipliers.transpose();
   EXPECT_EQ(c.integration.n_unstable, 0);
   // Within twice the collocation's own error (the same bridges without the
@@ -1042,11 +1045,14 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       // attainable either way, and the check says why.
       EXPECT_FALSE(lo.check.agree) << lo.check.message;
       EXPECT_FALSE(lo.check.limitation.empty()) << lo.check.message;
-      if (lo.check.integration.ok) {
+      if (lo.point.period < 77.0) {
+        EXPECT_TRUE(lo.check.integration.ok) << lo.check.message;
         EXPECT_GE(lo.check.bridges, 1) << lo.check.message;
         EXPECT_NE(lo.check.message.find("saltation matrices"), std::string::npos)
             << lo.check.message;
       } else {
+        EXPECT_FALSE(lo.check.integration.ok) << lo.check.message;
+        EXPECT_EQ(lo.check.cvode_failure, CvodeStatus::kMaxSteps) << lo.check.message;
         EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
       }
       // Their trivial multiplier is lost on the branch's mesh (refinement
