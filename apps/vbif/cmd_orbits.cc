@@ -200,6 +200,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                         {"multipliers_deflated_per_segment", lo.deflated_per_segment()},
                         {"multipliers_saltated", lo.saltated},
                         {"ntst", lo.point.orbit.ntst()},
+                        {"collocation", ToString(lo.point.orbit.points)},
                         {"refined", lo.refined},
                         {"rear_saturates", lo.rear_saturates},
                         {"front_saturates", lo.front_saturates}};

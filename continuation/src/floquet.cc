@@ -348,14 +348,20 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
     return {};
   }
   std::vector<MatrixXd> factors = transfer;
-  VectorXd ha(ns), hb(ns), hx(ns);
   r->jumps = VectorXd::Zero(ns);
+  // The sign changes of each switching function between mesh points, at
+  // tc within (t_j, t_j+1] (one at a mesh point is the interval's that ends
+  // there).
+  struct Crossing {
+    int k, j;
+    double tc;
+  };
+  std::vector<Crossing> found;
+  VectorXd ha(ns), hb(ns), hx(ns);
   for (int j = 0; j < nt && ns > 0; ++j) {
     vf.Switching(orbit.profile.col(j * m), orbit.params, &ha);
     vf.Switching(orbit.profile.col((j + 1) * m), orbit.params, &hb);
     for (int k = 0; k < ns; ++k) {
-      // A crossing within (t_j, t_j+1], once (one at a mesh point is the
-      // interval's that ends there).
       if (!((ha[k] < 0.0 && hb[k] >= 0.0) || (ha[k] > 0.0 && hb[k] <= 0.0))) continue;
       ++r->crossings;
       double lo = orbit.mesh[j], hi = orbit.mesh[j + 1];
@@ -365,41 +371,87 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
         vf.Switching(orbit.Evaluate(mid), orbit.params, &hx);
         ((hx[k] < 0.0 ? -1.0 : 1.0) == sign_lo ? lo : hi) = mid;
       }
-      const double tc = hb[k] == 0.0 ? orbit.mesh[j + 1] : 0.5 * (lo + hi);
-      // The field's limits either side along the orbit: at a mesh point the
-      // derivatives of the interpolants of the intervals that end and start
-      // there; inside an interval (whose interpolant straddles the jump),
-      // those of its neighbours extrapolated to the crossing. A crossing at
-      // the interval's start (a round-off sign at the mesh point) is the
-      // previous one's end.
-      const double hj = orbit.mesh[j + 1] - orbit.mesh[j];
-      const bool at_start = tc - orbit.mesh[j] <= 1e-9 * hj;
-      const bool at_end = orbit.mesh[j + 1] - tc <= 1e-9 * hj;
-      const int c = at_start ? j - 1 : j;  // the interval the crossing ends or lies in
-      const bool at_mesh_point = at_start || at_end;
-      const VectorXd fm = IntervalDerivative(orbit, at_mesh_point ? c : c - 1, tc) / orbit.period;
-      const VectorXd fp = IntervalDerivative(orbit, c + 1, tc) / orbit.period;
-      // The switching function's gradient there.
-      const VectorXd g = SwitchingGradient(vf, orbit.Evaluate(tc), orbit.params, k);
-      const double gm = g.dot(fm), gp = g.dot(fp);
-      // Transversal from both sides; a grazing or sliding passage gets none.
-      if (!(gm * gp > 0.0) || !(std::abs(gm) > 1e-8 * g.norm() * fm.norm()) || !fm.allFinite() ||
-          !fp.allFinite()) {
-        ++r->skipped;
-        continue;
-      }
-      const double jump = (fp - fm).norm() / std::max(fm.norm(), fp.norm());
-      r->largest_jump = std::max(r->largest_jump, jump);
-      r->jumps[k] = std::max(r->jumps[k], jump);
-      ++r->saltations;
-      // S = I + (f+ - f-) g^T / (g^T f-) (Leine and Nijmeijer, Dynamics and
-      // Bifurcations of Non-Smooth Mechanical Systems, 2004, ch. 2), after
-      // the crossing interval's transfer matrix (T_j-1's where the crossing
-      // is at t_j).
-      const MatrixXd sm = MatrixXd::Identity(n, n) + (fp - fm) * g.transpose() / gm;
-      const int at = (c + nt) % nt;
-      factors[at] = sm * factors[at];
+      found.push_back({k, j, hb[k] == 0.0 ? orbit.mesh[j + 1] : 0.5 * (lo + hi)});
     }
+  }
+  const auto width = [&](int j) { return orbit.mesh[j + 1] - orbit.mesh[j]; };
+  // Within 1e-9 of the wider interval, tau = 0 and 1 being one time.
+  const auto same_time = [&](double ta, int ja, double tb, int jb) {
+    const double d = std::abs(ta - tb);
+    return std::min(d, 1.0 - d) <= 1e-9 * std::max(width(ja), width(jb));
+  };
+  // A function that changes sign twice at one time (at a mesh point, in the
+  // intervals either side of it) touches its surface there without
+  // crossing it: neither counts. On the car's orbits through the front
+  // wheel's standstill the front adhesion function vanishes at the very
+  // point where the wheel's speed changes sign; taken as two more crossings
+  // it put two more saltations onto the one jump, and the trivial
+  // multiplier came out 8e-4 off instead of 2e-9.
+  std::vector<bool> gone(found.size(), false);
+  for (size_t a = 0; a < found.size(); ++a)
+    for (size_t b = a + 1; b < found.size() && !gone[a]; ++b)
+      if (!gone[b] && found[b].k == found[a].k &&
+          same_time(found[a].tc, found[a].j, found[b].tc, found[b].j))
+        gone[a] = gone[b] = true;
+  // Where several functions cross at one time the field jumps once there:
+  // one saltation, by the surface crossed most transversally
+  // (|g^T f-| / (|g| |f-|) largest), each of which maps f- onto f+.
+  struct Saltation {
+    int k, at;
+    double tc, transversality;
+    VectorXd fm, fp, g;
+  };
+  std::vector<Saltation> salts;
+  for (size_t a = 0; a < found.size(); ++a) {
+    if (gone[a]) continue;
+    const auto [k, j, tc] = found[a];
+    // The field's limits either side along the orbit: at a mesh point (to
+    // 1e-6 of the interval) the derivatives of the interpolants of the
+    // intervals that end and start there; inside an interval (whose
+    // interpolant straddles the jump), those of its neighbours extrapolated
+    // to the crossing. A crossing at the interval's start (a round-off sign
+    // at the mesh point) is the previous one's end. (Within 1e-6 the
+    // straddled piece costs less than extrapolating a neighbour over a
+    // whole interval: on the car's 550 N m end point at 10 deg, on 960
+    // intervals with the mesh point 3e-8 from the front wheel's reversal,
+    // the trivial multiplier is 3.5e-9 off so and 5e-7 with the bound 1e-9.)
+    const double hj = width(j);
+    const bool at_start = tc - orbit.mesh[j] <= 1e-6 * hj;
+    const bool at_end = orbit.mesh[j + 1] - tc <= 1e-6 * hj;
+    const int c = at_start ? j - 1 : j;  // the interval the crossing ends or lies in
+    const bool at_mesh_point = at_start || at_end;
+    const VectorXd fm = IntervalDerivative(orbit, at_mesh_point ? c : c - 1, tc) / orbit.period;
+    const VectorXd fp = IntervalDerivative(orbit, c + 1, tc) / orbit.period;
+    // The switching function's gradient there.
+    const VectorXd g = SwitchingGradient(vf, orbit.Evaluate(tc), orbit.params, k);
+    const double gm = g.dot(fm), gp = g.dot(fp);
+    // Transversal from both sides; a grazing or sliding passage gets none.
+    if (!(gm * gp > 0.0) || !(std::abs(gm) > 1e-8 * g.norm() * fm.norm()) || !fm.allFinite() ||
+        !fp.allFinite()) {
+      ++r->skipped;
+      continue;
+    }
+    Saltation sl{k, (c + nt) % nt, tc, std::abs(gm) / (g.norm() * fm.norm()), fm, fp, g};
+    bool merged = false;
+    for (Saltation& o : salts) {
+      if (!same_time(o.tc, o.at, tc, j)) continue;
+      if (sl.transversality > o.transversality) o = std::move(sl);
+      merged = true;
+      break;
+    }
+    if (!merged) salts.push_back(std::move(sl));
+  }
+  for (const Saltation& sl : salts) {
+    const double jump = (sl.fp - sl.fm).norm() / std::max(sl.fm.norm(), sl.fp.norm());
+    r->largest_jump = std::max(r->largest_jump, jump);
+    r->jumps[sl.k] = std::max(r->jumps[sl.k], jump);
+    ++r->saltations;
+    // S = I + (f+ - f-) g^T / (g^T f-) (Leine and Nijmeijer, Dynamics and
+    // Bifurcations of Non-Smooth Mechanical Systems, 2004, ch. 2), after
+    // the crossing interval's transfer matrix (T_j-1's where the crossing
+    // is at t_j).
+    const MatrixXd sm = MatrixXd::Identity(n, n) + (sl.fp - sl.fm) * sl.g.transpose() / sl.g.dot(sl.fm);
+    factors[sl.at] = sm * factors[sl.at];
   }
   return factors;
 }
@@ -692,18 +744,27 @@ std::vector<int> SingularCrossings(const VectorField& vf, const PeriodicOrbit& o
   const NodeJacobians nj = JacobianNorms(vf, orbit);
   const std::vector<double>& norms = nj.norms;
   const double median = nj.median;
-  VectorXd a(ns), b(ns);
-  vf.Switching(orbit.profile.col(0), orbit.params, &a);
-  for (int j = 1; j < nodes; ++j) {
-    vf.Switching(orbit.profile.col(j), orbit.params, &b);
+  const int m = nodes - 1;  // node m is node 0 again
+  MatrixXd h(ns, m);
+  VectorXd hj(ns);
+  for (int j = 0; j < m; ++j) {
+    vf.Switching(orbit.profile.col(j), orbit.params, &hj);
+    h.col(j) = hj;
+  }
+  const auto neg = [&](int k, int j) { return h(k, ((j % m) + m) % m) < 0.0; };
+  for (int j = 1; j <= m; ++j) {
     double peak = 0.0;
-    const int m = nodes - 1;  // node m is node 0 again
     for (int i = j - 2; i <= j + 1; ++i) peak = std::max(peak, norms[((i % m) + m) % m]);
-    for (int k = 0; k < ns; ++k)
-      if ((a[k] < 0.0) != (b[k] < 0.0) && peak > 1e3 * median &&
-          std::find(out.begin(), out.end(), k) == out.end())
-        out.push_back(k);
-    a = b;
+    for (int k = 0; k < ns; ++k) {
+      if (neg(k, j - 1) == neg(k, j) || !(peak > 1e3 * median) ||
+          std::find(out.begin(), out.end(), k) != out.end())
+        continue;
+      // A node alone on the other side is a touch of the surface, not a
+      // crossing (the car's front adhesion function at the node where the
+      // front wheel's centre stops, on a mesh with a point there).
+      if (neg(k, j - 2) == neg(k, j) || neg(k, j - 1) == neg(k, j + 1)) continue;
+      out.push_back(k);
+    }
   }
   std::sort(out.begin(), out.end());
   return out;

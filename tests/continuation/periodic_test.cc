@@ -214,6 +214,32 @@ struct SawtoothOscillator {
   }
 };
 
+// SawtoothOscillator with two more switching functions that meet its
+// jump: 2y, whose surface is y = 0 again, and 1e-24 - y^2, which vanishes
+// where y does without changing sign there (on the exact orbit it is
+// positive only at the mesh points where y = 0, negative at every other
+// node: it changes sign in both intervals next to each of them, at one
+// time). The field and its orbits are SawtoothOscillator's.
+struct SawtoothWithCoincidentSurfaces {
+  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 3;
+  SawtoothOscillator base;
+  std::vector<VariableInfo> States() const { return base.States(); }
+  std::vector<VariableInfo> Params() const { return base.Params(); }
+  std::vector<VariableInfo> SwitchingNames() const {
+    return {{"y", "1", ""}, {"2y", "1", ""}, {"touch", "1", ""}};
+  }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    return base.Rhs(x, p, dx);
+  }
+  template <class T>
+  void Switching(const Vec<T, 2>& x, const Vec<T, 1>&, Vec<T, 3>* h) const {
+    (*h)[0] = x[1];
+    (*h)[1] = 2.0 * x[1];
+    (*h)[2] = 1e-24 - x[1] * x[1];
+  }
+};
+
 // SawtoothOscillator's exact orbit (r = 1) on `half` equal intervals either
 // side of its jump, mesh points at its two crossings of y = 0: theta from 0
 // to pi over t1, then from -pi back to 0.
@@ -1657,6 +1683,47 @@ TEST(SaltatedMultipliers, RestoreTheTrivialMultiplierAcrossAJumpOfTheField) {
   const double d1 = SaltatedMultipliers(vf, orbit(20, CollocationPoints::kRadau)).floquet.trivial_distance;
   const double d2 = SaltatedMultipliers(vf, orbit(40, CollocationPoints::kRadau)).floquet.trivial_distance;
   EXPECT_GT(d1 / d2, 3.0) << d1 << " " << d2;
+}
+
+// One jump, one saltation matrix: where several switching functions change
+// sign at the jump (SawtoothWithCoincidentSurfaces), S is applied once, by
+// one of the surfaces crossed (each maps f- onto f+), and a function that
+// changes sign twice at one time (either side of a mesh point, also across
+// tau = 0 = 1) touches its surface there and counts for none. Applied
+// once per function instead, the trivial multiplier came out as the
+// angular speeds' ratio again, and CVODE bridged both surfaces. (The car's
+// orbits through its front wheel's standstill, where the front adhesion
+// function vanishes with the wheel's speed, had their trivial multiplier
+// 8e-4 off so on meshes with a point at the stop.)
+TEST(SaltatedMultipliers, OneSaltationPerJumpWhereSeveralSurfacesMeetIt) {
+  const SawtoothWithCoincidentSurfaces model;
+  const VectorField vf = MakeVectorField(model);
+  const double w0 = model.base.w0, c = model.base.c;
+  const double period = std::log((w0 + c * kPi) / (w0 - c * kPi)) / c;
+  const PeriodicOrbit o = SawtoothOrbit(model.base, 40, CollocationPoints::kGauss);
+  const SaltationResult sr = SaltatedMultipliers(vf, o);
+  ASSERT_TRUE(sr.floquet.ok) << sr.floquet.message;
+  // y and 2y twice each; the touching function in the two intervals next to
+  // each of the two mesh points where y = 0.
+  EXPECT_EQ(sr.crossings, 8);
+  EXPECT_EQ(sr.saltations, 2);
+  EXPECT_EQ(sr.skipped, 0);
+  ASSERT_EQ(sr.jumps.size(), 3);
+  EXPECT_NEAR(sr.jumps[0], 2.0 * c * kPi / (w0 + c * kPi), 1e-6);  // the first of the tie
+  EXPECT_EQ(sr.jumps[1], 0.0);
+  EXPECT_EQ(sr.jumps[2], 0.0);
+  // As with the jump's own surface alone (RestoreTheTrivialMultiplier...).
+  EXPECT_LT(sr.floquet.trivial_distance, 1e-6) << sr.floquet.multipliers.transpose();
+  const double radial = sr.floquet.multipliers[1 - sr.floquet.trivial_index].real();
+  EXPECT_NEAR(radial, std::exp(-2.0 * period), 1e-8 * std::exp(-2.0 * period));
+  // CVODE bridges the one surface that carries the jump, and agrees.
+  CvodeOptions co;
+  co.rtol = 1e-11;
+  co.atol = 1e-13;
+  const MonodromyCheck m = CheckMonodromy(vf, o, 1e-6, co);
+  EXPECT_TRUE(m.collocation_saltated) << m.message;
+  EXPECT_EQ(m.bridged, std::vector<int>{0}) << m.message;
+  EXPECT_TRUE(m.agree) << m.message;
 }
 
 // The CVODE check of such an orbit: the collocation's plain trivial

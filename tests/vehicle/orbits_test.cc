@@ -511,33 +511,35 @@ TEST(CarOrbits, BranchContinuesThroughTheFrontWheelReversalToTheEndOfTheRange) {
   EXPECT_NE(c.limitation.find("does not resolve"), std::string::npos) << c.message;
 }
 
-// The end point at 550 N m, beyond the front wheel's reversal: the labelled
-// orbit's refinement on meshes moved onto the switching crossings fails
-// there at every size (Newton), and it is refined on the equidistributed
-// mesh alone. Its plain trivial multiplier does not converge with the mesh:
-// here 3.6e-4 and 3.9e-4 off on 240 and 480 intervals (Newton fails on
-// 960), on the fig9bg path 4.95e-4, 3.98e-4, 3.84e-4, 3.86e-4 on 240 to
-// 1920 (a smooth orbit's would fall ~2^7 per doubling on Radau points), and
-// the message says so. The reason: the field jumps where the front wheel
-// turns back while its tire sticks (the aligning moment flips sign,
-// CombinedSlipFromVelocity.AligningMomentFlipsThroughStandstillWhileSticking),
-// and the transfer matrices miss the saltation matrix there. With it
-// (SaltatedMultipliers) the trivial multiplier is off by 2.6e-5 here and
-// 6e-6 on the fig9bg path's 1920 intervals: reported so, against the exact
-// 1 (asserted 1e-4, where the plain one stays above 3e-4 on every mesh).
-// CVODE, independently, confirms it: the check compares the saltated
-// multipliers and steps across the front wheel's reversal (found singular
-// from the collocation's Jacobian at its crossing) with the saltation
-// matrix there; its trivial multiplier is off by 1.5e-6 here (2e-8 on the
-// fig9bg path's orbit), the others ~1e-43 as the collocation's, and the two
-// differ by the collocation's own error (its trivial multiplier's, 2.6e-5
-// here, 6e-6 there: the check says not attainable at 1e-6 for that reason).
+// The end point at 550 N m, beyond the front wheel's reversal. There the
+// front wheel turns back while its tire sticks and the car pivots about it:
+// the wheel's centre stops (v_x = v_y = r Omega_f = 0), where the tire's
+// force is defined only as a limit along the orbit, and the field jumps
+// (the aligning moment flips sign with the rolling direction,
+// CombinedSlipFromVelocity.AligningMomentFlipsThroughStandstillWhileSticking).
+// The plain trivial multiplier does not converge with the mesh (3.9e-4 on
+// every mesh; a smooth orbit's falls ~2^7 per doubling on Radau points): the
+// transfer matrices miss the saltation matrix there, and the message says
+// how it went. The labelled orbit's refinement on Radau points moved onto
+// the switching crossings fails at every size (Radau's last point per
+// interval is the mesh point, here the stop itself, and Newton cycles);
+// it is corrected on the equidistributed mesh, then on the moved one with
+// Gauss points, whose points lie inside the intervals. With the reversal
+// on a mesh point and the saltation matrices (SaltatedMultipliers) the
+// trivial multiplier converges: the refinement's goal of 1e-7 is met (9.8e-9
+// on 480 intervals; with the reversal inside an interval it stayed 3e-6 to
+// 6e-6 off up to 1920). CVODE, independently, steps across the front
+// wheel's reversal (found singular from the collocation's Jacobian at its
+// crossing) with its saltation matrix, and only there: the front adhesion
+// function, which touches zero at the stop, is not bridged (bridged too,
+// the monodromy matrices differed by 1.4e-5). The two agree to 1e-6
+// (multipliers 4.5e-9, monodromy matrices 5.1e-7, on 480 intervals).
 TEST(CarOrbits, StandstillEndPointNeedsTheSaltationWhereTheFrontWheelTurnsBack) {
+  // The fig9bg study's gamma = 10 deg task.
   OrbitStudyOptions o;
-  o.from = 486.0;
-  o.to = 489.0;
-  o.continue_to = 550.0;
-  o.steady.seeds = 2;
+  o.from = 480.0;
+  o.to = 550.0;
+  o.labels = {487.7, 541.5};
   o.check_monodromy = false;
   o.estimate_unreliable = false;
   const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), kGamma10, o);
@@ -545,38 +547,40 @@ TEST(CarOrbits, StandstillEndPointNeedsTheSaltationWhereTheFrontWheelTurnsBack) 
   for (const LabelledOrbit& lo : r.labelled)
     if (lo.label == "EP" && lo.point.param == 550.0) ep = &lo;
   ASSERT_NE(ep, nullptr);
+  const VectorField vf = MakeVectorField(SingleTrack5());
   EXPECT_TRUE(ep->refined) << ep->message;
   EXPECT_GE(ep->point.orbit.ntst(), 480);
+  EXPECT_EQ(ep->point.orbit.points, CollocationPoints::kGauss);
+  EXPECT_LE(SwitchingMeshDistance(vf, ep->point.orbit), 1e-8);
   EXPECT_NE(ep->message.find("trivial multiplier off by"), std::string::npos) << ep->message;
   EXPECT_NE(ep->message.find(" on 240, "), std::string::npos) << ep->message;  // two sizes or more
-  const FloquetResult plain =
-      FloquetMultipliers(MakeVectorField(SingleTrack5()), ep->point.orbit, 0, 1e-6, false);
+  const FloquetResult plain = FloquetMultipliers(vf, ep->point.orbit, 0, 1e-6, false);
   EXPECT_GT(plain.trivial_distance, 3e-4);
   EXPECT_TRUE(ep->saltated) << ep->message;
   EXPECT_NE(ep->message.find("saltation"), std::string::npos) << ep->message;
-  EXPECT_LT(ep->point.trivial_distance, 1e-4) << ep->message;
+  EXPECT_LT(ep->point.trivial_distance, 1e-7) << ep->message;
+  // Where the goal is met, before the largest mesh (1920): the saltated
+  // trivial multiplier is the refinement's indicator, not the plain one.
+  EXPECT_LT(ep->point.orbit.ntst(), 1920);
   EXPECT_TRUE(ep->point.stable);
   CvodeOptions cv;
   cv.rtol = 1e-11;
   cv.atol = 1e-13;
   cv.max_steps = 1000000;
-  const MonodromyCheck c =
-      CheckMonodromy(MakeVectorField(SingleTrack5()), ep->point.orbit, 1e-6, cv);
+  const MonodromyCheck c = CheckMonodromy(vf, ep->point.orbit, 1e-6, cv);
   EXPECT_TRUE(c.collocation_saltated) << c.message;
   ASSERT_TRUE(c.integration.ok) << c.message;
-  EXPECT_NE(std::find(c.bridged.begin(), c.bridged.end(), int{SingleTrack5::kWheelSpeedFront}),
-            c.bridged.end())
-      << c.message;
+  EXPECT_EQ(c.bridged, std::vector<int>{SingleTrack5::kWheelSpeedFront}) << c.message;
   EXPECT_GE(c.bridges, 1);
   // Bridged from the first run (the collocation's Jacobian peaks at that
   // crossing), not after a failed one.
   EXPECT_EQ(c.message.find("CVODE failed"), std::string::npos) << c.message;
-  EXPECT_LT(c.integration.trivial_distance, 1e-5) << c.integration.multipliers.transpose();
+  // CVODE's own: 1 to the band's O(1e-7) and the tolerance.
+  EXPECT_LT(c.integration.trivial_distance, 1e-6) << c.integration.multipliers.transpose();
   EXPECT_EQ(c.integration.n_unstable, 0);
-  // Within twice the collocation's own error (the same bridges without the
-  // saltation matrix give a trivial multiplier 3.4e-4 off, a harness).
-  EXPECT_LE(c.multiplier_difference, 2.0 * ep->point.trivial_distance) << c.message;
-  EXPECT_FALSE(c.limitation.empty()) << c.message;
+  EXPECT_TRUE(c.agree) << c.message;
+  EXPECT_LE(c.multiplier_difference, 1e-6) << c.message;
+  EXPECT_TRUE(c.limitation.empty()) << c.message;
 }
 
 // The passage through the near-singular stretch does not hang on the

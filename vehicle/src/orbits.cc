@@ -33,8 +33,10 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 // found the factors 1.3e-5 from CVODE's), and the plain one is off by
 // ~sqrt(d) for an error d of M (5e-6 on the car's 5 deg LPC at 463.578 N m
 // against 5e-11 for the other two: it would refine every fold to
-// max_ntst). *trivial_by_ntst gets the plain trivial multiplier's distance
-// from 1 on each mesh.
+// max_ntst). Where the field jumps on the orbit and the saltation matrices
+// are taken (SaltationPreferred), the same two of the saltated monodromy.
+// *trivial_by_ntst gets the plain trivial multiplier's distance from 1 on
+// each mesh.
 bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max_ntst,
             double trivial_goal, const std::vector<OrbitConstraint>& constraints,
             const PeriodicOptions& po, OrbitPoint* out, std::string* why,
@@ -58,19 +60,43 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
   bool have = false;
   for (int nt = ntst;; nt *= 2) {
     OrbitPoint p;
-    // On the mesh moved onto the switching crossings; where that does not
-    // correct (the front tire's standstill passages: Newton fails on it at
-    // every size), on the equidistributed one alone.
-    if (correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
+    // On the mesh moved onto the switching crossings, re-adapted on the
+    // fine solution until the crossings stay on mesh points. Where that does
+    // not correct, on the equidistributed mesh, and from there on the moved
+    // mesh with Gauss points: the front tire's standstill passages, where
+    // the front wheel's centre stops (v_x = v_y = r Omega_f = 0, where the
+    // tire's force is defined only as a limit along the orbit). Radau's
+    // last point per interval is the mesh point itself, there the stop, and
+    // Newton cycles (on every mesh of the 550 N m end point at 10 deg);
+    // Gauss points lie inside the intervals. The saltated trivial
+    // multiplier then converges (1e-8 on 480 and 960 intervals, where it
+    // stays 3e-6 to 6e-6 off with the reversal inside an interval).
+    const auto readapt = [&] {
       for (int k = 0; k < 3; ++k) {
-        // Re-adapted on the fine solution; the crossings land on mesh points.
+        // The crossings move with the solution.
         OrbitPoint q;
         if (!correct(AdaptMesh(vf, p.orbit), &q)) break;
         p = q;
         if (SwitchingMeshDistance(vf, p.orbit) <= 1e-8 && k >= 1) break;
       }
-    } else if (!correct(AdaptMesh(base, nt), &p)) {
-      return have;
+    };
+    if (correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
+      readapt();
+    } else {
+      // (On the given orbit's points: Radau for the car, where Gauss points
+      // fail on the stiff sticking elsewhere; collocation.h.)
+      PeriodicOrbit eq = AdaptMesh(base, nt);
+      eq.points = start.points;
+      if (!correct(eq, &p)) return have;
+      if (p.orbit.points == CollocationPoints::kRadau && SwitchingMeshDistance(vf, p.orbit) > 0.0) {
+        PeriodicOrbit gauss = AdaptMesh(vf, p.orbit);
+        gauss.points = CollocationPoints::kGauss;
+        OrbitPoint g;
+        if (correct(gauss, &g)) {
+          p = g;
+          readapt();
+        }
+      }
     }
     *out = p;
     have = true;
@@ -81,8 +107,20 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     Eigen::VectorXd f0(vf.dim());
     if (f.ok && vf.F(p.orbit.profile.col(0), p.orbit.params, &f0) == EvalStatus::kOk &&
         f0.norm() > 0.0) {
-      const double residual = (f.monodromy * f0 - f0).norm() / f0.norm();
-      if (std::isfinite(residual)) indicator = std::max(p.trivial_distance, residual);
+      // Where the field jumps on the orbit the plain monodromy misses the
+      // saltation matrices and its trivial multiplier stays off however
+      // fine the mesh; the saltated one (taken by the same rule as for the
+      // report) is then the indicator (the 550 N m end point at 10 deg: 1e-8
+      // saltated on 480 intervals, 3.9e-4 plain on every mesh).
+      const double plain = std::max(p.trivial_distance, (f.monodromy * f0 - f0).norm() / f0.norm());
+      const SaltationResult sr = f.trivial_distance > trivial_goal
+                                     ? SaltatedMultipliers(vf, p.orbit, po.tol_stability)
+                                     : SaltationResult{};
+      if (SaltationPreferred(f.trivial_distance, sr, 10.0 * trivial_goal))
+        indicator = std::max(sr.floquet.trivial_distance,
+                             (sr.floquet.monodromy * f0 - f0).norm() / f0.norm());
+      else if (std::isfinite(plain))
+        indicator = plain;
     }
     trivial_by_ntst->push_back({nt, f.ok ? f.trivial_distance : kInf});
     if (indicator <= trivial_goal || 2 * nt > max_ntst) return true;

@@ -45,8 +45,12 @@ struct OrbitStudyOptions {
   // of the value by the branch, corrected at fixed Md) as labelled orbits.
   std::vector<double> labels;
   // Labelled orbits are re-solved on an adapted mesh with refine_factor x the
-  // branch's intervals (1: as on the branch) before their multipliers are
-  // reported and checked against CVODE.
+  // branch's intervals (1: as on the branch), with mesh points on their
+  // switching crossings, before their multipliers are reported and checked
+  // against CVODE. Where that does not correct on the branch's Radau points
+  // (a crossing through the front wheel's standstill, where the last Radau
+  // point of an interval would sit on it) they are re-solved on Gauss
+  // points (PeriodicOrbit::points says which).
   int refine_factor = 3;
   // Then, while the trivial multiplier of a labelled orbit is farther than
   // 0.1 monodromy_tol from 1, it is re-solved on twice the intervals, up to
