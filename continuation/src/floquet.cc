@@ -413,8 +413,9 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
     // at the mesh point) is the previous one's end. (Within 1e-6 the
     // straddled piece costs less than extrapolating a neighbour over a
     // whole interval: on the car's 550 N m end point at 10 deg, on 960
-    // intervals with the mesh point 3e-8 from the front wheel's reversal,
-    // the trivial multiplier is 3.5e-9 off so and 5e-7 with the bound 1e-9.)
+    // intervals with the mesh point 3e-8 of an interval from the front
+    // wheel's reversal, the trivial multiplier is 3.5e-9 off with this bound
+    // and 5e-7 with 1e-9.)
     const double hj = width(j);
     const bool at_start = tc - orbit.mesh[j] <= 1e-6 * hj;
     const bool at_end = orbit.mesh[j + 1] - tc <= 1e-6 * hj;
@@ -734,7 +735,8 @@ std::string Indices(const std::vector<int>& ks) {
 }
 
 // The switching functions that the orbit crosses (a sign change between
-// consecutive nodes) where the field's Jacobian at the nodes next to the
+// consecutive nodes, not a single node on the other side, which only
+// touches the surface) where the field's Jacobian at the nodes next to the
 // crossing exceeds 1e3 times its median over the orbit (the stretch
 // SingularStretch reports where CVODE fails on it).
 std::vector<int> SingularCrossings(const VectorField& vf, const PeriodicOrbit& orbit) {

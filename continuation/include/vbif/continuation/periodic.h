@@ -162,7 +162,13 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 // matrices of the crossing's interval and the next): S = I + (f+ - f-) g^T
 // / (g^T f-), g the switching function's gradient (central differences),
 // f-, f+ the field's limits either side along the orbit (the neighbouring
-// intervals' interpolants extrapolated to the crossing). Where the field
+// intervals' interpolants extrapolated to the crossing; at a crossing
+// within 1e-6 of an interval from a mesh point, those of the two intervals
+// that meet there). One matrix per time: where several functions change
+// sign at one time (within 1e-9 of an interval) the one crossed most
+// transversally gives it, and a function that changes sign twice at one
+// time (either side of a mesh point) only touches its surface and gives
+// none. Where the field
 // jumps across the surface, the monodromy of the flow includes S, which
 // the product of the transfer matrices alone misses: its trivial multiplier
 // stays off by about the jump however fine the mesh (the car's front wheel
@@ -174,7 +180,7 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 // sliding passage (g^T f- and g^T f+ not of one sign) gets none (skipped).
 struct SaltationResult {
   FloquetResult floquet;
-  int crossings = 0;   // transversal or not
+  int crossings = 0;   // sign changes between mesh points: transversal or not, touches too
   int saltations = 0;  // matrices inserted
   int skipped = 0;     // crossings not transversal from both sides
   // Largest |f+ - f-| / max(|f-|, |f+|) over the saltations.
