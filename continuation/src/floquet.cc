@@ -335,7 +335,7 @@ VectorXd SwitchingGradient(const VectorField& vf, const VectorXd& x, const Vecto
 
 // The collocation's transfer matrices with the saltation matrix of each
 // transversal switching crossing folded into the interval the crossing lies
-// in or ends (S T_j; SaltatedMultipliers): one factor per interval, so that
+// in (S T_j or T_j S, by the nearer end; SaltatedMultipliers): one factor per interval, so that
 // the products over shooting segments compare with CVODE's factors that
 // apply the same matrices at its own crossings (CheckMonodromy). r's counts
 // set, r.floquet untouched; empty where the orbit has fewer than 3
@@ -397,7 +397,8 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
   // one saltation, by the surface crossed most transversally
   // (|g^T f-| / (|g| |f-|) largest), each of which maps f- onto f+.
   struct Saltation {
-    int k, at;
+    int k, at;    // switching function, interval
+    bool before;  // S before the interval's transfer matrix, else after it
     double tc, transversality;
     VectorXd fm, fp, g;
   };
@@ -432,7 +433,13 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
       ++r->skipped;
       continue;
     }
-    Saltation sl{k, (c + nt) % nt, tc, std::abs(gm) / (g.norm() * fm.norm()), fm, fp, g};
+    // Applied at the mesh point nearest the crossing: after the transfer
+    // matrix of the interval it lies in if past the interval's middle, else
+    // before it (the interval's collocation points, and so its transfer
+    // matrix, then lie mostly past the jump). Either way into that
+    // interval's factor, whose time span CVODE crosses the surface in.
+    const bool before = at_start || (!at_end && tc - orbit.mesh[j] <= 0.5 * hj);
+    Saltation sl{k, j, before, tc, std::abs(gm) / (g.norm() * fm.norm()), fm, fp, g};
     bool merged = false;
     for (Saltation& o : salts) {
       if (!same_time(o.tc, o.at, tc, j)) continue;
@@ -448,11 +455,9 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
     r->jumps[sl.k] = std::max(r->jumps[sl.k], jump);
     ++r->saltations;
     // S = I + (f+ - f-) g^T / (g^T f-) (Leine and Nijmeijer, Dynamics and
-    // Bifurcations of Non-Smooth Mechanical Systems, 2004, ch. 2), after
-    // the crossing interval's transfer matrix (T_j-1's where the crossing
-    // is at t_j).
+    // Bifurcations of Non-Smooth Mechanical Systems, 2004, ch. 2).
     const MatrixXd sm = MatrixXd::Identity(n, n) + (sl.fp - sl.fm) * sl.g.transpose() / sl.g.dot(sl.fm);
-    factors[sl.at] = sm * factors[sl.at];
+    factors[sl.at] = sl.before ? MatrixXd(factors[sl.at] * sm) : MatrixXd(sm * factors[sl.at]);
   }
   return factors;
 }
@@ -1007,8 +1012,13 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
     c.message = "multipliers not available: " + c.collocation.message;
     return c;
   }
-  c.matrix_difference = (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
-                        std::max(1.0, m.cwiseAbs().maxCoeff());
+  // (inf, not NaN, where an assembled matrix overflowed: the product of
+  // the transfer matrices of the car's NSM at T = 76.46 s, gamma = 5 deg,
+  // whose multipliers the product eigensolver still gives.)
+  c.matrix_difference = c.collocation.monodromy.allFinite() && m.allFinite()
+                            ? (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
+                                  std::max(1.0, m.cwiseAbs().maxCoeff())
+                            : std::numeric_limits<double>::infinity();
   c.multiplier_difference = MatchedDifference(c.collocation.multipliers, c.integration.multipliers);
   {
     VectorXd f0(n);
@@ -1130,6 +1140,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
           << c.segment_deflated_difference;
     msg << ")";
   }
+  if (!c.collocation.monodromy.allFinite() || !m.allFinite())
+    msg << " (the " << (m.allFinite() ? "collocation's" : "CVODE") << " monodromy matrix is not finite)";
   if (!c.limitation.empty()) msg << "; not attainable: " << c.limitation;
   c.message = msg.str();
   return c;

@@ -1726,6 +1726,39 @@ TEST(SaltatedMultipliers, OneSaltationPerJumpWhereSeveralSurfacesMeetIt) {
   EXPECT_TRUE(m.agree) << m.message;
 }
 
+// The jump off a mesh point: SawtoothOscillator's exact orbit with the mesh
+// point at the jump moved by rel h either way (interpolated onto that mesh),
+// on 40 + 40 Gauss intervals, where with the mesh point on the jump the
+// saltated trivial multiplier is 6.4e-8 off (RestoreTheTrivialMultiplier...).
+// Within 1e-6 h of the mesh point the crossing is taken as at it (f+- from
+// the two intervals that meet there): at rel = 3e-8, 2.3e-7 and 2.9e-7 off
+// (the error grows like rel; taken inside an interval, 9.3e-6 and 3.9e-3).
+// Further inside, f+- come from the neighbouring intervals extrapolated, and
+// S is applied at the mesh point nearer the crossing (at the far one, the
+// crossing interval's transfer matrix, all of whose collocation points lie
+// past the jump, came before S: 3.9e-3 off at rel = 1e-4 after the mesh
+// point, 1.5e-2 on 20 + 20 intervals); then 9.3e-6 and 2.0e-6 off, converging
+// like h^4 (ratios 13 and 20 from 20 + 20 intervals).
+TEST(SaltatedMultipliers, JumpOffAMeshPointIsSaltatedAtTheNearestOne) {
+  const SawtoothOscillator so;
+  const VectorField vf = MakeVectorField(so);
+  const auto trivial = [&](int half, double rel) {
+    const PeriodicOrbit o = SawtoothOrbit(so, half, CollocationPoints::kGauss);
+    Eigen::VectorXd mesh = o.mesh;
+    mesh[half] += rel * (mesh[half + 1] - mesh[half]);
+    const SaltationResult sr = SaltatedMultipliers(vf, OrbitOnMesh(o, mesh));
+    EXPECT_TRUE(sr.floquet.ok) << sr.floquet.message;
+    EXPECT_EQ(sr.saltations, 2);
+    return sr.floquet.trivial_distance;
+  };
+  for (double rel : {3e-8, -3e-8}) EXPECT_LT(trivial(40, rel), 1e-6) << rel;
+  for (double rel : {1e-4, -1e-4}) {
+    const double d40 = trivial(40, rel), d20 = trivial(20, rel);
+    EXPECT_LT(d40, 2e-5) << rel;
+    EXPECT_GT(d20 / d40, 8.0) << rel << ": " << d20 << " " << d40;
+  }
+}
+
 // The CVODE check of such an orbit: the collocation's plain trivial
 // multiplier is off (0.52), the saltated one is not, so the check compares
 // the saltated multipliers, and CVODE, whose variational equations alone

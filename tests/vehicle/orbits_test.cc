@@ -1044,10 +1044,14 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       // CVODE either stalls at the standstill (T = 78.84 s: it runs out of
       // steps there, crawling along the surfaces rather than across, which
       // no bridge carries) or gets round stepping across it (T = 76.46 s),
-      // where the two sides disagree on an orbit the collocation resolves to
-      // 7e-4 at best, on multipliers of condition number ~1e8: not
-      // attainable either way, and the check says why.
+      // where the two sides disagree on an orbit the collocation does not
+      // resolve (its trivial multiplier 0.054 off, 0.12 with the saltation
+      // matrices): not attainable either way, and the check says why. The
+      // product of its transfer matrices overflows: the matrix difference
+      // is then inf, not NaN.
       EXPECT_FALSE(lo.check.agree) << lo.check.message;
+      EXPECT_FALSE(std::isnan(lo.check.matrix_difference)) << lo.check.message;
+      EXPECT_EQ(lo.check.message.find("nan"), std::string::npos) << lo.check.message;
       EXPECT_FALSE(lo.check.limitation.empty()) << lo.check.message;
       if (lo.point.period < 77.0) {
         EXPECT_TRUE(lo.check.integration.ok) << lo.check.message;
@@ -1061,7 +1065,7 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       }
       // Their trivial multiplier is lost on the branch's mesh (refinement
       // failed). Where the saltation matrices at the wheels' reversals bring
-      // it back (T = 76.46 s: 0.054 -> 7.4e-4), those multipliers are
+      // it back (neither does here this release), those multipliers are
       // reported, with the stability the branch's estimate has; else the
       // stability is flagged. The estimate is beside it either way.
       if (lo.saltated) {

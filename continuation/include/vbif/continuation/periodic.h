@@ -159,7 +159,7 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 
 // The collocation multipliers of `orbit` with a saltation matrix at each
 // transversal crossing of a switching surface (between the transfer
-// matrices of the crossing's interval and the next): S = I + (f+ - f-) g^T
+// matrices either side of the mesh point nearest the crossing): S = I + (f+ - f-) g^T
 // / (g^T f-), g the switching function's gradient (central differences),
 // f-, f+ the field's limits either side along the orbit (the neighbouring
 // intervals' interpolants extrapolated to the crossing; at a crossing
