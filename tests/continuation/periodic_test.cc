@@ -1732,7 +1732,7 @@ TEST(SaltatedMultipliers, OneSaltationPerJumpWhereSeveralSurfacesMeetIt) {
 // saltated trivial multiplier is 6.4e-8 off (RestoreTheTrivialMultiplier...).
 // Within 1e-6 h of the mesh point the crossing is taken as at it (f+- from
 // the two intervals that meet there): at rel = 3e-8, 2.3e-7 and 2.9e-7 off
-// (the error grows like rel; taken inside an interval, 9.3e-6 and 3.9e-3).
+// (the error grows like rel; taken inside an interval, 9.3e-6 and 2.0e-6).
 // Further inside, f+- come from the neighbouring intervals extrapolated, and
 // S is applied at the mesh point nearer the crossing (at the far one, the
 // crossing interval's transfer matrix, all of whose collocation points lie
