@@ -12,9 +12,45 @@
 #include <string>
 #include <vector>
 
+#include "periodic_internal.h"
 #include "vbif/continuation/thread_team.h"
 
 namespace vbif {
+
+namespace internal {
+
+// Lagrange basis on the nodes i / m (i = 0..m): L_i(z) and L_i'(z).
+// (d may be null: the values alone.)
+void Lagrange(int m, double z, Eigen::VectorXd* l, Eigen::VectorXd* d) {
+  l->resize(m + 1);
+  if (d) d->resize(m + 1);
+  for (int i = 0; i <= m; ++i) {
+    const double si = static_cast<double>(i) / m;
+    double prod = 1.0, deriv = 0.0;
+    for (int j = 0; j <= m; ++j) {
+      if (j == i) continue;
+      const double sj = static_cast<double>(j) / m;
+      prod *= (z - sj) / (si - sj);
+    }
+    (*l)[i] = prod;
+    if (!d) continue;
+    for (int q = 0; q <= m; ++q) {
+      if (q == i) continue;
+      const double sq = static_cast<double>(q) / m;
+      double term = 1.0 / (si - sq);
+      for (int j = 0; j <= m; ++j) {
+        if (j == i || j == q) continue;
+        const double sj = static_cast<double>(j) / m;
+        term *= (z - sj) / (si - sj);
+      }
+      deriv += term;
+    }
+    (*d)[i] = deriv;
+  }
+}
+
+}  // namespace internal
+
 namespace {
 
 using Eigen::MatrixXd;
@@ -98,35 +134,7 @@ void RadauIIA(int m, VectorXd* z, VectorXd* w) {
   *w = v.fullPivLu().solve(rhs);
 }
 
-// Lagrange basis on the nodes i / m (i = 0..m): L_i(z) and L_i'(z).
-// (d may be null: the values alone.)
-void Lagrange(int m, double z, VectorXd* l, VectorXd* d) {
-  l->resize(m + 1);
-  if (d) d->resize(m + 1);
-  for (int i = 0; i <= m; ++i) {
-    const double si = static_cast<double>(i) / m;
-    double prod = 1.0, deriv = 0.0;
-    for (int j = 0; j <= m; ++j) {
-      if (j == i) continue;
-      const double sj = static_cast<double>(j) / m;
-      prod *= (z - sj) / (si - sj);
-    }
-    (*l)[i] = prod;
-    if (!d) continue;
-    for (int q = 0; q <= m; ++q) {
-      if (q == i) continue;
-      const double sq = static_cast<double>(q) / m;
-      double term = 1.0 / (si - sq);
-      for (int j = 0; j <= m; ++j) {
-        if (j == i || j == q) continue;
-        const double sj = static_cast<double>(j) / m;
-        term *= (z - sj) / (si - sj);
-      }
-      deriv += term;
-    }
-    (*d)[i] = deriv;
-  }
-}
+using internal::Lagrange;
 
 // The rows of the work matrices are padded to a multiple of four doubles
 // (ld), so that an elimination updates whole vectors of four (GCC's vector

@@ -237,6 +237,35 @@ FloquetResult FloquetMultipliers(const VectorField& vf, const PeriodicOrbit& orb
   return FloquetOfSystem(vf, orbit, &sys, tol_stability, deflate_trivial);
 }
 
+namespace {
+
+// The collocation's transfer matrices at `orbit` (on its own mesh). They
+// need the intervals' condensation only (Factor), not the periodic
+// system's solve: that is singular where a non-trivial multiplier is 1,
+// which is where LocateEstimatedStabilityChanges looks. False with *why
+// where the field is undefined on the orbit, the condensation singular or
+// a matrix not finite.
+bool OrbitTransferMatrices(const VectorField& vf, const PeriodicOrbit& orbit,
+                           std::vector<MatrixXd>* transfer, std::string* why) {
+  CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
+  if (sys.Linearize(sys.Pack(orbit), orbit.params) != EvalStatus::kOk) {
+    *why = "the vector field is undefined on the orbit";
+    return false;
+  }
+  if (!sys.Factor()) {
+    *why = "singular condensation of the collocation intervals";
+    return false;
+  }
+  *transfer = sys.TransferMatrices();
+  if (!internal::AllFinite(*transfer)) {
+    *why = "non-finite transfer matrices";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
 FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& orbit, int split,
                                    double tol_stability) {
   ValidateOrbit(vf, orbit);
@@ -255,23 +284,8 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
   for (Eigen::Index k = 0; k + 1 < fine.profile.cols(); ++k)
     fine.profile.col(k) = orbit.Evaluate(fine.NodeTime(static_cast<int>(k)));
   fine.profile.col(fine.profile.cols() - 1) = orbit.profile.col(orbit.profile.cols() - 1);
-  // The transfer matrices need the intervals' condensation only (Factor),
-  // not the periodic system's solve: that is singular where a non-trivial
-  // multiplier is 1, which is where LocateEstimatedStabilityChanges looks.
-  CollocationSystem sys(vf, 0, fine.mesh, fine.ncol, fine.points);
-  if (sys.Linearize(sys.Pack(fine), fine.params) != EvalStatus::kOk) {
-    r.message = "the vector field is undefined on the orbit";
-    return r;
-  }
-  if (!sys.Factor()) {
-    r.message = "singular condensation of the collocation intervals";
-    return r;
-  }
-  const std::vector<MatrixXd> factors = sys.TransferMatrices();
-  if (!internal::AllFinite(factors)) {
-    r.message = "non-finite transfer matrices";
-    return r;
-  }
+  std::vector<MatrixXd> factors;
+  if (!OrbitTransferMatrices(vf, fine, &factors, &r.message)) return r;
   const VectorXcd mu = internal::IntervalDeflated(factors, n, [&](int k, VectorXd* f) {
     return vf.F(fine.profile.col(static_cast<Eigen::Index>(k) * fine.ncol), fine.params, f) ==
            EvalStatus::kOk;
@@ -298,22 +312,10 @@ VectorXd IntervalDerivative(const PeriodicOrbit& o, int j, double tau) {
   const int nt = o.ntst(), m = o.ncol;
   while (j < 0) j += nt, tau += 1.0;
   while (j >= nt) j -= nt, tau -= 1.0;
-  const double t0 = o.mesh[j], h = o.mesh[j + 1] - o.mesh[j];
-  std::vector<double> t(m + 1);
-  for (int i = 0; i <= m; ++i) t[i] = t0 + h * i / m;
-  VectorXd d = VectorXd::Zero(o.profile.rows());
-  for (int i = 0; i <= m; ++i) {
-    double li = 0.0;  // L_i'(tau)
-    for (int l = 0; l <= m; ++l) {
-      if (l == i) continue;
-      double prod = 1.0 / (t[i] - t[l]);
-      for (int q = 0; q <= m; ++q)
-        if (q != i && q != l) prod *= (tau - t[q]) / (t[i] - t[q]);
-      li += prod;
-    }
-    d += li * o.profile.col(j * m + i);
-  }
-  return d;
+  const double h = o.mesh[j + 1] - o.mesh[j];
+  VectorXd l, d;
+  internal::Lagrange(m, (tau - o.mesh[j]) / h, &l, &d);
+  return o.profile.middleCols(j * m, m + 1) * d / h;
 }
 
 // The gradient of switching function k at x (central differences, steps
@@ -501,16 +503,8 @@ SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& 
     r.floquet.message = "needs at least 3 mesh intervals";
     return r;
   }
-  CollocationSystem sys(vf, 0, orbit.mesh, orbit.ncol, orbit.points);
-  if (sys.Linearize(sys.Pack(orbit), orbit.params) != EvalStatus::kOk || !sys.Factor()) {
-    r.floquet.message = "the collocation system cannot be factored at the orbit";
-    return r;
-  }
-  const std::vector<MatrixXd> transfer = sys.TransferMatrices();
-  if (!internal::AllFinite(transfer)) {
-    r.floquet.message = "non-finite transfer matrices";
-    return r;
-  }
+  std::vector<MatrixXd> transfer;
+  if (!OrbitTransferMatrices(vf, orbit, &transfer, &r.floquet.message)) return r;
   const std::vector<MatrixXd> factors = SaltatedFactors(vf, orbit, transfer, &r);
   r.floquet = ProductFloquet(factors, tol_stability);
   return r;

@@ -14,6 +14,11 @@
 
 namespace vbif::internal {
 
+// The Lagrange basis on the nodes i / m (i = 0..m) of [0, 1] at z (any z:
+// outside [0, 1] it extrapolates): L_i(z) and, where d is not null,
+// L_i'(z) (collocation.cc).
+void Lagrange(int m, double z, Eigen::VectorXd* l, Eigen::VectorXd* d);
+
 // The std::invalid_argument of the public functions' input checks.
 [[noreturn]] inline void Invalid(const std::string& what) { throw std::invalid_argument(what); }
 

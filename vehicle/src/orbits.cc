@@ -36,11 +36,16 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 // max_ntst). Where the field jumps on the orbit and the saltation matrices
 // are taken (SaltationPreferred), the same two of the saltated monodromy.
 // *trivial_by_ntst gets the plain trivial multiplier's distance from 1 on
-// each mesh.
+// each mesh, *mult the multipliers of *out (the saltated ones only where
+// its plain trivial one is farther than trivial_goal from 1).
+struct RefinedMultipliers {
+  FloquetResult plain;
+  SaltationResult saltated;
+};
 bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max_ntst,
             double trivial_goal, const std::vector<OrbitConstraint>& constraints,
             const PeriodicOptions& po, OrbitPoint* out, std::string* why,
-            std::vector<std::pair<int, double>>* trivial_by_ntst) {
+            std::vector<std::pair<int, double>>* trivial_by_ntst, RefinedMultipliers* mult) {
   PeriodicOptions o = po;
   o.p_min = -std::numeric_limits<double>::infinity();
   o.p_max = std::numeric_limits<double>::infinity();
@@ -102,20 +107,22 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     have = true;
     base = p.orbit;
     const FloquetResult f = FloquetMultipliers(vf, p.orbit, po.param_index, po.tol_stability, false);
+    // Where the field jumps on the orbit the plain monodromy misses the
+    // saltation matrices and its trivial multiplier stays off however fine
+    // the mesh; the saltated one (taken by the same rule as for the report)
+    // is then the indicator (the 550 N m end point at 10 deg: 1e-8 saltated
+    // on 480 intervals, 3.9e-4 plain on every mesh).
+    mult->plain = f;
+    mult->saltated = f.ok && f.trivial_distance > trivial_goal
+                         ? SaltatedMultipliers(vf, p.orbit, po.tol_stability)
+                         : SaltationResult{};
+    const SaltationResult& sr = mult->saltated;
     constexpr double kInf = std::numeric_limits<double>::infinity();
     double indicator = kInf;
     Eigen::VectorXd f0(vf.dim());
     if (f.ok && vf.F(p.orbit.profile.col(0), p.orbit.params, &f0) == EvalStatus::kOk &&
         f0.norm() > 0.0) {
-      // Where the field jumps on the orbit the plain monodromy misses the
-      // saltation matrices and its trivial multiplier stays off however
-      // fine the mesh; the saltated one (taken by the same rule as for the
-      // report) is then the indicator (the 550 N m end point at 10 deg: 1e-8
-      // saltated on 480 intervals, 3.9e-4 plain on every mesh).
       const double plain = std::max(p.trivial_distance, (f.monodromy * f0 - f0).norm() / f0.norm());
-      const SaltationResult sr = f.trivial_distance > trivial_goal
-                                     ? SaltatedMultipliers(vf, p.orbit, po.tol_stability)
-                                     : SaltationResult{};
       if (SaltationPreferred(f.trivial_distance, sr, 10.0 * trivial_goal))
         indicator = std::max(sr.floquet.trivial_distance,
                              (sr.floquet.monodromy * f0 - f0).norm() / f0.norm());
@@ -309,8 +316,9 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
                  : std::vector<OrbitConstraint>{OrbitConstraint::kPeriod, OrbitConstraint::kParameter};
     const int max_nt = std::max(nt, std::min(options.max_refine_ntst, nt * 8));
     std::vector<std::pair<int, double>> trivial;
+    RefinedMultipliers mult;
     if (Refine(vf, lo.point.orbit, nt, max_nt, 0.1 * options.monodromy_tol, constraints, po, &refined,
-               &why, &trivial)) {
+               &why, &trivial, &mult)) {
       refined.type = lo.point.type;
       refined.step = lo.point.step;
       refined.s = lo.point.s;
@@ -336,27 +344,28 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
     // sticks: the aligning moment flips sign with the rolling direction),
     // where the flow's monodromy has a saltation matrix that the transfer
     // matrices alone miss. Reported with them where they bring the trivial
-    // multiplier ten times closer to 1.
-    if (o.profile.cols() > 0 && o.ntst() >= 3) {
-      const FloquetResult plain = FloquetMultipliers(vf, o, po.param_index, po.tol_stability, false);
-      if (plain.ok && plain.trivial_distance > 0.1 * options.monodromy_tol) {
-        const SaltationResult sr = SaltatedMultipliers(vf, o, po.tol_stability);
-        if (SaltationPreferred(plain.trivial_distance, sr, options.monodromy_tol)) {
-          std::ostringstream m;
-          m.precision(3);
-          m << "multipliers with the saltation matrices at the orbit's " << sr.saltations
-            << " switching crossing(s) (the field jumps by up to " << sr.largest_jump
-            << " of |f| there): the trivial one off by " << sr.floquet.trivial_distance
-            << " (without them " << plain.trivial_distance << ")";
-          lo.message = lo.message.empty() ? m.str() : lo.message + "; " + m.str();
-          lo.point.multipliers = sr.floquet.multipliers;
-          lo.point.trivial_distance = sr.floquet.trivial_distance;
-          lo.point.n_unstable = sr.floquet.n_unstable;
-          lo.point.stable = sr.floquet.n_unstable == 0;
-          lo.point.multipliers_reliable = sr.floquet.trivial_distance <= po.trivial_tol;
-          lo.saltated = true;
-        }
-      }
+    // multiplier ten times closer to 1. (A refined orbit's, as the
+    // refinement computed them.)
+    if (!lo.refined && o.profile.cols() > 0 && o.ntst() >= 3) {
+      mult.plain = FloquetMultipliers(vf, o, po.param_index, po.tol_stability, false);
+      if (mult.plain.ok && mult.plain.trivial_distance > 0.1 * options.monodromy_tol)
+        mult.saltated = SaltatedMultipliers(vf, o, po.tol_stability);
+    }
+    if (SaltationPreferred(mult.plain.trivial_distance, mult.saltated, options.monodromy_tol)) {
+      const SaltationResult& sr = mult.saltated;
+      std::ostringstream m;
+      m.precision(3);
+      m << "multipliers with the saltation matrices at the orbit's " << sr.saltations
+        << " switching crossing(s) (the field jumps by up to " << sr.largest_jump
+        << " of |f| there): the trivial one off by " << sr.floquet.trivial_distance
+        << " (without them " << mult.plain.trivial_distance << ")";
+      lo.message = lo.message.empty() ? m.str() : lo.message + "; " + m.str();
+      lo.point.multipliers = sr.floquet.multipliers;
+      lo.point.trivial_distance = sr.floquet.trivial_distance;
+      lo.point.n_unstable = sr.floquet.n_unstable;
+      lo.point.stable = sr.floquet.n_unstable == 0;
+      lo.point.multipliers_reliable = sr.floquet.trivial_distance <= po.trivial_tol;
+      lo.saltated = true;
     }
     if (lo.point.switching_max.size() >= 2) {
       lo.rear_saturates = lo.point.switching_max[SingleTrack5::kAdhesionRear] >= 0.0;
