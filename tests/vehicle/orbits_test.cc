@@ -19,10 +19,12 @@
 //    CVODE: StabilityReturnIsLocatedOnEachSteepSegment...).
 #include "vbif/vehicle/orbits.h"
 
+#include "vbif/core/cvode.h"
 #include "vbif/continuation/hopf.h"
 #include "vbif/continuation/periodic_export.h"
 #include "vbif/vehicle/branches.h"
 
+#include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -1082,6 +1084,92 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
   EXPECT_EQ(per_segment, 2);
   EXPECT_EQ(standstill, 2);
   EXPECT_TRUE(stable_long);
+}
+
+// The 5 deg end point (530 N m), one of the labelled orbits whose check
+// cannot agree, measured against an independent computation: CVODE's flow
+// itself, not its variational equations. Along this orbit the car comes to
+// a full stop (v, sigma, omega, Omega_r, Omega_f all zero at once: CVODE
+// passes within 5e-11 of x = 0 at rtol 1e-12) and sets off again under the
+// driving torque. Near the stop the slips are fast variables (the tire
+// stiffness over |r Omega|, unbounded as the wheels stop) that relax onto
+// the one slow direction the stop is crossed along, so the flow collapses
+// every perturbation but the one along the orbit: the monodromy has rank
+// one, its four non-trivial multipliers are 0 (superstable). The period map's
+// Jacobian by central differences has them at 7e-9 and below (bound 1e-6:
+// the differences' noise, rtol |x| / delta ~ 1e-7, times 10), and vbif's (1e-32
+// and below on the branch's 80 intervals) are too: vbif's stability verdict
+// holds. What the collocation does not resolve on that mesh is the stop itself
+// (inside an interval 0.63 s long, where the field jumps by ~3e-3 of |f|):
+// its trivial multiplier is off by 2.3e-3 and the check says "not
+// attainable" for that reason (README). Its period is still CVODE's to
+// 1.2e-6 relative (bound 1e-5).
+TEST(CarOrbits, Gamma5EndPointStopsTheCarAndIsSuperstableAsCvodesFlowIs) {
+  OrbitStudyOptions so;
+  so.from = 460.0;
+  so.to = 530.0;
+  so.steady.seeds = 2;
+  so.check_monodromy = false;
+  const OrbitStudyResult st = ContinueOrbits5(SingleTrack5(), 5.0 * M_PI / 180.0, so);
+  const LabelledOrbit* ep = nullptr;
+  for (const LabelledOrbit& lo : st.labelled)
+    if (lo.point.type == PointType::kEndPoint && std::abs(lo.point.param - 530.0) < 1e-9) ep = &lo;
+  ASSERT_NE(ep, nullptr);
+  const PeriodicOrbit& o = ep->point.orbit;
+  ASSERT_EQ(ep->point.multipliers.size(), 5);
+  EXPECT_LT(std::abs(ep->point.multipliers[0] - 1.0), 1e-2);
+  for (int i = 1; i < 5; ++i) EXPECT_LT(std::abs(ep->point.multipliers[i]), 1e-6) << i;
+  EXPECT_TRUE(ep->point.stable);
+
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  const Eigen::VectorXd p = o.params;
+  OdeProblem pr;
+  pr.rhs = [&](double, const Eigen::VectorXd& x, Eigen::VectorXd* d) { return vf.F(x, p, d); };
+  pr.jacobian = [&](double, const Eigen::VectorXd& x, Eigen::MatrixXd* j) {
+    Eigen::VectorXd f(5);
+    vf.Jacobian(x, p, &f, j);
+  };
+  CvodeOptions co;
+  co.rtol = 1e-12;
+  co.atol = 1e-12;
+  co.max_steps = 2000000;
+  co.max_step = 0.1;
+  co.jacobian_update_interval = 1;  // as vbif simulate: the stiffness changes fast at the stop
+  const double t_end = o.period;
+  const auto flow = [&](const Eigen::VectorXd& x0, bool record) {
+    CvodeOptions c = co;
+    c.record_steps = record;
+    const CvodeResult r = IntegrateOde(pr, 0.0, x0, t_end, {}, c);
+    EXPECT_EQ(r.status, CvodeStatus::kSuccess) << r.message;
+    return r;
+  };
+  // Onto the attractor from the collocation's u(0): 10 periods.
+  Eigen::VectorXd x = o.profile.col(0);
+  for (int k = 0; k < 10; ++k) x = flow(x, false).x;
+  const CvodeResult last = flow(x, true);
+  double closest = std::numeric_limits<double>::infinity();
+  for (const Eigen::VectorXd& s : last.step_states) closest = std::min(closest, s.norm());
+  EXPECT_LT(closest, 1e-6);  // 5e-11 measured
+  // The period: the time-T map moves x along the orbit by (T_true - T) f.
+  Eigen::VectorXd f(5);
+  ASSERT_EQ(vf.F(x, p, &f), EvalStatus::kOk);
+  const double dt = (last.x - x).dot(f) / f.squaredNorm();
+  EXPECT_LT(std::abs(dt) / o.period, 1e-5) << dt;
+  // The time-T map's Jacobian by central differences.
+  Eigen::MatrixXd m(5, 5);
+  for (int i = 0; i < 5; ++i) {
+    const double h = 1e-5 * std::max(1.0, std::abs(x[i]));
+    Eigen::VectorXd a = x, b = x;
+    a[i] += h;
+    b[i] -= h;
+    m.col(i) = (flow(a, false).x - flow(b, false).x) / (2.0 * h);
+  }
+  Eigen::EigenSolver<Eigen::MatrixXd> es(m, false);
+  std::vector<double> mod;
+  for (int i = 0; i < 5; ++i) mod.push_back(std::abs(es.eigenvalues()[i]));
+  std::sort(mod.begin(), mod.end(), std::greater<double>());
+  EXPECT_LT(std::abs(mod[0] - 1.0), 1e-4) << mod[0];  // the trivial one (1.5e-6 measured)
+  for (int i = 1; i < 5; ++i) EXPECT_LT(mod[i], 1e-6) << i;
 }
 
 // A failed corrector step re-adapts the mesh before it retries: the branch
