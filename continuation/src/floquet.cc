@@ -403,6 +403,7 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
     bool before;  // S before the interval's transfer matrix, else after it
     double tc, transversality;
     VectorXd fm, fp, g;
+    int mesh_point;  // the mesh point it is taken at (0 for tau = 1), -1 inside an interval
   };
   std::vector<Saltation> salts;
   for (size_t a = 0; a < found.size(); ++a) {
@@ -441,10 +442,15 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
     // matrix, then lie mostly past the jump). Either way into that
     // interval's factor, whose time span CVODE crosses the surface in.
     const bool before = at_start || (!at_end && tc - orbit.mesh[j] <= 0.5 * hj);
-    Saltation sl{k, j, before, tc, std::abs(gm) / (g.norm() * fm.norm()), fm, fp, g};
+    const int mp = at_start ? j : (at_end ? (j + 1) % nt : -1);
+    Saltation sl{k, j, before, tc, std::abs(gm) / (g.norm() * fm.norm()), fm, fp, g, mp};
     bool merged = false;
     for (Saltation& o : salts) {
-      if (!same_time(o.tc, o.at, tc, j)) continue;
+      // Two crossings taken at one mesh point have the same limits f-, f+
+      // there: one jump (the car's full stop, where both wheel speeds change
+      // sign 1e-12 apart in tau, more than 1e-9 of the short interval next
+      // to it; two saltations there left the trivial multiplier 1.3e-4 off).
+      if (!same_time(o.tc, o.at, tc, j) && !(mp >= 0 && o.mesh_point == mp)) continue;
       if (sl.transversality > o.transversality) o = std::move(sl);
       merged = true;
       break;

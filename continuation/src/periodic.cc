@@ -32,6 +32,7 @@ int ResolveParam(const VectorField& vf, const PeriodicOptions& o) {
   int idx = o.param_index;
   if (idx < 0) idx = vf.ParamIndex(o.param_name);
   if (idx < 0 || idx >= vf.num_params()) Invalid("param_index / param_name: no such parameter");
+  if (o.phase_component >= vf.dim()) Invalid("phase_component: no such state component");
   return idx;
 }
 
@@ -181,11 +182,20 @@ class Engine {
     border_.row(1).setZero();
     border_(1, nn()) = 1.0;
   }
-  void SetPhaseRow(const VectorXd& ref) {
+  // Row 0 of *border: the phase condition's linearisation against ref, the
+  // integral one (ref's derivative against the orbit) or, with
+  // phase_component k >= 0, u_k(0) itself.
+  void PhaseRow(const VectorXd& ref, MatrixXd* border) {
+    if (o_.phase_component >= 0) {
+      border->row(0).setZero();
+      (*border)(0, o_.phase_component) = 1.0;
+      return;
+    }
     sys_->IntegralRow(ref.head(nn()), true, &row_);
-    border_.row(0).head(nn()) = row_.transpose();
-    border_(0, nn()) = border_(0, nn() + 1) = 0.0;
+    border->row(0).head(nn()) = row_.transpose();
+    (*border)(0, nn()) = (*border)(0, nn() + 1) = 0.0;
   }
+  void SetPhaseRow(const VectorXd& ref) { PhaseRow(ref, &border_); }
 
   // Newton on collocation + phase (against `ref`) + row 1 of border_
   // (residual row1 . (u - base) - target). On success *u is the solution.
@@ -256,9 +266,7 @@ class Engine {
       // only at the last iteration).
       const auto tangent = [&] {
         if (!want_tangent) return true;
-        sys_->IntegralRow(uk_.head(nn()), true, &row_);
-        border2_.row(0).head(nn()) = row_.transpose();
-        border2_(0, nn()) = border2_(0, nn() + 1) = 0.0;
+        PhaseRow(uk_, &border2_);
         border2_.row(1) = border_.row(1);
         if (!sys_->Solve(border2_, Eigen::Vector2d(0.0, 1.0), true, &tangent_)) {
           *why = "singular collocation system";
@@ -1569,6 +1577,7 @@ bool PeriodicOptions::IsValid(std::string* error) const {
   if (!(period_weight >= 0.0 && std::isfinite(period_weight))) return fail("period_weight must be >= 0");
   if (!(param_weight >= 0.0 && std::isfinite(param_weight))) return fail("param_weight must be >= 0");
   if (max_newton_iterations < 1) return fail("max_newton_iterations must be >= 1");
+  if (phase_component < -1) return fail("phase_component must be -1 (integral) or a state index");
   if (!(newton_tol > 0.0)) return fail("newton_tol must be > 0");
   if (!(chord_contraction > 0.0 && chord_contraction < 1.0)) return fail("chord_contraction must lie in (0, 1)");
   if (!(residual_tol > 0.0)) return fail("residual_tol must be > 0");

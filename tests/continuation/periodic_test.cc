@@ -240,6 +240,28 @@ struct SawtoothWithCoincidentSurfaces {
   }
 };
 
+// SawtoothOscillator with a second surface next to its jump: y + eps = 0,
+// which the orbit crosses eps / |y'| after the jump (and before y = 0 at
+// theta = 0, where the field is smooth). The field and its orbits are
+// SawtoothOscillator's.
+struct SawtoothWithANearbySurface {
+  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 2;
+  SawtoothOscillator base;
+  double eps = 1e-8;
+  std::vector<VariableInfo> States() const { return base.States(); }
+  std::vector<VariableInfo> Params() const { return base.Params(); }
+  std::vector<VariableInfo> SwitchingNames() const { return {{"y", "1", ""}, {"y+eps", "1", ""}}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    return base.Rhs(x, p, dx);
+  }
+  template <class T>
+  void Switching(const Vec<T, 2>& x, const Vec<T, 1>&, Vec<T, 2>* h) const {
+    (*h)[0] = x[1];
+    (*h)[1] = x[1] + eps;
+  }
+};
+
 // SawtoothOscillator's exact orbit (r = 1) on `half` equal intervals either
 // side of its jump, mesh points at its two crossings of y = 0: theta from 0
 // to pi over t1, then from -pi back to 0.
@@ -785,6 +807,46 @@ TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
   EXPECT_NEAR(g->point.param, 0.25, 1e-7);
   // Continuation goes on through it to p_max.
   EXPECT_NEAR(r.branch.points.back().param, 0.4, 1e-12);
+}
+
+// The point phase condition (PeriodicOptions::phase_component = k): the
+// corrected orbit keeps the seed's u_k(0) exactly, where the integral one
+// lets the phase move with the correction. The seed is the normal form's
+// circle r = 0.7 with its phase distorted (theta = 2 pi tau + 0.3 + 0.05
+// sin 2 pi tau) and its radius 3 % off; both corrections find the circle
+// (radius and period to 1e-8), the point one with y(0) = the seed's.
+TEST(PeriodicOrbits, PointPhaseConditionKeepsTheSeedsComponentAtTauZero) {
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  const double r = 0.7;
+  PeriodicOrbit o;
+  o.ncol = 4;
+  o.mesh = UniformMesh(40);
+  o.period = 2.0 * kPi / (1.3 + 0.5 * r * r);
+  o.params = VectorXd::Constant(1, r * r);
+  o.profile.resize(2, 40 * 4 + 1);
+  for (int k = 0; k < o.num_nodes(); ++k) {
+    const double s = 2.0 * kPi * o.NodeTime(k);
+    const double th = s + 0.3 + 0.05 * std::sin(s);
+    o.profile.col(k) << 1.03 * r * std::cos(th), 1.03 * r * std::sin(th);
+  }
+  PeriodicOptions po;
+  po.param_index = 0;
+  const OrbitCorrection integral = CorrectOrbit(vf, o, po);
+  po.phase_component = 1;
+  const OrbitCorrection point = CorrectOrbit(vf, o, po);
+  ASSERT_TRUE(integral.ok) << integral.message;
+  ASSERT_TRUE(point.ok) << point.message;
+  for (const OrbitCorrection* c : {&integral, &point}) {
+    EXPECT_NEAR(c->point.amplitude, r, 1e-8);
+    EXPECT_NEAR(c->point.orbit.period, o.period, 1e-8);
+  }
+  const double y0 = o.profile(1, 0);
+  EXPECT_NEAR(point.point.orbit.profile(1, 0), y0, 1e-12);
+  EXPECT_GT(std::abs(integral.point.orbit.profile(1, 0) - y0), 1e-3);
+  po.phase_component = 2;  // the normal form has 2 states
+  EXPECT_THROW(CorrectOrbit(vf, o, po), std::invalid_argument);
+  po.phase_component = -2;
+  EXPECT_THROW(CorrectOrbit(vf, o, po), std::invalid_argument);
 }
 
 // The circle r = 0.7 of the normal form crosses x = 0.5 at 2 pi tau =
@@ -1724,6 +1786,34 @@ TEST(SaltatedMultipliers, OneSaltationPerJumpWhereSeveralSurfacesMeetIt) {
   EXPECT_TRUE(m.collocation_saltated) << m.message;
   EXPECT_EQ(m.bridged, std::vector<int>{0}) << m.message;
   EXPECT_TRUE(m.agree) << m.message;
+}
+
+// Two crossings taken at one mesh point are one jump, though they lie
+// farther apart than "one time" (1e-9 of the interval): the field's limits
+// f-, f+ there are the same two interpolants' derivatives for both, so a
+// second saltation would map f+ again. With y + 1e-8 = 0 crossed 1.5e-7 of
+// an interval after the jump's mesh point (within the 1e-6 taken as at
+// it), the trivial multiplier was 0.5 off with the two saltations, and is
+// 6.4e-8 off with one, as with y alone. (The car's full stop at 530 N m,
+// 5 deg: both wheel speeds change sign there 1e-12 apart in tau, more than
+// 1e-9 of the short interval next to it; with two saltations its trivial
+// multiplier stayed 1.3e-4 off on 2560 intervals.)
+TEST(SaltatedMultipliers, CrossingsTakenAtOneMeshPointAreOneJump) {
+  const SawtoothWithANearbySurface model;
+  const VectorField vf = MakeVectorField(model);
+  const PeriodicOrbit o = SawtoothOrbit(model.base, 40, CollocationPoints::kGauss);
+  // The second surface's crossing next to the jump (mesh point 40): between
+  // 1e-9 and 1e-6 of its interval from it.
+  double rel = -1.0;
+  for (double t : SwitchingCrossings(vf, o))
+    if (t > o.mesh[40] && t < o.mesh[41]) rel = (t - o.mesh[40]) / (o.mesh[41] - o.mesh[40]);
+  ASSERT_GT(rel, 1e-9);
+  ASSERT_LT(rel, 1e-6);
+  const SaltationResult sr = SaltatedMultipliers(vf, o);
+  ASSERT_TRUE(sr.floquet.ok) << sr.floquet.message;
+  EXPECT_EQ(sr.crossings, 4);
+  EXPECT_EQ(sr.saltations, 2);  // one at each mesh point where y = 0
+  EXPECT_LT(sr.floquet.trivial_distance, 1e-6) << sr.floquet.multipliers.transpose();
 }
 
 // The jump off a mesh point: SawtoothOscillator's exact orbit with the mesh

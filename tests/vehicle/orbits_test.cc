@@ -1086,25 +1086,25 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
   EXPECT_TRUE(stable_long);
 }
 
-// The 5 deg end point (530 N m), one of the labelled orbits whose check
-// cannot agree, measured against an independent computation: CVODE's flow
-// itself, not its variational equations. Along this orbit the car comes to
-// a full stop (v, sigma, omega, Omega_r, Omega_f all zero at once: CVODE
-// passes within 5e-11 of x = 0 at rtol 1e-12) and sets off again under the
-// driving torque. Near the stop the slips are fast variables (the tire
-// stiffness over |r Omega|, unbounded as the wheels stop) that relax onto
-// the one slow direction the stop is crossed along, so the flow collapses
-// every perturbation but the one along the orbit: the monodromy has rank
-// one, its four non-trivial multipliers are 0 (superstable). The period map's
-// Jacobian by central differences has them at 7e-9 and below (bound 1e-6:
-// the differences' noise, rtol |x| / delta ~ 1e-7, times 10), and vbif's (1e-32
-// and below on the branch's 80 intervals) are too: vbif's stability verdict
-// holds. What the collocation does not resolve on that mesh is the stop itself
-// (inside an interval 0.63 s long, where the field jumps by ~3e-3 of |f|):
-// its trivial multiplier is off by 2.3e-3 and the check says "not
-// attainable" for that reason (README). Its period is still CVODE's to
-// 1.2e-6 relative (bound 1e-5).
-TEST(CarOrbits, Gamma5EndPointStopsTheCarAndIsSuperstableAsCvodesFlowIs) {
+// The 5 deg end point (530 N m) passes through the car's full stop: v,
+// sigma, omega, Omega_r and Omega_f vanish at once (CVODE's flow passes
+// within 6e-11 of x = 0 at rtol 1e-12) and the car, sliding backwards,
+// sets off forwards. Near the stop the field depends on the direction of x
+// only (the slips are ratios of velocities), so the orbit is linear either
+// side of it, and the slips relax onto those two directions infinitely
+// fast: the flow collapses every perturbation but the one along the orbit,
+// the monodromy has rank one, its four non-trivial multipliers are 0
+// (superstable). Measured against CVODE's flow itself (central differences
+// of the time-T map: 2.2e-8 and below; bound 1e-6, the differences' noise
+// rtol |x| / delta ~ 1e-7 times 10) and against CVODE's monodromy (the
+// check). The refinement puts the stop on a mesh point (SeedAtTheStop,
+// orbits.cc): |u| 6.8e-12 there (bound 1e-9) on 960 Gauss intervals, the
+// saltated trivial multiplier 2.5e-10 off (the refinement's goal 1e-7),
+// the check agreeing to 2.0e-9, the period CVODE's to 1.7e-10 relative
+// (bound 1e-8). On the branch's 80 Radau intervals the stop lay inside an
+// interval 0.63 s long, the orbit passed 4e-3 from rest, its trivial
+// multiplier 2.3e-3 off, and the refinement failed.
+TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
   OrbitStudyOptions so;
   so.from = 460.0;
   so.to = 530.0;
@@ -1120,6 +1120,13 @@ TEST(CarOrbits, Gamma5EndPointStopsTheCarAndIsSuperstableAsCvodesFlowIs) {
   EXPECT_LT(std::abs(ep->point.multipliers[0] - 1.0), 1e-2);
   for (int i = 1; i < 5; ++i) EXPECT_LT(std::abs(ep->point.multipliers[i]), 1e-6) << i;
   EXPECT_TRUE(ep->point.stable);
+  EXPECT_TRUE(ep->refined) << ep->message;
+  EXPECT_EQ(o.points, CollocationPoints::kGauss);
+  EXPECT_TRUE(ep->saltated) << ep->message;
+  EXPECT_LT(ep->point.trivial_distance, 1e-7) << ep->message;
+  double at_mesh = std::numeric_limits<double>::infinity();
+  for (int j = 0; j <= o.ntst(); ++j) at_mesh = std::min(at_mesh, o.Evaluate(o.mesh[j]).norm());
+  EXPECT_LT(at_mesh, 1e-9);
 
   const VectorField vf = MakeVectorField(SingleTrack5());
   const Eigen::VectorXd p = o.params;
@@ -1149,12 +1156,12 @@ TEST(CarOrbits, Gamma5EndPointStopsTheCarAndIsSuperstableAsCvodesFlowIs) {
   const CvodeResult last = flow(x, true);
   double closest = std::numeric_limits<double>::infinity();
   for (const Eigen::VectorXd& s : last.step_states) closest = std::min(closest, s.norm());
-  EXPECT_LT(closest, 1e-6);  // 5e-11 measured
+  EXPECT_LT(closest, 1e-6);  // 6e-11 measured
   // The period: the time-T map moves x along the orbit by (T_true - T) f.
   Eigen::VectorXd f(5);
   ASSERT_EQ(vf.F(x, p, &f), EvalStatus::kOk);
   const double dt = (last.x - x).dot(f) / f.squaredNorm();
-  EXPECT_LT(std::abs(dt) / o.period, 1e-5) << dt;
+  EXPECT_LT(std::abs(dt) / o.period, 1e-8) << dt;
   // The time-T map's Jacobian by central differences.
   Eigen::MatrixXd m(5, 5);
   for (int i = 0; i < 5; ++i) {
@@ -1168,8 +1175,12 @@ TEST(CarOrbits, Gamma5EndPointStopsTheCarAndIsSuperstableAsCvodesFlowIs) {
   std::vector<double> mod;
   for (int i = 0; i < 5; ++i) mod.push_back(std::abs(es.eigenvalues()[i]));
   std::sort(mod.begin(), mod.end(), std::greater<double>());
-  EXPECT_LT(std::abs(mod[0] - 1.0), 1e-4) << mod[0];  // the trivial one (1.5e-6 measured)
+  EXPECT_LT(std::abs(mod[0] - 1.0), 1e-4) << mod[0];  // the trivial one (1.3e-7 measured)
   for (int i = 1; i < 5; ++i) EXPECT_LT(mod[i], 1e-6) << i;
+  // The check, as the study makes it.
+  const MonodromyCheck mc = CheckMonodromy(vf, o, 1e-6);
+  EXPECT_TRUE(mc.agree) << mc.message;
+  EXPECT_LE(mc.matrix_difference, 1e-6) << mc.message;
 }
 
 // A failed corrector step re-adapts the mesh before it retries: the branch

@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "vbif/core/cvode.h"
 #include "vbif/vehicle/steady_state.h"
 
 namespace vbif::vehicle {
@@ -13,6 +14,138 @@ namespace {
 
 double Seconds(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// The car's flow by CVODE (BDF, a Newton matrix at every step as vbif
+// simulate: near the stop the tire stiffness grows like 1/|r Omega|).
+CvodeResult CarFlow(const VectorField& vf, const Eigen::VectorXd& params, double t0,
+                    const Eigen::VectorXd& x0, double t1, const std::vector<double>& outputs,
+                    bool record_steps) {
+  OdeProblem pr;
+  pr.rhs = [&](double, const Eigen::VectorXd& x, Eigen::VectorXd* dx) { return vf.F(x, params, dx); };
+  pr.jacobian = [&](double, const Eigen::VectorXd& x, Eigen::MatrixXd* j) {
+    Eigen::VectorXd f(x.size());
+    vf.Jacobian(x, params, &f, j);
+  };
+  CvodeOptions co;
+  co.rtol = 1e-11;
+  co.atol = 1e-11;
+  co.max_steps = 2000000;
+  co.max_step = 0.1;
+  co.jacobian_update_interval = 1;
+  co.record_steps = record_steps;
+  return IntegrateOde(pr, t0, x0, t1, outputs, co);
+}
+
+// `o` cyclically shifted by whole intervals, mesh point k becoming tau = 0:
+// the same collocation solution (the same equations in another order).
+PeriodicOrbit RotatedByIntervals(const PeriodicOrbit& o, int k) {
+  const int nt = o.ntst(), m = o.ncol;
+  PeriodicOrbit r = o;
+  const double base = o.mesh[k];
+  for (int i = 0; i < nt; ++i) {
+    const double t = o.mesh[(k + i) % nt] - base;
+    r.mesh[i] = t < 0.0 ? t + 1.0 : t;
+  }
+  r.mesh[nt] = 1.0;
+  for (int c = 0; c < nt * m; ++c) r.profile.col(c) = o.profile.col((k * m + c) % (nt * m));
+  r.profile.col(nt * m) = r.profile.col(0);
+  return r;
+}
+
+// Where the orbit passes through the car's full stop (v, sigma, omega and
+// both wheel speeds zero at once: the 5 deg end point at 530 N m, where the
+// car, sliding backwards, comes to rest and sets off forwards): the seed of
+// an orbit on `nt` intervals with the stop on mesh point 0, or false where
+// CVODE's trajectory across the orbit's closest approach to rest stays
+// farther than 1e-6 from it. Near the stop the field depends on the
+// direction of x only (the slips are ratios of velocities), the solution is
+// linear either side of it, x = a-+ (t - t_s), and the slips relax onto
+// those two directions infinitely fast (the flow has rank one there: every
+// perturbation but the one along the orbit dies). The collocation
+// polynomials represent that exactly with the stop on a mesh point, not
+// with it inside an interval (on the 80 intervals of the branch the end
+// point passes 4e-3 from rest, its trivial multiplier 2.3e-3 off). The seed
+// is multiple shooting by CVODE from o's mesh points (across the stop from
+// the one before it, where the collapse puts the trajectory on the orbit),
+// on o's equidistributed mesh rotated by the stop, on Gauss points (Radau's
+// last point of the interval ending at the stop would lie on it, where the
+// field is undefined); its u(0) is set to 0, which the point phase condition
+// Omega_r(0) = 0 keeps (PeriodicOptions::phase_component).
+bool SeedAtTheStop(const VectorField& vf, const PeriodicOrbit& o, int nt, PeriodicOrbit* seed,
+                   double* tau_stop) {
+  const double period = o.period;
+  double closest = std::numeric_limits<double>::infinity(), at = 0.0;
+  for (int j = 0; j < o.ntst(); ++j)
+    for (int i = 0; i < 64; ++i) {
+      const double t = o.mesh[j] + (o.mesh[j + 1] - o.mesh[j]) * i / 64.0;
+      const double d = o.Evaluate(t).norm();
+      if (d < closest) closest = d, at = t;
+    }
+  int kb = 0;
+  while (kb + 1 < o.ntst() && o.mesh[kb + 1] <= at) ++kb;
+  const int ka = (kb + o.ntst() - 1) % o.ntst();
+  const double ta = o.mesh[ka] * period;
+  const double span = (o.mesh[kb + 1] - o.mesh[kb]) + (o.mesh[ka + 1] - o.mesh[ka]);
+  const CvodeResult across = CarFlow(vf, o.params, ta, o.Evaluate(o.mesh[ka]), ta + span * period, {}, true);
+  if (across.status != CvodeStatus::kSuccess) return false;
+  double rest = std::numeric_limits<double>::infinity(), ts = 0.0;
+  for (size_t i = 0; i < across.step_times.size(); ++i)
+    if (across.step_states[i].norm() < rest) rest = across.step_states[i].norm(), ts = across.step_times[i];
+  if (!(rest <= 1e-6)) return false;
+  const double c = std::fmod(ts / period, 1.0);
+  // The equidistributed mesh, rotated so that the stop is tau = 0.
+  const PeriodicOrbit eq = AdaptMesh(o, nt);
+  std::vector<double> mesh{0.0, 1.0};
+  for (int i = 1; i < nt; ++i) {
+    const double t = std::fmod(eq.mesh[i] - c + 1.0, 1.0);
+    if (t > 1e-6 / nt && t < 1.0 - 1e-6 / nt) mesh.push_back(t);
+  }
+  std::sort(mesh.begin(), mesh.end());
+  PeriodicOrbit s;
+  s.mesh = Eigen::Map<const Eigen::VectorXd>(mesh.data(), static_cast<Eigen::Index>(mesh.size()));
+  s.ncol = o.ncol;
+  s.points = CollocationPoints::kGauss;
+  s.period = period;
+  s.params = o.params;
+  const int nodes = s.ntst() * s.ncol + 1;
+  s.profile.resize(o.profile.rows(), nodes);
+  // Each node from the shooting segment of o's interval it falls in (in o's
+  // time), the two intervals up to the stop's integrated from the one
+  // before them.
+  std::vector<std::vector<std::pair<double, int>>> by_interval(o.ntst());
+  for (int j = 0; j < nodes; ++j) {
+    const double t = std::fmod(c + s.NodeTime(j), 1.0);
+    int k = 0;
+    while (k + 1 < o.ntst() && o.mesh[k + 1] <= t) ++k;
+    by_interval[k].push_back({t, j});
+  }
+  for (int k = 0; k < o.ntst(); ++k) {
+    std::vector<std::pair<double, int>>& nodes_k = by_interval[k];
+    if (nodes_k.empty()) continue;
+    std::sort(nodes_k.begin(), nodes_k.end());
+    const int from = (k == kb || k == (kb + 1) % o.ntst()) ? ka : k;
+    double t0 = o.mesh[from] * period;
+    std::vector<double> times;
+    for (const auto& [t, j] : nodes_k) {
+      double tt = t * period;
+      if (tt < t0) tt += period;  // past tau = 1 from the interval before the stop
+      times.push_back(tt);
+    }
+    std::vector<size_t> order(times.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return times[a] < times[b]; });
+    std::vector<double> sorted;
+    for (size_t i : order) sorted.push_back(times[i]);
+    const CvodeResult r = CarFlow(vf, o.params, t0, o.Evaluate(o.mesh[from]), sorted.back(), sorted, false);
+    if (r.outputs.size() != sorted.size()) return false;
+    for (size_t i = 0; i < order.size(); ++i) s.profile.col(nodes_k[order[i]].second) = r.outputs[i];
+  }
+  s.profile.col(0).setZero();
+  s.profile.col(nodes - 1).setZero();
+  *seed = std::move(s);
+  *tau_stop = c;
+  return true;
 }
 
 // Re-solves `start` on an adapted mesh of `ntst` intervals with mesh points
@@ -61,8 +194,54 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     }
     return false;
   };
+  // Through the car's full stop (SeedAtTheStop): corrected with the stop on
+  // mesh point 0 (the point phase condition Omega_r(0) = 0), re-adapted on
+  // the solution (mesh points 0 and 1 stay, the other crossings move onto
+  // mesh points), then rotated back by whole intervals so that tau = 0 is
+  // next to the given orbit's (where CVODE's check starts: not on the stop).
+  // On the end point at 530 N m, 5 deg: the saltated trivial multiplier
+  // 2.5e-8 off on 640 intervals, 2.5e-9 on 1280.
+  const auto through_stop = [&](const PeriodicOrbit& from, int nt, OrbitPoint* p) {
+    PeriodicOrbit seed;
+    double c = 0.0;
+    if (!SeedAtTheStop(vf, from, nt, &seed, &c)) return false;
+    const std::string before = *why;
+    const int phase = o.phase_component;
+    o.phase_component = SingleTrack5::kOmegaR;
+    OrbitPoint q;
+    const bool ok = correct(seed, &q);
+    for (int k = 0; ok && k < 4; ++k) {
+      OrbitPoint r;
+      if (!correct(AdaptMesh(vf, q.orbit), &r)) break;
+      q = r;
+    }
+    o.phase_component = phase;
+    // The premise checked on the solution: it passes through the stop at
+    // mesh point 0 (the end point: |u(0)| 1e-10 to 1e-15). (The NSM at
+    // T = 76.46 s, 5 deg, corrects on 240 intervals passing 1e-4 from rest,
+    // its trivial multiplier 0.09 off: not through the stop.)
+    if (!ok || !(q.orbit.profile.col(0).norm() <= 1e-6)) {
+      std::ostringstream m;
+      m.precision(3);
+      m << before << "; with the car's full stop on a mesh point: ";
+      if (ok)
+        m << "the solution passes " << q.orbit.profile.col(0).norm() << " from rest there";
+      else
+        m << *why;
+      *why = m.str();
+      return false;
+    }
+    const Eigen::VectorXd& m = q.orbit.mesh;
+    const double origin = std::fmod(1.0 - c, 1.0);
+    int k = 0;
+    for (int i = 1; i < q.orbit.ntst(); ++i)
+      if (std::abs(m[i] - origin) < std::abs(m[k] - origin)) k = i;
+    q.orbit = RotatedByIntervals(q.orbit, k);
+    *p = q;
+    return true;
+  };
   PeriodicOrbit base = start;
-  bool have = false;
+  bool have = false, stop = false;
   for (int nt = ntst;; nt *= 2) {
     OrbitPoint p;
     // On the mesh moved onto the switching crossings, re-adapted on the
@@ -85,15 +264,20 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
         if (SwitchingMeshDistance(vf, p.orbit) <= 1e-8 && k >= 1) break;
       }
     };
-    if (correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
+    if (stop) {
+      if (!through_stop(base, nt, &p)) return have;
+    } else if (correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
       readapt();
     } else {
       // (On the given orbit's points: Radau for the car, where Gauss points
       // fail on the stiff sticking elsewhere; collocation.h.)
       PeriodicOrbit eq = AdaptMesh(base, nt);
       eq.points = start.points;
-      if (!correct(eq, &p)) return have;
-      if (p.orbit.points == CollocationPoints::kRadau && SwitchingMeshDistance(vf, p.orbit) > 0.0) {
+      if (!correct(eq, &p)) {
+        if (!through_stop(base, nt, &p)) return have;
+        stop = true;
+      } else if (p.orbit.points == CollocationPoints::kRadau &&
+                 SwitchingMeshDistance(vf, p.orbit) > 0.0) {
         PeriodicOrbit gauss = AdaptMesh(vf, p.orbit);
         gauss.points = CollocationPoints::kGauss;
         OrbitPoint g;

@@ -434,6 +434,12 @@ struct PeriodicOptions {
   // (evaluated at it, not at the last linearisation point) is
   // <= residual_tol * max(1, ||u||_inf).
   int max_newton_iterations = 10;
+  // The phase condition: -1 the integral one against the reference orbit
+  // (AUTO's; the default), k >= 0 the point condition u_k(0) = ref_k(0),
+  // which pins where mesh point 0 sits on the orbit (it needs u_k' != 0
+  // there; along a branch u_k(0) keeps the start's value). The car's
+  // orbits through its full stop are refined with it (vehicle/orbits.h).
+  int phase_component = -1;
   double newton_tol = 1e-12;
   double residual_tol = 1e-7;
   // Newton (not chord) on the continuation steps also stops when the error
@@ -785,7 +791,8 @@ enum class OrbitConstraint {
 };
 
 // Corrects `orbit` on its own mesh by Newton (options: tolerances, ncol as
-// in the orbit) with the phase condition against itself and the constraint
+// in the orbit) with the phase condition against itself (the integral one,
+// or u_k(0) fixed with options.phase_component = k) and the constraint
 // fixed; the result carries multipliers, stability and switching extrema as
 // on a branch. ok false with a message if Newton fails. Throws like
 // ContinuePeriodicOrbits on invalid options or orbit.
