@@ -1088,19 +1088,19 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
 
 // The 5 deg end point (530 N m) passes through the car's full stop: v,
 // sigma, omega, Omega_r and Omega_f vanish at once (CVODE's flow passes
-// within 6e-11 of x = 0 at rtol 1e-12) and the car, sliding backwards,
+// within 1e-9 of x = 0 at rtol 1e-12) and the car, sliding backwards,
 // sets off forwards. Near the stop the field depends on the direction of x
 // only (the slips are ratios of velocities), so the orbit is linear either
 // side of it, and the slips relax onto those two directions infinitely
 // fast: the flow collapses every perturbation but the one along the orbit,
 // the monodromy has rank one, its four non-trivial multipliers are 0
 // (superstable). Measured against CVODE's flow itself (central differences
-// of the time-T map: 2.2e-8 and below; bound 1e-6, the differences' noise
+// of the time-T map: 1.7e-8 and below; bound 1e-6, the differences' noise
 // rtol |x| / delta ~ 1e-7 times 10) and against CVODE's monodromy (the
 // check). The refinement puts the stop on a mesh point (SeedAtTheStop,
-// orbits.cc): |u| 6.8e-12 there (bound 1e-9) on 960 Gauss intervals, the
-// saltated trivial multiplier 2.5e-10 off (the refinement's goal 1e-7),
-// the check agreeing to 2.0e-9, the period CVODE's to 1.7e-10 relative
+// orbits.cc): |u| 7.3e-12 there (bound 1e-9) on 960 Gauss intervals, the
+// saltated trivial multiplier 9.7e-9 off (the refinement's goal 1e-7),
+// the check agreeing to 1.1e-8, the period CVODE's to 1.9e-10 relative
 // (bound 1e-8). On the branch's 80 Radau intervals the stop lay inside an
 // interval 0.63 s long, the orbit passed 4e-3 from rest, its trivial
 // multiplier 2.3e-3 off, and the refinement failed.
@@ -1156,7 +1156,7 @@ TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
   const CvodeResult last = flow(x, true);
   double closest = std::numeric_limits<double>::infinity();
   for (const Eigen::VectorXd& s : last.step_states) closest = std::min(closest, s.norm());
-  EXPECT_LT(closest, 1e-6);  // 6e-11 measured
+  EXPECT_LT(closest, 1e-6);  // 1.1e-9 measured
   // The period: the time-T map moves x along the orbit by (T_true - T) f.
   Eigen::VectorXd f(5);
   ASSERT_EQ(vf.F(x, p, &f), EvalStatus::kOk);
@@ -1175,7 +1175,7 @@ TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
   std::vector<double> mod;
   for (int i = 0; i < 5; ++i) mod.push_back(std::abs(es.eigenvalues()[i]));
   std::sort(mod.begin(), mod.end(), std::greater<double>());
-  EXPECT_LT(std::abs(mod[0] - 1.0), 1e-4) << mod[0];  // the trivial one (1.3e-7 measured)
+  EXPECT_LT(std::abs(mod[0] - 1.0), 1e-4) << mod[0];  // the trivial one (3.3e-7 measured)
   for (int i = 1; i < 5; ++i) EXPECT_LT(mod[i], 1e-6) << i;
   // The check, as the study makes it.
   const MonodromyCheck mc = CheckMonodromy(vf, o, 1e-6);

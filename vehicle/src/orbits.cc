@@ -92,7 +92,7 @@ bool SeedAtTheStop(const VectorField& vf, const PeriodicOrbit& o, int nt, Period
   double rest = std::numeric_limits<double>::infinity(), ts = 0.0;
   for (size_t i = 0; i < across.step_times.size(); ++i)
     if (across.step_states[i].norm() < rest) rest = across.step_states[i].norm(), ts = across.step_times[i];
-  if (!(rest <= 1e-6)) return false;
+  if (!(rest <= 1e-6)) return false;  // (SI units: m/s, rad/s)
   const double c = std::fmod(ts / period, 1.0);
   // The equidistributed mesh, rotated so that the stop is tau = 0.
   const PeriodicOrbit eq = AdaptMesh(o, nt);
@@ -123,23 +123,18 @@ bool SeedAtTheStop(const VectorField& vf, const PeriodicOrbit& o, int nt, Period
   for (int k = 0; k < o.ntst(); ++k) {
     std::vector<std::pair<double, int>>& nodes_k = by_interval[k];
     if (nodes_k.empty()) continue;
-    std::sort(nodes_k.begin(), nodes_k.end());
     const int from = (k == kb || k == (kb + 1) % o.ntst()) ? ka : k;
-    double t0 = o.mesh[from] * period;
-    std::vector<double> times;
-    for (const auto& [t, j] : nodes_k) {
-      double tt = t * period;
-      if (tt < t0) tt += period;  // past tau = 1 from the interval before the stop
-      times.push_back(tt);
+    const double t0 = o.mesh[from] * period;
+    for (auto& [t, j] : nodes_k) {
+      t *= period;
+      if (t < t0) t += period;  // past tau = 1 from the interval before the stop
     }
-    std::vector<size_t> order(times.size());
-    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-    std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return times[a] < times[b]; });
-    std::vector<double> sorted;
-    for (size_t i : order) sorted.push_back(times[i]);
-    const CvodeResult r = CarFlow(vf, o.params, t0, o.Evaluate(o.mesh[from]), sorted.back(), sorted, false);
-    if (r.outputs.size() != sorted.size()) return false;
-    for (size_t i = 0; i < order.size(); ++i) s.profile.col(nodes_k[order[i]].second) = r.outputs[i];
+    std::sort(nodes_k.begin(), nodes_k.end());
+    std::vector<double> times;
+    for (const auto& [t, j] : nodes_k) times.push_back(t);
+    const CvodeResult r = CarFlow(vf, o.params, t0, o.Evaluate(o.mesh[from]), times.back(), times, false);
+    if (r.outputs.size() != times.size()) return false;
+    for (size_t i = 0; i < times.size(); ++i) s.profile.col(nodes_k[i].second) = r.outputs[i];
   }
   s.profile.col(0).setZero();
   s.profile.col(nodes - 1).setZero();
@@ -170,7 +165,10 @@ bool SeedAtTheStop(const VectorField& vf, const PeriodicOrbit& o, int nt, Period
 // are taken (SaltationPreferred), the same two of the saltated monodromy.
 // *trivial_by_ntst gets the plain trivial multiplier's distance from 1 on
 // each mesh, *mult the multipliers of *out (the saltated ones only where
-// its plain trivial one is farther than trivial_goal from 1).
+// its plain trivial one is farther than trivial_goal from 1). Where neither
+// mesh corrects and the orbit passes through the car's full stop, it is
+// refined with the stop on a mesh point (SeedAtTheStop, through_stop below)
+// on this and every finer mesh.
 struct RefinedMultipliers {
   FloquetResult plain;
   SaltationResult saltated;
@@ -194,13 +192,24 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     }
     return false;
   };
+  // Re-adapted on the solution until the crossings stay on mesh points (they
+  // move with it).
+  const auto readapt = [&](OrbitPoint* p) {
+    for (int k = 0; k < 3; ++k) {
+      OrbitPoint q;
+      if (!correct(AdaptMesh(vf, p->orbit), &q)) break;
+      *p = q;
+      if (SwitchingMeshDistance(vf, p->orbit) <= 1e-8 && k >= 1) break;
+    }
+  };
   // Through the car's full stop (SeedAtTheStop): corrected with the stop on
   // mesh point 0 (the point phase condition Omega_r(0) = 0), re-adapted on
   // the solution (mesh points 0 and 1 stay, the other crossings move onto
   // mesh points), then rotated back by whole intervals so that tau = 0 is
   // next to the given orbit's (where CVODE's check starts: not on the stop).
-  // On the end point at 530 N m, 5 deg: the saltated trivial multiplier
-  // 2.5e-8 off on 640 intervals, 2.5e-9 on 1280.
+  // On the end point at 530 N m, 5 deg (80 Radau intervals on the branch,
+  // where the refinement on either points failed): the saltated trivial
+  // multiplier 9.7e-9 off on 960 intervals, the check agreeing to 1.1e-8.
   const auto through_stop = [&](const PeriodicOrbit& from, int nt, OrbitPoint* p) {
     PeriodicOrbit seed;
     double c = 0.0;
@@ -210,16 +219,12 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     o.phase_component = SingleTrack5::kOmegaR;
     OrbitPoint q;
     const bool ok = correct(seed, &q);
-    for (int k = 0; ok && k < 4; ++k) {
-      OrbitPoint r;
-      if (!correct(AdaptMesh(vf, q.orbit), &r)) break;
-      q = r;
-    }
+    if (ok) readapt(&q);
     o.phase_component = phase;
     // The premise checked on the solution: it passes through the stop at
-    // mesh point 0 (the end point: |u(0)| 1e-10 to 1e-15). (The NSM at
-    // T = 76.46 s, 5 deg, corrects on 240 intervals passing 1e-4 from rest,
-    // its trivial multiplier 0.09 off: not through the stop.)
+    // mesh point 0 (the end point: |u(0)| 7e-12 on 960 intervals). (The NSM at
+    // T = 76.46 s, 5 deg, corrects on 240 intervals passing 2.8e-5 from
+    // rest: not through the stop.)
     if (!ok || !(q.orbit.profile.col(0).norm() <= 1e-6)) {
       std::ostringstream m;
       m.precision(3);
@@ -255,19 +260,10 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     // Gauss points lie inside the intervals. The saltated trivial
     // multiplier then converges (1e-8 on 480 and 960 intervals, where it
     // stays 3e-6 to 6e-6 off with the reversal inside an interval).
-    const auto readapt = [&] {
-      for (int k = 0; k < 3; ++k) {
-        // The crossings move with the solution.
-        OrbitPoint q;
-        if (!correct(AdaptMesh(vf, p.orbit), &q)) break;
-        p = q;
-        if (SwitchingMeshDistance(vf, p.orbit) <= 1e-8 && k >= 1) break;
-      }
-    };
     if (stop) {
       if (!through_stop(base, nt, &p)) return have;
     } else if (correct(AdaptMesh(vf, AdaptMesh(base, nt)), &p)) {
-      readapt();
+      readapt(&p);
     } else {
       // (On the given orbit's points: Radau for the car, where Gauss points
       // fail on the stiff sticking elsewhere; collocation.h.)
@@ -283,7 +279,7 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
         OrbitPoint g;
         if (correct(gauss, &g)) {
           p = g;
-          readapt();
+          readapt(&p);
         }
       }
     }
