@@ -1056,6 +1056,13 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_EQ(lo.check.message.find("nan"), std::string::npos) << lo.check.message;
       EXPECT_FALSE(lo.check.limitation.empty()) << lo.check.message;
       if (lo.point.period < 77.0) {
+        // The car stops fully on it, but refined with the stop on a mesh
+        // point (as the 530 N m end point is) the solution passes 2.8e-5
+        // from rest there: refused, and the message says so.
+        EXPECT_FALSE(lo.refined) << lo.message;
+        EXPECT_NE(lo.message.find("with the car's full stop on a mesh point: the solution passes"),
+                  std::string::npos)
+            << lo.message;
         EXPECT_TRUE(lo.check.integration.ok) << lo.check.message;
         EXPECT_GE(lo.check.bridges, 1) << lo.check.message;
         EXPECT_NE(lo.check.message.find("saltation matrices"), std::string::npos)
