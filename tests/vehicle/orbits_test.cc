@@ -23,6 +23,7 @@
 #include "vbif/continuation/hopf.h"
 #include "vbif/continuation/periodic_export.h"
 #include "vbif/vehicle/branches.h"
+#include "vbif/vehicle/simulate.h"
 
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
@@ -1143,12 +1144,12 @@ TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
     Eigen::VectorXd f(5);
     vf.Jacobian(x, p, &f, j);
   };
-  CvodeOptions co;
+  // vbif simulate's settings (a Newton matrix at every step: the stiffness
+  // changes fast at the stop), tighter.
+  CvodeOptions co = SimulationOptions::DefaultCvode();
   co.rtol = 1e-12;
   co.atol = 1e-12;
   co.max_steps = 2000000;
-  co.max_step = 0.1;
-  co.jacobian_update_interval = 1;  // as vbif simulate: the stiffness changes fast at the stop
   const double t_end = o.period;
   const auto flow = [&](const Eigen::VectorXd& x0, bool record) {
     CvodeOptions c = co;

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "vbif/core/cvode.h"
+#include "vbif/vehicle/simulate.h"
 #include "vbif/vehicle/steady_state.h"
 
 namespace vbif::vehicle {
@@ -16,8 +17,9 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// The car's flow by CVODE (BDF, a Newton matrix at every step as vbif
-// simulate: near the stop the tire stiffness grows like 1/|r Omega|).
+// The car's flow by CVODE with vbif simulate's settings (BDF, a Newton
+// matrix at every step: near the stop the tire stiffness grows like
+// 1/|r Omega|), tighter (rtol = atol = 1e-11) and capped at 2e6 steps.
 CvodeResult CarFlow(const VectorField& vf, const Eigen::VectorXd& params, double t0,
                     const Eigen::VectorXd& x0, double t1, const std::vector<double>& outputs,
                     bool record_steps) {
@@ -27,12 +29,10 @@ CvodeResult CarFlow(const VectorField& vf, const Eigen::VectorXd& params, double
     Eigen::VectorXd f(x.size());
     vf.Jacobian(x, params, &f, j);
   };
-  CvodeOptions co;
+  CvodeOptions co = SimulationOptions::DefaultCvode();
   co.rtol = 1e-11;
   co.atol = 1e-11;
   co.max_steps = 2000000;
-  co.max_step = 0.1;
-  co.jacobian_update_interval = 1;
   co.record_steps = record_steps;
   return IntegrateOde(pr, t0, x0, t1, outputs, co);
 }
