@@ -1648,7 +1648,10 @@ PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit
   Engine eng(vf, pidx, start, options, &r.diagnostics);
   State s;
   std::string why;
-  if (!eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why)) {
+  std::string why_param;
+  if (!eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why_param) &&
+      !eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why, true)) {
+    why = why_param + "; at fixed period: " + why;
     r.status = ContinuationStatus::kStartFailed;
     r.message = "start orbit did not converge: " + why;
     return r;

@@ -945,6 +945,48 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   EXPECT_EQ(r.branch.points.back().n_unstable, 1);
 }
 
+// Started on the fold itself (mu = -1/4, r^2 = 1/2, T = 2 pi / 1.1), where
+// the correction at fixed mu is singular, the start is corrected at fixed
+// period (T = 2 pi / (1 + 0.2 r^2) is monotone in r^2 there) and the branch
+// leaves in the direction sign(ds) of the period: ds > 0 onto the inner
+// orbits (r^2 < 1/2), ds < 0 onto the outer ones; mu = r^4 - r^2 + ... grows
+// on both sides (mu = r^4 - r^2 exactly: g = mu + r^2 - r^4 = 0).
+TEST(PeriodicOrbits, StartsOnAFoldOfCyclesAtFixedPeriod) {
+  const VectorField vf = MakeVectorField(QuinticNormalForm{});
+  PeriodicOrbit start;
+  start.mesh = UniformMesh(40);
+  start.ncol = 4;
+  start.params = VectorXd::Constant(1, -0.25);
+  start.period = 2.0 * kPi / 1.1;
+  start.profile.resize(2, 161);
+  for (int k = 0; k < 161; ++k) {
+    const double th = 2.0 * kPi * start.NodeTime(k);
+    start.profile.col(k) << std::sqrt(0.5) * std::cos(th), std::sqrt(0.5) * std::sin(th);
+  }
+  for (double ds : {0.02, -0.02}) {
+    PeriodicOptions o;
+    o.param_index = 0;
+    o.ds = ds;
+    o.ds_max = 0.05;
+    o.max_steps = 5;
+    const PeriodicResult r = ContinuePeriodicOrbits(vf, start, o);
+    ASSERT_EQ(r.status, ContinuationStatus::kMaxSteps) << r.message;
+    ASSERT_GE(r.branch.points.size(), 4u);
+    // The start: the fold orbit itself (collocation error ~1e-12 at ntst 40).
+    EXPECT_NEAR(r.branch.points[0].param, -0.25, 1e-10);
+    EXPECT_NEAR(r.branch.points[0].period, 2.0 * kPi / 1.1, 1e-10);
+    for (size_t i = 1; i < r.branch.points.size(); ++i) {
+      const OrbitPoint& p = r.branch.points[i];
+      EXPECT_EQ(p.period > r.branch.points[i - 1].period, ds > 0) << i;
+      // On the branch: mu = r^4 - r^2 with r^2 from the period.
+      const double r2 = (2.0 * kPi / p.period - 1.0) / 0.2;
+      EXPECT_NEAR(p.param, r2 * r2 - r2, 1e-9) << i;
+      EXPECT_GT(p.param, -0.25) << i;
+      EXPECT_EQ(r2 < 0.5, ds > 0) << i;
+    }
+  }
+}
+
 // A fold of cycles and a period doubling 1e-4 apart in r^2
 // (QuinticWithTwistedMode) in one step: n_unstable is 1 at both its ends,
 // which explains neither (+1 at the fold, -1 at the PD). Halving the step

@@ -728,7 +728,11 @@ PeriodicResult ContinueOrbitsFromHopf(const VectorField& vf, const HopfResult& h
                                       const OrbitObserver& observer = {});
 
 // Continues from an (approximate) orbit: it is corrected at fixed parameter,
-// then continued in the direction sign(ds) of the parameter.
+// then continued in the direction sign(ds) of the parameter. Where that
+// correction fails (singular on a fold of cycles or on a near-vertical
+// segment of the branch, such as the car's at 463.5209 N m, gamma = 5 deg),
+// it is corrected at fixed period instead and continued in the direction
+// sign(ds) of the period.
 PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit& start,
                                       const PeriodicOptions& options,
                                       const OrbitObserver& observer = {});
