@@ -1649,8 +1649,10 @@ PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit
   State s;
   std::string why;
   std::string why_param;
-  if (!eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why_param) &&
-      !eng.Start(eng.sys().Pack(start), options.ds >= 0 ? 1.0 : -1.0, &s, &why, true)) {
+  const double sign = options.ds >= 0 ? 1.0 : -1.0;
+  const bool at_param = eng.Start(eng.sys().Pack(start), sign, &s, &why_param);
+  r.diagnostics.started_at_fixed_period = !at_param;
+  if (!at_param && !eng.Start(eng.sys().Pack(start), sign, &s, &why, true)) {
     why = why_param + "; at fixed period: " + why;
     r.status = ContinuationStatus::kStartFailed;
     r.message = "start orbit did not converge: " + why;

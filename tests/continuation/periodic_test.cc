@@ -922,6 +922,7 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
   const VectorField vf = MakeVectorField(QuinticNormalForm{});
   const PeriodicResult r = QuinticThroughTheFold(vf);
   EXPECT_EQ(r.status, ContinuationStatus::kObserverStopped) << r.message;
+  EXPECT_FALSE(r.diagnostics.started_at_fixed_period);
   const OrbitSpecialPoint* lpc = FindSpecial(r, PointType::kFoldOfCycles);
   ASSERT_NE(lpc, nullptr) << r.message;
   EXPECT_EQ(lpc->status, SpecialPointStatus::kConverged);
@@ -971,6 +972,7 @@ TEST(PeriodicOrbits, StartsOnAFoldOfCyclesAtFixedPeriod) {
     o.max_steps = 5;
     const PeriodicResult r = ContinuePeriodicOrbits(vf, start, o);
     ASSERT_EQ(r.status, ContinuationStatus::kMaxSteps) << r.message;
+    EXPECT_TRUE(r.diagnostics.started_at_fixed_period);
     ASSERT_GE(r.branch.points.size(), 4u);
     // The start: the fold orbit itself (collocation error ~1e-12 at ntst 40).
     EXPECT_NEAR(r.branch.points[0].param, -0.25, 1e-10);

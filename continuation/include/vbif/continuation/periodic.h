@@ -689,6 +689,9 @@ struct PeriodicDiagnostics {
   // Points whose multipliers came from the product eigensolver.
   int product_floquet = 0;
   int unexplained_retries = 0;
+  // ContinuePeriodicOrbits' start was corrected at fixed period (its
+  // correction at fixed parameter failed), so sign(ds) was the period's.
+  bool started_at_fixed_period = false;
   // Where the corrector solves went: event location (special points and
   // parameter bounds), mesh adaptation, rejected steps (failed correctors
   // and tangent-angle rejections).
