@@ -950,8 +950,9 @@ TEST(PeriodicOrbits, FoldOfCyclesOfTheQuinticNormalForm) {
 // the correction at fixed mu is singular, the start is corrected at fixed
 // period (T = 2 pi / (1 + 0.2 r^2) is monotone in r^2 there) and the branch
 // leaves in the direction sign(ds) of the period: ds > 0 onto the inner
-// orbits (r^2 < 1/2), ds < 0 onto the outer ones; mu = r^4 - r^2 + ... grows
-// on both sides (mu = r^4 - r^2 exactly: g = mu + r^2 - r^4 = 0).
+// orbits (r^2 < 1/2), ds < 0 onto the outer ones. On both sides mu =
+// r^4 - r^2 (where g = mu + r^2 - r^4 vanishes) grows from -1/4. (Without
+// the fallback the start fails: status kStartFailed.)
 TEST(PeriodicOrbits, StartsOnAFoldOfCyclesAtFixedPeriod) {
   const VectorField vf = MakeVectorField(QuinticNormalForm{});
   PeriodicOrbit start;
