@@ -1176,30 +1176,36 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   bool saltated = false;
   int saltations = 0;
   std::vector<int> bridged;  // the switching functions whose crossings CVODE bridges
-  if (collocation.ok && collocation.trivial_distance > 0.1 * tol && !transfer.empty() &&
-      vf.num_switching() > 0) {
-    SaltationResult sr;
-    std::vector<MatrixXd> sf = SaltatedFactors(vf, orbit, transfer, &sr);
-    if (sr.saltations > 0 && internal::AllFinite(sf)) {
+  SaltationResult sr;
+  std::vector<MatrixXd> sf;  // the saltated factors (empty where there are none)
+  if (collocation.ok && !transfer.empty() && vf.num_switching() > 0) {
+    sf = SaltatedFactors(vf, orbit, transfer, &sr);
+    if (sr.saltations > 0 && internal::AllFinite(sf))
       sr.floquet = ProductFloquet(sf, 1e-6);
-      if (SaltationPreferred(collocation.trivial_distance, sr, tol)) {
-        coll = sr.floquet;
-        factors = std::move(sf);
-        saltated = true;
-        saltations = sr.saltations;
-        // Those where the field jumps (by more than the interpolants'
-        // extrapolation error at a kink, ~1e-3 of |f| on the car's orbits),
-        // and those crossed where the field is not Lipschitz (CVODE would
-        // fail there: the car's front wheel turning back while its tire
-        // sticks, whose crossings the saltation matrices are for).
-        bridged = SingularCrossings(vf, orbit);
-        for (int k = 0; k < vf.num_switching(); ++k)
-          if (sr.jumps[k] > kBridgeJump &&
-              std::find(bridged.begin(), bridged.end(), k) == bridged.end())
-            bridged.push_back(k);
-      }
-    }
+    else
+      sf.clear();
   }
+  // The collocation side saltated, and CVODE's bridges across the surfaces
+  // where the field jumps (by more than the interpolants' extrapolation
+  // error at a kink, ~1e-3 of |f| on the car's orbits) and those crossed
+  // where the field is not Lipschitz (CVODE would fail there: the car's
+  // front wheel turning back while its tire sticks, whose crossings the
+  // saltation matrices are for).
+  const auto use_saltated = [&] {
+    coll = sr.floquet;
+    factors = sf;
+    saltated = true;
+    saltations = sr.saltations;
+    for (int k : SingularCrossings(vf, orbit))
+      if (std::find(bridged.begin(), bridged.end(), k) == bridged.end()) bridged.push_back(k);
+    for (int k = 0; k < vf.num_switching(); ++k)
+      if (sr.jumps[k] > kBridgeJump &&
+          std::find(bridged.begin(), bridged.end(), k) == bridged.end())
+        bridged.push_back(k);
+  };
+  if (!sf.empty() && collocation.trivial_distance > 0.1 * tol &&
+      SaltationPreferred(collocation.trivial_distance, sr, tol))
+    use_saltated();
   MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
   // Into the message's first clause, before any "; not attainable".
   const auto remark = [](MonodromyCheck* m, const std::string& text) {
@@ -1223,6 +1229,19 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     const std::vector<int> more = VanishingSurfaces(vf, orbit, c.cvode_failed_state, bridged);
     if (more.empty()) break;
     bridged.insert(bridged.end(), more.begin(), more.end());
+    // CVODE's monodromy now has saltation matrices at its bridged crossings:
+    // the collocation's gets those at its crossings too, so that both are the
+    // flow's (where the field jumps at a bridged crossing, the plain factors
+    // differ from CVODE's by the jump: on the car's orbits through the full
+    // stop at 463.5209 N m, gamma = 5 deg, the factors per segment by 0.019
+    // to 0.031 on 3840 to 960 intervals, the stop's jump being 0.034 of |f|;
+    // with the saltation on both sides 4.8e-5 on 3840. Test
+    // CarOrbits.Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode).
+    // Not where the saltation matrices take its trivial multiplier farther
+    // from 1 (crossings inside coarse intervals: the 550 N m end point at 10
+    // deg on the branch's 80 intervals, 0.039 off against 6e-4 plain).
+    if (!saltated && !sf.empty() && sr.floquet.trivial_distance <= collocation.trivial_distance)
+      use_saltated();
     MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
     if (unbridged.empty())
       unbridged = std::string(bridged.size() > more.size() ? "; bridging fewer, " : "; without, ") +

@@ -1189,6 +1189,16 @@ TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
   const MonodromyCheck mc = CheckMonodromy(vf, o, 1e-6);
   EXPECT_TRUE(mc.agree) << mc.message;
   EXPECT_LE(mc.matrix_difference, 1e-6) << mc.message;
+  // At tol 1e-2 the plain trivial multiplier (1.2e-4 off) is within 0.1 tol,
+  // so the check starts from the plain collocation monodromy. CVODE then
+  // fails at the stop without bridges, and bridged, its monodromy has the
+  // saltation matrices; the collocation's takes them too, so that the two
+  // are the same matrix: 1.1e-8 apart as above (the plain one against
+  // CVODE's bridged one: 1.2e-4).
+  const MonodromyCheck loose = CheckMonodromy(vf, o, 1e-2);
+  EXPECT_GE(loose.bridges, 1) << loose.message;
+  EXPECT_TRUE(loose.collocation_saltated) << loose.message;
+  EXPECT_LE(loose.matrix_difference, 1e-6) << loose.message;
 }
 
 // A failed corrector step re-adapts the mesh before it retries: the branch

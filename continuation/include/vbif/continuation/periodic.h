@@ -264,7 +264,9 @@ struct MonodromyCheck {
   // with the saltation matrices of its switching crossings folded in; the
   // per-segment comparison with those factors): chosen where the plain
   // trivial multiplier is off by more than 0.1 tol and the saltation
-  // matrices bring it ten times closer to 1.
+  // matrices bring it ten times closer to 1, and wherever CVODE needs
+  // bridges (its monodromy then has saltation matrices, so the
+  // collocation's takes them too).
   bool collocation_saltated = false;
   // tau, the state and the status where CVODE failed (NaN, empty,
   // kSuccess where it did not), and the switching
