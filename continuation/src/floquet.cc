@@ -1178,13 +1178,19 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   std::vector<int> bridged;  // the switching functions whose crossings CVODE bridges
   SaltationResult sr;
   std::vector<MatrixXd> sf;  // the saltated factors (empty where there are none)
-  if (collocation.ok && !transfer.empty() && vf.num_switching() > 0) {
-    sf = SaltatedFactors(vf, orbit, transfer, &sr);
-    if (sr.saltations > 0 && internal::AllFinite(sf))
-      sr.floquet = ProductFloquet(sf, 1e-6);
-    else
-      sf.clear();
-  }
+  bool sf_done = false;
+  // Whether there are saltated factors, computed where first asked.
+  const auto have_saltated = [&] {
+    if (!sf_done && collocation.ok && !transfer.empty() && vf.num_switching() > 0) {
+      sf = SaltatedFactors(vf, orbit, transfer, &sr);
+      if (sr.saltations > 0 && internal::AllFinite(sf))
+        sr.floquet = ProductFloquet(sf, 1e-6);
+      else
+        sf.clear();
+    }
+    sf_done = true;
+    return !sf.empty();
+  };
   // The collocation side saltated, and CVODE's bridges across the surfaces
   // where the field jumps (by more than the interpolants' extrapolation
   // error at a kink, ~1e-3 of |f| on the car's orbits) and those crossed
@@ -1203,7 +1209,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
           std::find(bridged.begin(), bridged.end(), k) == bridged.end())
         bridged.push_back(k);
   };
-  if (!sf.empty() && collocation.trivial_distance > 0.1 * tol &&
+  if (collocation.trivial_distance > 0.1 * tol && have_saltated() &&
       SaltationPreferred(collocation.trivial_distance, sr, tol))
     use_saltated();
   MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
@@ -1240,7 +1246,8 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     // Not where the saltation matrices take its trivial multiplier farther
     // from 1 (crossings inside coarse intervals: the 550 N m end point at 10
     // deg on the branch's 80 intervals, 0.039 off against 6e-4 plain).
-    if (!saltated && !sf.empty() && sr.floquet.trivial_distance <= collocation.trivial_distance)
+    if (!saltated && have_saltated() &&
+        sr.floquet.trivial_distance <= collocation.trivial_distance)
       use_saltated();
     MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
     if (unbridged.empty())
