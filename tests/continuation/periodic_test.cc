@@ -33,6 +33,7 @@
 
 #include <cmath>
 #include <complex>
+#include <functional>
 #include <memory>
 #include <numbers>
 #include <random>
@@ -214,23 +215,29 @@ struct SawtoothOscillator {
   }
 };
 
+// SawtoothOscillator's field, states and parameters, for the models below
+// that give it other switching functions.
+struct SawtoothField {
+  static constexpr int kDim = 2, kNumParams = 1;
+  SawtoothOscillator base;
+  std::vector<VariableInfo> States() const { return base.States(); }
+  std::vector<VariableInfo> Params() const { return base.Params(); }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
+    return base.Rhs(x, p, dx);
+  }
+};
+
 // SawtoothOscillator with two more switching functions that meet its
 // jump: 2y, whose surface is y = 0 again, and 1e-24 - y^2, which vanishes
 // where y does without changing sign there (on the exact orbit it is
 // positive only at the mesh points where y = 0, negative at every other
 // node: it changes sign in both intervals next to each of them, at one
 // time). The field and its orbits are SawtoothOscillator's.
-struct SawtoothWithCoincidentSurfaces {
-  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 3;
-  SawtoothOscillator base;
-  std::vector<VariableInfo> States() const { return base.States(); }
-  std::vector<VariableInfo> Params() const { return base.Params(); }
+struct SawtoothWithCoincidentSurfaces : SawtoothField {
+  static constexpr int kNumSwitching = 3;
   std::vector<VariableInfo> SwitchingNames() const {
     return {{"y", "1", ""}, {"2y", "1", ""}, {"touch", "1", ""}};
-  }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
-    return base.Rhs(x, p, dx);
   }
   template <class T>
   void Switching(const Vec<T, 2>& x, const Vec<T, 1>&, Vec<T, 3>* h) const {
@@ -244,17 +251,10 @@ struct SawtoothWithCoincidentSurfaces {
 // which the orbit crosses eps / |y'| after the jump (and before y = 0 at
 // theta = 0, where the field is smooth). The field and its orbits are
 // SawtoothOscillator's.
-struct SawtoothWithANearbySurface {
-  static constexpr int kDim = 2, kNumParams = 1, kNumSwitching = 2;
-  SawtoothOscillator base;
+struct SawtoothWithANearbySurface : SawtoothField {
+  static constexpr int kNumSwitching = 2;
   double eps = 1e-8;
-  std::vector<VariableInfo> States() const { return base.States(); }
-  std::vector<VariableInfo> Params() const { return base.Params(); }
   std::vector<VariableInfo> SwitchingNames() const { return {{"y", "1", ""}, {"y+eps", "1", ""}}; }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, 2>& x, const Vec<T, 1>& p, Vec<T, 2>* dx) const {
-    return base.Rhs(x, p, dx);
-  }
   template <class T>
   void Switching(const Vec<T, 2>& x, const Vec<T, 1>&, Vec<T, 2>* h) const {
     (*h)[0] = x[1];
@@ -815,9 +815,12 @@ TEST(PeriodicOrbits, GrazingOfASwitchingSurfaceIsLocated) {
 // circle r = 0.7 with its phase distorted (theta = 2 pi tau + 0.3 + 0.05
 // sin 2 pi tau) and its radius 3 % off; both corrections find the circle
 // (radius and period to 1e-8), the point one with y(0) = the seed's.
-TEST(PeriodicOrbits, PointPhaseConditionKeepsTheSeedsComponentAtTauZero) {
-  const VectorField vf = MakeVectorField(HopfNormalForm{});
-  const double r = 0.7;
+// The Hopf normal form's orbit of radius r (mu = r^2, T = 2 pi / (w - c mu
+// / a)) on 40 uniform intervals, theta(2 pi tau) its phase and `scale`
+// times r its radius (1 and the identity: the exact circle).
+PeriodicOrbit NormalFormCircle(
+    double r, double scale = 1.0,
+    const std::function<double(double)>& theta = [](double s) { return s; }) {
   PeriodicOrbit o;
   o.ncol = 4;
   o.mesh = UniformMesh(40);
@@ -825,10 +828,17 @@ TEST(PeriodicOrbits, PointPhaseConditionKeepsTheSeedsComponentAtTauZero) {
   o.params = VectorXd::Constant(1, r * r);
   o.profile.resize(2, 40 * 4 + 1);
   for (int k = 0; k < o.num_nodes(); ++k) {
-    const double s = 2.0 * kPi * o.NodeTime(k);
-    const double th = s + 0.3 + 0.05 * std::sin(s);
-    o.profile.col(k) << 1.03 * r * std::cos(th), 1.03 * r * std::sin(th);
+    const double th = theta(2.0 * kPi * o.NodeTime(k));
+    o.profile.col(k) << scale * r * std::cos(th), scale * r * std::sin(th);
   }
+  return o;
+}
+
+TEST(PeriodicOrbits, PointPhaseConditionKeepsTheSeedsComponentAtTauZero) {
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  const double r = 0.7;
+  const PeriodicOrbit o =
+      NormalFormCircle(r, 1.03, [](double s) { return s + 0.3 + 0.05 * std::sin(s); });
   PeriodicOptions po;
   po.param_index = 0;
   const OrbitCorrection integral = CorrectOrbit(vf, o, po);
@@ -856,16 +866,7 @@ TEST(PeriodicOrbits, PointPhaseConditionKeepsTheSeedsComponentAtTauZero) {
 TEST(PeriodicOrbits, AdaptedMeshHasPointsOnTheSwitchingCrossings) {
   const VectorField vf = MakeVectorField(HopfNormalForm{});
   const double r = 0.7;
-  PeriodicOrbit o;
-  o.ncol = 4;
-  o.mesh = UniformMesh(40);
-  o.period = 2.0 * kPi / (1.3 + 0.5 * r * r);  // T = 2 pi / (w - c mu / a)
-  o.params = VectorXd::Constant(1, r * r);
-  o.profile.resize(2, 40 * 4 + 1);
-  for (int k = 0; k < o.num_nodes(); ++k) {
-    const double th = 2.0 * kPi * o.NodeTime(k);
-    o.profile.col(k) << r * std::cos(th), r * std::sin(th);
-  }
+  const PeriodicOrbit o = NormalFormCircle(r);
   const std::vector<double> c = SwitchingCrossings(vf, o);
   ASSERT_EQ(c.size(), 2u);
   const double t1 = std::acos(0.5 / r) / (2.0 * kPi);
