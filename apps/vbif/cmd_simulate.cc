@@ -16,7 +16,7 @@
 #include "vbif/vehicle/simulate.h"
 #include "vbif/vehicle/steady_state.h"
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 
 namespace po = boost::program_options;
 

@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "codim2_internal.h"
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 

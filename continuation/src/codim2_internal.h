@@ -3,11 +3,11 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <Eigen/SVD>
 #include <string>
 
 #include "vbif/continuation/codim2.h"
 #include "vbif/continuation/hopf.h"
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
 

@@ -1,7 +1,6 @@
 #include "vbif/continuation/collocation.h"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <cstring>

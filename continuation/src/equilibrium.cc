@@ -1,8 +1,6 @@
 #include "vbif/continuation/equilibrium.h"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
-#include <Eigen/SVD>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <chrono>
 #include <cmath>

@@ -8,8 +8,7 @@
 
 #include "periodic_internal.h"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>

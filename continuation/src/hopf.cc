@@ -2,8 +2,7 @@
 
 #include "hopf_internal.h"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <functional>

@@ -4,8 +4,7 @@
 #include "hopf_internal.h"
 #include "vbif/continuation/fold_curve.h"
 
-#include <Eigen/LU>
-#include <Eigen/SVD>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <complex>

@@ -1,7 +1,6 @@
 #include "vbif/continuation/mdbm.h"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 #include <chrono>

@@ -1,9 +1,7 @@
 #include "vbif/continuation/periodic.h"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
 #include <cmath>

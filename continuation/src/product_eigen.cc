@@ -2,16 +2,17 @@
 // (periodic.h): the eigenvalues of a product by periodic QR (treppen)
 // iteration (Lust, IJBC 11 (2001)) and the deflation of the trivial
 // multiplier by Householder reflections of the orbit's direction, with
-// fixed-size kernels for n = 2..6. Its own translation unit: the fixed-size
-// instantiations are most of the library's compile time, and they build
-// in parallel with the rest.
+// fixed-size kernels for the car's n = 5 (every other n dynamic). Its own
+// translation unit: the fixed-size instantiations are the library's
+// heaviest to compile (about 23 s of one core each with g++ 12 at -O2;
+// with n = 2..6 this file alone took 105 s), and they build in parallel
+// with the rest.
 #include "vbif/continuation/periodic.h"
 
 #include "periodic_internal.h"
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
-#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -44,7 +45,7 @@ bool Reflector(const Eigen::Ref<const VectorXd>& f, Vec* v, double* beta) {
 }
 
 // One factor's change of basis: Q_{k+1}^T T Q_k with the reflections
-// (v0, b0) and (v1, b1) of Reflector. Mat: fixed n x n (2..6) or dynamic.
+// (v0, b0) and (v1, b1) of Reflector. Mat: fixed 5 x 5 or dynamic.
 template <class Mat, class Vec>
 void DeflateFactor(const Mat& t, const Vec& v0, double b0, const Vec& v1, double b1, Mat* out) {
   Mat x = t;
@@ -74,7 +75,7 @@ VectorXcd DeflatedMultipliers(const MatrixXd& m, const VectorXd& f0) {
   VectorXcd mu(n);
   mu[0] = t(0, 0);
   if (n > 1) {
-    Eigen::EigenSolver<MatrixXd> es(t.bottomRightCorner(n - 1, n - 1), false);
+    Eigen::EigenSolver<MatrixXd> es(MatrixXd(t.bottomRightCorner(n - 1, n - 1)), false);
     if (es.info() != Eigen::Success) return VectorXcd();
     mu.tail(n - 1) = es.eigenvalues();
     std::stable_sort(mu.data() + 1, mu.data() + n,
@@ -132,20 +133,15 @@ VectorXcd DeflatedProductMultipliers(const std::vector<MatrixXd>& factors, const
   if (k_count == 0 || f.cols() != k_count + 1) return VectorXcd();
   const int n = static_cast<int>(f.rows());
   switch (n) {
-    case 2: return DeflatedProductOf<Eigen::Matrix2d, Eigen::Vector2d>(factors, f, n);
-    case 3: return DeflatedProductOf<Eigen::Matrix3d, Eigen::Vector3d>(factors, f, n);
-    case 4: return DeflatedProductOf<Eigen::Matrix4d, Eigen::Vector4d>(factors, f, n);
     case 5:
       return DeflatedProductOf<Eigen::Matrix<double, 5, 5>, Eigen::Matrix<double, 5, 1>>(factors, f, n);
-    case 6:
-      return DeflatedProductOf<Eigen::Matrix<double, 6, 6>, Eigen::Matrix<double, 6, 1>>(factors, f, n);
     default: return DeflatedProductOf<MatrixXd, VectorXd>(factors, f, n);
   }
 }
 
 namespace {
 
-// PeriodicProductEigenvalues for n x n factors, Mat fixed at n (2..6) or
+// PeriodicProductEigenvalues for n x n factors, Mat fixed at n (5) or
 // dynamic: with fixed sizes Eigen's products and QR of these small
 // matrices are unrolled and allocate nothing (the car's 5 x 5 factors of
 // an ntst-80 orbit: 215 us a call with MatrixXd).
@@ -309,11 +305,7 @@ ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>
     if (f.rows() != n || f.cols() != n || !f.allFinite())
       Invalid("factors must be finite n x n matrices of one size");
   switch (n) {
-    case 2: return ProductEigenvaluesOf<Eigen::Matrix<double, 2, 2>>(factors, n, max_cycles, tol);
-    case 3: return ProductEigenvaluesOf<Eigen::Matrix<double, 3, 3>>(factors, n, max_cycles, tol);
-    case 4: return ProductEigenvaluesOf<Eigen::Matrix<double, 4, 4>>(factors, n, max_cycles, tol);
     case 5: return ProductEigenvaluesOf<Eigen::Matrix<double, 5, 5>>(factors, n, max_cycles, tol);
-    case 6: return ProductEigenvaluesOf<Eigen::Matrix<double, 6, 6>>(factors, n, max_cycles, tol);
     default: return ProductEigenvaluesOf<MatrixXd>(factors, n, max_cycles, tol);
   }
 }

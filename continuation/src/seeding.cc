@@ -1,6 +1,6 @@
 #include "vbif/continuation/seeding.h"
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <chrono>
 #include <cmath>
 

@@ -1,10 +1,8 @@
 #include "vbif/core/lqr.h"
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
-#include <Eigen/SVD>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -210,7 +208,7 @@ CareResult SolveLqr(const MatrixXd& a, const MatrixXd& b, const MatrixXd& q, con
   }
   out.residual = res;
   const MatrixXd k = -r_llt.solve(b.transpose() * p);
-  const VectorXcd cl = Eigen::EigenSolver<MatrixXd>(a + b * k, false).eigenvalues();
+  const VectorXcd cl = Eigen::EigenSolver<MatrixXd>(MatrixXd(a + b * k), false).eigenvalues();
   double max_re = -INFINITY;
   for (Eigen::Index i = 0; i < cl.size(); ++i) max_re = std::max(max_re, cl[i].real());
   if (!(res <= options.residual_tol) || !(max_re < 0.0)) {

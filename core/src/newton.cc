@@ -1,7 +1,7 @@
 #include "vbif/core/newton.h"
 #include "scaling.h"
 
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <deque>

@@ -40,8 +40,7 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <array>
 #include <cmath>

@@ -26,9 +26,8 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
-#include <Eigen/SVD>
 #include <algorithm>
 
 #include <cmath>

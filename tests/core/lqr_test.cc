@@ -2,8 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <random>
 #include <stdexcept>

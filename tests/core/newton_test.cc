@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <cstdlib>
 #include <stdexcept>

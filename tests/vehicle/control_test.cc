@@ -4,8 +4,7 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/LU>
+#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <random>
 
@@ -88,7 +87,7 @@ TEST_P(Eq41, ExactLinearisationAndOptimalStabilizingGain) {
     Eigen::MatrixXd k = d.care.k;
     for (int i = 0; i < 2; ++i)
       for (int j = 0; j < 5; ++j) k(i, j) *= 1.0 + 0.05 * nd(gen);
-    const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(d.lin.a + d.lin.b * k).eigenvalues();
+    const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(Eigen::MatrixXd(d.lin.a + d.lin.b * k)).eigenvalues();
     if (ev.real().maxCoeff() >= 0.0) continue;
     const Eigen::MatrixXd x = CostMatrix(d.lin, k);
     EXPECT_GE((x - p_opt).eigenvalues().real().minCoeff(), -1e-9 * p_opt.norm());
@@ -98,7 +97,7 @@ TEST_P(Eq41, ExactLinearisationAndOptimalStabilizingGain) {
   // more (README "Model notes": the gains differ in magnitude, with the
   // same signs in all 20 entries).
   const Eigen::MatrixXd kp = PublishedK(GetParam());
-  const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(d.lin.a + d.lin.b * kp).eigenvalues();
+  const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(Eigen::MatrixXd(d.lin.a + d.lin.b * kp)).eigenvalues();
   EXPECT_LT(ev.real().maxCoeff(), 0.0);
   EXPECT_GT(CostMatrix(d.lin, kp).trace(), p_opt.trace());
   for (int i = 0; i < 2; ++i)

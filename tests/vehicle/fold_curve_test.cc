@@ -11,7 +11,7 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

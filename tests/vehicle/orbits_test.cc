@@ -25,7 +25,7 @@
 #include "vbif/vehicle/branches.h"
 #include "vbif/vehicle/simulate.h"
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <gtest/gtest.h>
 
 #include <algorithm>

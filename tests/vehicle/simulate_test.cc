@@ -5,7 +5,7 @@
 
 #include <gtest/gtest.h>
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <limits>
 

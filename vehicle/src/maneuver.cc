@@ -1,7 +1,7 @@
 // Closed-loop maneuvers and LQR weight tuning (maneuver.h).
 #include "vbif/vehicle/maneuver.h"
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <nlopt.hpp>
@@ -229,7 +229,7 @@ ManeuverStatus ResolvePhase(const SingleTrack5& car, const ManeuverPhase& phase,
     const Gain5 kd = d.care.k;
     r.k = c.mirror ? MirrorGain(kd) : kd;
   }
-  Eigen::EigenSolver<Eigen::MatrixXd> es(lin.a + lin.b * r.k, false);
+  Eigen::EigenSolver<Eigen::MatrixXd> es(Eigen::MatrixXd(lin.a + lin.b * r.k), false);
   r.closed_loop_eigenvalues = es.eigenvalues();
   r.linearly_stable = es.info() == Eigen::Success && r.closed_loop_eigenvalues.real().maxCoeff() < 0.0;
   *out = r;

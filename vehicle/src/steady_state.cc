@@ -1,6 +1,6 @@
 #include "vbif/vehicle/steady_state.h"
 
-#include <Eigen/Eigenvalues>
+#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <chrono>
 #include <cmath>
