@@ -1,6 +1,5 @@
 #include "vbif/continuation/collocation.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -13,6 +12,7 @@
 
 #include "periodic_internal.h"
 #include "vbif/continuation/thread_team.h"
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 

@@ -1,6 +1,5 @@
 #include "vbif/continuation/equilibrium.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -10,6 +9,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <utility>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

@@ -8,7 +8,6 @@
 
 #include "periodic_internal.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
@@ -19,6 +18,8 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

@@ -2,7 +2,6 @@
 
 #include "codim2_internal.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
@@ -11,6 +10,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <tuple>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

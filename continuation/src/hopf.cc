@@ -2,7 +2,6 @@
 
 #include "hopf_internal.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <functional>
@@ -10,6 +9,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <utility>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

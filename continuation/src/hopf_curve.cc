@@ -3,8 +3,8 @@
 #include "codim2_internal.h"
 #include "hopf_internal.h"
 #include "vbif/continuation/fold_curve.h"
-
 #include "vbif/core/eigen_instances.h"
+
 #include <algorithm>
 #include <cmath>
 #include <complex>

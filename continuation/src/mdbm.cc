@@ -1,6 +1,5 @@
 #include "vbif/continuation/mdbm.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 #include <chrono>
@@ -13,6 +12,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <utility>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

@@ -1,6 +1,5 @@
 #include "vbif/continuation/periodic.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 #include <chrono>
@@ -15,6 +14,7 @@
 #include "periodic_internal.h"
 #include "vbif/continuation/periodic_export.h"
 #include "vbif/continuation/thread_team.h"
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

@@ -11,7 +11,6 @@
 
 #include "periodic_internal.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
@@ -20,6 +19,8 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

@@ -1,9 +1,9 @@
 #include "vbif/continuation/seeding.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <chrono>
 #include <cmath>
 
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/newton.h"
 
 namespace vbif {

@@ -1,11 +1,12 @@
 #include "vbif/core/lqr.h"
 
 #include <Eigen/Cholesky>
-#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

@@ -1,7 +1,6 @@
 #include "vbif/core/newton.h"
 #include "scaling.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <deque>
@@ -9,6 +8,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <utility>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

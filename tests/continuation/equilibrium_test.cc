@@ -2,7 +2,6 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/model.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"

@@ -40,7 +40,6 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -53,6 +52,7 @@
 #include <string>
 #include <vector>
 
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/model.h"
 #include "vbif/core/vector_field.h"
 #include "reference_models.h"

@@ -26,7 +26,6 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <Eigen/QR>
 #include <algorithm>
 
@@ -41,6 +40,7 @@
 #include <vector>
 
 #include "vbif/core/cvode.h"
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/model.h"
 #include "vbif/core/vector_field.h"
 #include "reference_models.h"

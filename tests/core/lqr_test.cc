@@ -2,10 +2,11 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <random>
 #include <stdexcept>
+
+#include "vbif/core/eigen_instances.h"
 
 namespace vbif {
 namespace {

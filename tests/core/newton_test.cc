@@ -2,12 +2,12 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <cstdlib>
 #include <stdexcept>
 #include <string>
 
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/kinsol.h"
 
 namespace vbif {

@@ -4,10 +4,10 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <random>
 
+#include "vbif/core/eigen_instances.h"
 #include "vbif/vehicle/steady_state.h"
 
 namespace vbif::vehicle {

@@ -11,7 +11,6 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +18,7 @@
 
 #include "vbif/continuation/hopf.h"
 #include "vbif/continuation/hopf_curve.h"
+#include "vbif/core/eigen_instances.h"
 #include "vbif/vehicle/branches.h"
 
 namespace vbif::vehicle {

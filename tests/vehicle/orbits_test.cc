@@ -19,13 +19,13 @@
 //    CVODE: StabilityReturnIsLocatedOnEachSteepSegment...).
 #include "vbif/vehicle/orbits.h"
 
-#include "vbif/core/cvode.h"
 #include "vbif/continuation/hopf.h"
 #include "vbif/continuation/periodic_export.h"
+#include "vbif/core/cvode.h"
+#include "vbif/core/eigen_instances.h"
 #include "vbif/vehicle/branches.h"
 #include "vbif/vehicle/simulate.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <gtest/gtest.h>
 
 #include <algorithm>

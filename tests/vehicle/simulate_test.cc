@@ -5,10 +5,10 @@
 
 #include <gtest/gtest.h>
 
-#include "vbif/core/eigen_instances.h"
 #include <cmath>
 #include <limits>
 
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/vector_field.h"
 #include "vbif/vehicle/steady_state.h"
 

@@ -1,13 +1,13 @@
 // Closed-loop maneuvers and LQR weight tuning (maneuver.h).
 #include "vbif/vehicle/maneuver.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <cmath>
 #include <nlopt.hpp>
 #include <sstream>
 #include <stdexcept>
 
+#include "vbif/core/eigen_instances.h"
 #include "vbif/vehicle/control.h"
 
 namespace vbif::vehicle {

@@ -1,6 +1,5 @@
 #include "vbif/vehicle/steady_state.h"
 
-#include "vbif/core/eigen_instances.h"
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -8,6 +7,7 @@
 #include <stdexcept>
 
 #include "vbif/continuation/mdbm.h"
+#include "vbif/core/eigen_instances.h"
 #include "vbif/core/kinsol.h"
 #include "vbif/core/newton.h"
 #include "vbif/core/vector_field.h"
