@@ -347,6 +347,21 @@ Eigen::VectorXd UniformMesh(int ntst) {
   return m;
 }
 
+PeriodicOrbit RotatedByIntervals(const PeriodicOrbit& o, int k) {
+  const int nt = o.ntst(), m = o.ncol;
+  if (k < 0 || k >= nt) Invalid("k must be a mesh point index in [0, ntst)");
+  PeriodicOrbit r = o;
+  const double base = o.mesh[k];
+  for (int i = 0; i < nt; ++i) {
+    const double t = o.mesh[(k + i) % nt] - base;
+    r.mesh[i] = t < 0.0 ? t + 1.0 : t;
+  }
+  r.mesh[nt] = 1.0;
+  for (int c = 0; c < nt * m; ++c) r.profile.col(c) = o.profile.col((k * m + c) % (nt * m));
+  r.profile.col(nt * m) = r.profile.col(0);
+  return r;
+}
+
 double PeriodicOrbit::NodeTime(int node) const {
   const int j = std::min(node / ncol, ntst() - 1);
   const int i = node - j * ncol;

@@ -1149,9 +1149,11 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
 
 }  // namespace
 
-MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
-                              const CvodeOptions& cvode) {
-  if (!(tol > 0.0)) Invalid("tol must be > 0");
+namespace {
+
+// CheckMonodromy from the orbit's tau = 0.
+MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit& orbit,
+                                      double tol, const CvodeOptions& cvode) {
   // The plain eigenvalues, as CVODE's (the deflated ones of both are
   // compared as well).
   ValidateOrbit(vf, orbit);
@@ -1342,6 +1344,60 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
     c.message += more.str();
   }
   return c;
+}
+
+// The mesh point (other than 0) whose state is farthest from every
+// switching surface (the smallest |g_k| / max |g_k| over the orbit's nodes
+// is largest there); 0 where the field has none or the orbit one interval.
+int FarthestFromSwitching(const VectorField& vf, const PeriodicOrbit& orbit) {
+  const int ns = vf.num_switching();
+  if (ns == 0) return 0;
+  const VectorXd scale = SwitchingScale(vf, orbit);
+  VectorXd h(ns);
+  int best = 0;
+  double best_r = -1.0;
+  for (int j = 1; j < orbit.ntst(); ++j) {
+    vf.Switching(orbit.profile.col(j * orbit.ncol), orbit.params, &h);
+    double r = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < ns; ++k)
+      if (scale[k] > 0.0) r = std::min(r, std::abs(h[k]) / scale[k]);
+    if (r > best_r) best = j, best_r = r;
+  }
+  return best;
+}
+
+}  // namespace
+
+MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
+                              const CvodeOptions& cvode) {
+  if (!(tol > 0.0)) Invalid("tol must be > 0");
+  MonodromyCheck c = CheckMonodromyFromZero(vf, orbit, tol, cvode);
+  // CVODE failed within the first mesh interval, where it starts: the
+  // orbit's tau = 0 can be a point where the field is not Lipschitz (the
+  // car's full stop, where every direction of the velocities gives other
+  // slips), from which CVODE cannot take a step, while it steps across it
+  // from elsewhere (bridges). Then the check is made on the orbit rotated by
+  // whole intervals to the mesh point farthest from the switching surfaces
+  // (the same collocation solution; the multipliers do not depend on the
+  // base point, the monodromy matrices are those at it), kept if CVODE gets
+  // round there. On the car's end point at 530 N m, gamma = 5 deg, with the
+  // stop moved to tau = 0: CVODE failed at tau = 5e-14 ("not attainable"),
+  // and rotated the check agrees as it does on the orbit the study gives.
+  if (c.integration.ok || !(c.cvode_failed_at < orbit.mesh[1])) return c;
+  const int k = FarthestFromSwitching(vf, orbit);
+  if (k == 0) return c;
+  MonodromyCheck d = CheckMonodromyFromZero(vf, RotatedByIntervals(orbit, k), tol, cvode);
+  if (!d.integration.ok) return c;
+  d.base_tau = orbit.mesh[k];
+  std::ostringstream more;
+  more.precision(6);
+  more << " (from tau = " << d.base_tau << ", mesh point " << k
+       << ", the monodromy matrices taken there; from tau = 0 CVODE failed at tau = ";
+  more.precision(3);
+  more << c.cvode_failed_at << ")";
+  const size_t cut = d.message.find("; not attainable");
+  d.message.insert(cut == std::string::npos ? d.message.size() : cut, more.str());
+  return d;
 }
 
 }  // namespace vbif

@@ -858,6 +858,39 @@ TEST(PeriodicOrbits, PointPhaseConditionKeepsTheSeedsComponentAtTauZero) {
   EXPECT_THROW(CorrectOrbit(vf, o, po), std::invalid_argument);
 }
 
+// RotatedByIntervals moves mesh point k to tau = 0 and keeps the solution:
+// on the adapted (non-uniform) mesh of the normal form's circle, the rotated
+// orbit at tau is the orbit at tau + tau_k (the same interval's polynomial,
+// so to roundoff), and rotating back gives the orbit again; k outside
+// [0, ntst) is refused, naming it.
+TEST(PeriodicOrbits, RotatedByIntervalsStartsTheSameSolutionAtAnotherMeshPoint) {
+  const VectorField vf = MakeVectorField(HopfNormalForm{});
+  const PeriodicOrbit o = AdaptMesh(vf, NormalFormCircle(0.7));
+  const int nt = o.ntst(), k = 13;
+  const PeriodicOrbit r = RotatedByIntervals(o, k);
+  ASSERT_EQ(r.ntst(), nt);
+  EXPECT_EQ(r.mesh[0], 0.0);
+  EXPECT_EQ(r.mesh[nt], 1.0);
+  for (int j = 0; j < nt; ++j) EXPECT_GT(r.mesh[j + 1], r.mesh[j]);
+  EXPECT_EQ(r.profile.col(0), o.profile.col(k * o.ncol));
+  EXPECT_EQ(r.profile.col(r.num_nodes() - 1), r.profile.col(0));
+  for (double t = 0.0; t < 1.0; t += 0.037)
+    EXPECT_LT((r.Evaluate(t) - o.Evaluate(std::fmod(t + o.mesh[k], 1.0))).norm(), 1e-12) << t;
+  const PeriodicOrbit back = RotatedByIntervals(r, nt - k);
+  EXPECT_LT((back.mesh - o.mesh).cwiseAbs().maxCoeff(), 1e-15);
+  // (the last node is u(1) = u(0): the rotation copies node 0 there)
+  const int n_nodes = o.num_nodes();
+  EXPECT_EQ(back.profile.leftCols(n_nodes - 1), o.profile.leftCols(n_nodes - 1));
+  for (int bad : {-1, nt}) {
+    try {
+      RotatedByIntervals(o, bad);
+      ADD_FAILURE() << "no exception for k = " << bad;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find('k'), std::string::npos) << e.what();
+    }
+  }
+}
+
 // The circle r = 0.7 of the normal form crosses x = 0.5 at 2 pi tau =
 // +-acos(0.5 / 0.7): SwitchingCrossings finds both, and AdaptMesh with the
 // field moves a mesh point onto each (a uniform mesh of 40 intervals has

@@ -1199,6 +1199,24 @@ TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
   EXPECT_GE(loose.bridges, 1) << loose.message;
   EXPECT_TRUE(loose.collocation_saltated) << loose.message;
   EXPECT_LE(loose.matrix_difference, 1e-6) << loose.message;
+  // The same orbit with the stop at tau = 0: CVODE cannot take a step from
+  // the stop (it fails at tau = 5e-14, and the check said "not attainable"),
+  // so the check is made from the mesh point farthest from the switching
+  // surfaces and agrees there. The multipliers do not depend on the base
+  // point: CVODE's from either agree with the collocation's to the check's
+  // tolerance, hence with each other to twice it (5e-9 apart measured).
+  int stop = 0;
+  for (int j = 1; j < o.ntst(); ++j)
+    if (o.Evaluate(o.mesh[j]).norm() < o.Evaluate(o.mesh[stop]).norm()) stop = j;
+  ASSERT_GT(stop, 0);
+  const MonodromyCheck from_stop = CheckMonodromy(vf, RotatedByIntervals(o, stop), 1e-6);
+  EXPECT_TRUE(from_stop.agree) << from_stop.message;
+  EXPECT_GT(from_stop.base_tau, 0.0) << from_stop.message;
+  ASSERT_EQ(from_stop.integration.multipliers.size(), mc.integration.multipliers.size());
+  for (Eigen::Index i = 0; i < mc.integration.multipliers.size(); ++i)
+    EXPECT_NEAR(std::abs(from_stop.integration.multipliers[i]),
+                std::abs(mc.integration.multipliers[i]), 2e-6)
+        << i;
 }
 
 // A failed corrector step re-adapts the mesh before it retries: the branch

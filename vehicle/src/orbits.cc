@@ -37,22 +37,6 @@ CvodeResult CarFlow(const VectorField& vf, const Eigen::VectorXd& params, double
   return IntegrateOde(pr, t0, x0, t1, outputs, co);
 }
 
-// `o` cyclically shifted by whole intervals, mesh point k becoming tau = 0:
-// the same collocation solution (the same equations in another order).
-PeriodicOrbit RotatedByIntervals(const PeriodicOrbit& o, int k) {
-  const int nt = o.ntst(), m = o.ncol;
-  PeriodicOrbit r = o;
-  const double base = o.mesh[k];
-  for (int i = 0; i < nt; ++i) {
-    const double t = o.mesh[(k + i) % nt] - base;
-    r.mesh[i] = t < 0.0 ? t + 1.0 : t;
-  }
-  r.mesh[nt] = 1.0;
-  for (int c = 0; c < nt * m; ++c) r.profile.col(c) = o.profile.col((k * m + c) % (nt * m));
-  r.profile.col(nt * m) = r.profile.col(0);
-  return r;
-}
-
 // Where the orbit passes through the car's full stop (v, sigma, omega and
 // both wheel speeds zero at once: the 5 deg end point at 530 N m, where the
 // car, sliding backwards, comes to rest and sets off forwards): the seed of

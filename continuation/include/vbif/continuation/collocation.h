@@ -114,6 +114,11 @@ struct PeriodicOrbit {
 // ntst < 1.
 Eigen::VectorXd UniformMesh(int ntst);
 
+// `orbit` cyclically shifted by whole intervals, mesh point k becoming
+// tau = 0: the same collocation solution (the same equations in another
+// order). Throws std::invalid_argument ("k") unless 0 <= k < ntst.
+PeriodicOrbit RotatedByIntervals(const PeriodicOrbit& orbit, int k);
+
 // The collocation system of a field on a fixed mesh, with its condensed
 // linear algebra (see the file comment). The unknown vector is
 // U = (u_0, ..., u_{N-1}, T, p) with u_k = profile.col(k) (size n N + 2);

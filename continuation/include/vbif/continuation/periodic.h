@@ -275,6 +275,13 @@ struct MonodromyCheck {
   Eigen::VectorXd cvode_failed_state;
   CvodeStatus cvode_failure = CvodeStatus::kSuccess;
   std::vector<int> bridged;
+  // The phase at which both monodromy matrices are taken: 0, or where CVODE
+  // could not start at the orbit's tau = 0 (a point where the field is not
+  // Lipschitz, as the car's full stop) but got round from the mesh point
+  // farthest from the switching surfaces, that mesh point's tau (the check
+  // then made on RotatedByIntervals of the orbit; the multipliers do not
+  // depend on it).
+  double base_tau = 0.0;
   // The same with the trivial multiplier deflated from each matrix by the
   // orbit's direction f(x(0)) (the trivial eigenvector of the exact
   // monodromy): its Rayleigh quotient and the eigenvalues of the matrix on
@@ -385,6 +392,11 @@ struct MonodromyCheck {
 // vanish where it failed (MonodromyCheck::bridges): so that both sides are
 // the flow's monodromy, saltation included (README: the car's front wheel
 // turning back while its tire sticks).
+// Where CVODE fails within the first mesh interval (the orbit's tau = 0 on
+// a point where the field is not Lipschitz, as the car's full stop), the
+// check is made again on the orbit rotated by whole intervals to the mesh
+// point farthest from the switching surfaces (MonodromyCheck::base_tau),
+// and kept if CVODE gets round from there.
 // Throws like FloquetMultipliers, and std::invalid_argument ("tol") unless tol > 0.
 MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit, double tol = 1e-6,
                               const CvodeOptions& cvode = [] {
