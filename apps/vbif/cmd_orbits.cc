@@ -217,6 +217,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"multiplier_difference", Jnum(lo.check.multiplier_difference)},
                               {"closure", Jnum(lo.check.closure)},
                               {"segments", lo.check.segments},
+                              {"base_tau", Jnum(lo.check.base_tau)},
                               {"restarts", lo.check.restarts},
                               {"bridges", lo.check.bridges},
                               {"bridged_switching", lo.check.bridged},
