@@ -1147,9 +1147,12 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   return c;
 }
 
-}  // namespace
-
-namespace {
+// Text into a check's message, at the end of its first clause (before any
+// "; not attainable").
+void Remark(MonodromyCheck* m, const std::string& text) {
+  const size_t cut = m->message.find("; not attainable");
+  m->message.insert(cut == std::string::npos ? m->message.size() : cut, text);
+}
 
 // CheckMonodromy from the orbit's tau = 0.
 MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit& orbit,
@@ -1215,11 +1218,6 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
       SaltationPreferred(collocation.trivial_distance, sr, tol))
     use_saltated();
   MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
-  // Into the message's first clause, before any "; not attainable".
-  const auto remark = [](MonodromyCheck* m, const std::string& text) {
-    const size_t cut = m->message.find("; not attainable");
-    m->message.insert(cut == std::string::npos ? m->message.size() : cut, text);
-  };
   // CVODE failed on a stretch where the field is not Lipschitz (the orbit
   // passes through a point where |J| is unbounded: the car's front tire
   // sticking while its wheel turns back, |J| ~ 1 / |r Omega_f|): again with
@@ -1278,7 +1276,7 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
       more << " (" << c.segments << (c.segments == 1 ? " segment" : " segments")
            << ": multiplier difference " << c.multiplier_difference << ", deflated "
            << c.deflated_difference << ")";
-      remark(&d, more.str());
+      Remark(&d, more.str());
       c = std::move(d);
     }
   }
@@ -1315,7 +1313,7 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
     more.precision(3);
     more << " (CVODE at rtol " << tight.rtol << ": its monodromy moved by " << d.cvode_change
          << " from rtol " << c.cvode_rtol << ")";
-    remark(&d, more.str());
+    Remark(&d, more.str());
     c = std::move(d);
   }
   c.collocation_saltated = saltated;
@@ -1330,7 +1328,7 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
       more << " (CVODE stepped across " << c.bridges
            << " crossing(s) of the switching surface(s) " << Indices(bridged)
            << " with their saltation matrices" << unbridged << ")";
-    remark(&c, more.str());
+    Remark(&c, more.str());
   }
   // The conditioning of M as the product of the collocation's transfer
   // matrices: where the two disagree, whether errors of the factors can be
@@ -1395,8 +1393,7 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
        << ", the monodromy matrices taken there; from tau = 0 CVODE failed at tau = ";
   more.precision(3);
   more << c.cvode_failed_at << ")";
-  const size_t cut = d.message.find("; not attainable");
-  d.message.insert(cut == std::string::npos ? d.message.size() : cut, more.str());
+  Remark(&d, more.str());
   return d;
 }
 
