@@ -1132,9 +1132,11 @@ TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
   EXPECT_EQ(o.points, CollocationPoints::kGauss);
   EXPECT_TRUE(ep->saltated) << ep->message;
   EXPECT_LT(ep->point.trivial_distance, 1e-7) << ep->message;
-  double at_mesh = std::numeric_limits<double>::infinity();
-  for (int j = 0; j <= o.ntst(); ++j) at_mesh = std::min(at_mesh, o.Evaluate(o.mesh[j]).norm());
-  EXPECT_LT(at_mesh, 1e-9);
+  // The mesh point closest to rest: the stop, on it.
+  int stop = 0;
+  for (int j = 1; j < o.ntst(); ++j)
+    if (o.Evaluate(o.mesh[j]).norm() < o.Evaluate(o.mesh[stop]).norm()) stop = j;
+  EXPECT_LT(o.Evaluate(o.mesh[stop]).norm(), 1e-9);
 
   const VectorField vf = MakeVectorField(SingleTrack5());
   const Eigen::VectorXd p = o.params;
@@ -1205,9 +1207,6 @@ TEST(CarOrbits, Gamma5EndPointPassesThroughTheFullStopAndAgreesWithCvode) {
   // surfaces and agrees there. The multipliers do not depend on the base
   // point: CVODE's from either agree with the collocation's to the check's
   // tolerance, hence with each other to twice it (5e-9 apart measured).
-  int stop = 0;
-  for (int j = 1; j < o.ntst(); ++j)
-    if (o.Evaluate(o.mesh[j]).norm() < o.Evaluate(o.mesh[stop]).norm()) stop = j;
   ASSERT_GT(stop, 0);
   const MonodromyCheck from_stop = CheckMonodromy(vf, RotatedByIntervals(o, stop), 1e-6);
   EXPECT_TRUE(from_stop.agree) << from_stop.message;

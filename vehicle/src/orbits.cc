@@ -190,7 +190,8 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
   // mesh point 0 (the point phase condition Omega_r(0) = 0), re-adapted on
   // the solution (mesh points 0 and 1 stay, the other crossings move onto
   // mesh points), then rotated back by whole intervals so that tau = 0 is
-  // next to the given orbit's (where CVODE's check starts: not on the stop).
+  // next to the given orbit's (the branch's phase, and where CVODE's check
+  // starts: not on the stop, from which it would restart elsewhere).
   // On the end point at 530 N m, 5 deg (80 Radau intervals on the branch,
   // where the refinement on either points failed): the saltated trivial
   // multiplier 9.7e-9 off on 960 intervals, the check agreeing to 1.1e-8.
