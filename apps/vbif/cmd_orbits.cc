@@ -240,6 +240,26 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"cvode_change", Jnum(lo.check.cvode_change)},
                               {"limitation", lo.check.limitation},
                               {"message", lo.check.message}};
+    if (lo.neighbour_checked) {
+      // The nearest refined orbit before a special point whose own check
+      // cannot reach the tolerance (vehicle::LabelledOrbit::neighbour).
+      j["neighbour_check"] = {
+          {"points_back", lo.neighbour_back},
+          {"Md", Jnum(lo.neighbour.param)},
+          {"period", Jnum(lo.neighbour.period)},
+          {"ntst", lo.neighbour.orbit.ntst()},
+          {"collocation", ToString(lo.neighbour.orbit.points)},
+          {"agree", lo.neighbour_check.agree},
+          {"agree_per_segment", lo.neighbour_check.agree_per_segment},
+          {"segments", lo.neighbour_check.segments},
+          {"segment_difference", Jnum(lo.neighbour_check.segment_difference)},
+          {"segment_deflated_difference", Jnum(lo.neighbour_check.segment_deflated_difference)},
+          {"segment_deflated_multipliers",
+           {{"collocation", Mults(lo.neighbour_check.segment_deflated_collocation)},
+            {"cvode", Mults(lo.neighbour_check.segment_deflated_integration)}}},
+          {"limitation", lo.neighbour_check.limitation},
+          {"message", lo.neighbour_check.message}};
+    }
     if (lo.point.orbit.profile.cols() > 0) {
       WriteFileAtomic(out + "/" + name + ".csv", OrbitProfileCsv(vf, lo.point.orbit, columns));
       j["profile"] = name + ".csv";
@@ -355,6 +375,12 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
           lo.rear_saturates ? "saturates" : "inside", lo.front_saturates ? "saturates" : "inside");
     if (!lo.message.empty()) Print(os, "  %s", lo.message.c_str());
     if (lo.checked) Print(os, "  CVODE: %s", lo.check.message.c_str());
+    if (lo.neighbour_checked)
+      Print(os,
+            "  the nearest refined orbit before it (%d point(s) back on the branch: T = %.5f, %d"
+            " intervals), CVODE: %s",
+            lo.neighbour_back, lo.neighbour.period, lo.neighbour.orbit.ntst(),
+            lo.neighbour_check.message.c_str());
     Print(os, "\n");
   }
   return 0;

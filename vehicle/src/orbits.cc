@@ -299,6 +299,32 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
   }
 }
 
+// The nearest of the branch's orbits before points[index] (1, 2, 4, ...,
+// 64 points back) that Refine refines (on ntst to max_ntst intervals, at
+// fixed period first): *back says how far back. On the car's NSM at
+// T = 78.84 s, 5 deg, the orbits 1, 2, 4 and 8 points back (T = 78.848 to
+// 78.944 s on the branch's 80 intervals) do not correct on 240 intervals,
+// and the one 16 back (T = 79.25 s) refines to 1920.
+bool NearestRefinedBefore(const VectorField& vf, const PeriodicBranch& br, int index, int ntst,
+                          int max_ntst, double trivial_goal, const PeriodicOptions& po,
+                          OrbitPoint* out, int* back) {
+  const std::vector<OrbitConstraint> constraints{OrbitConstraint::kPeriod,
+                                                 OrbitConstraint::kParameter};
+  for (int b = 1; b <= 64 && index - b >= 0; b *= 2) {
+    if (index - b >= static_cast<int>(br.points.size())) continue;
+    const PeriodicOrbit& o = br.points[index - b].orbit;
+    if (o.profile.cols() == 0) continue;
+    std::string why;
+    std::vector<std::pair<int, double>> trivial;
+    RefinedMultipliers mult;
+    if (Refine(vf, o, ntst, max_ntst, trivial_goal, constraints, po, out, &why, &trivial, &mult)) {
+      *back = b;
+      return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace
 
 PeriodicOptions DefaultOrbitOptions5() {
@@ -563,6 +589,21 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         lo.point.n_unstable = d.n_unstable;
         lo.point.stable = d.n_unstable == 0;
         lo.point.multipliers_reliable = d.trivial_distance <= po.trivial_tol;
+      }
+      // Where the check cannot reach the tolerance on a special point (the
+      // orbit touches a point where the field is not Lipschitz, or is not
+      // resolved), the nearest orbit before it on the branch that refines
+      // is checked instead: the multipliers on the side the branch comes
+      // from, as CVODE has them.
+      if (!lo.check.agree && !lo.check.limitation.empty() && lo.special_point >= 0) {
+        const PeriodicBranch& br = res.branches[lo.branch].result.branch;
+        if (NearestRefinedBefore(vf, br, br.special_points[lo.special_point].index, fine,
+                                 std::max(fine, std::min(options.max_refine_ntst, fine * 8)),
+                                 0.1 * options.monodromy_tol, po, &lo.neighbour,
+                                 &lo.neighbour_back)) {
+          lo.neighbour_check = CheckMonodromy(vf, lo.neighbour.orbit, options.monodromy_tol);
+          lo.neighbour_checked = true;
+        }
       }
     }
   }

@@ -92,6 +92,19 @@ struct LabelledOrbit {
   bool rear_saturates = false, front_saturates = false;
   MonodromyCheck check;
   bool checked = false;
+  // Where the check of a special point's orbit cannot reach monodromy_tol
+  // (check.limitation is not empty: the orbit touches a point where the
+  // field is not Lipschitz, or is not resolved) and does not agree: the
+  // nearest orbit before it on the branch that refines (neighbour_back
+  // points back: 1, 2, 4, ..., 64), refined like the labelled orbits, and
+  // its own check. On the car's NSM at T = 78.84 s, 5 deg (the front
+  // wheel's centre and the wheel at rest together) the orbit 16 points back
+  // (T = 79.25 s, 1920 intervals) agrees per shooting segment; at the NSM
+  // at T = 76.46 s (the car's full stop) the one found does not (README).
+  OrbitPoint neighbour;
+  int neighbour_back = 0;
+  MonodromyCheck neighbour_check;
+  bool neighbour_checked = false;
   // point's multipliers are the check's segment_deflated_collocation
   // (ContinueOrbits5 reports those where the check agrees per shooting
   // segment only), not the branch's plain ones.
