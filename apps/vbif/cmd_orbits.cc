@@ -251,6 +251,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
           {"collocation", ToString(lo.neighbour.orbit.points)},
           {"agree", lo.neighbour_check.agree},
           {"agree_per_segment", lo.neighbour_check.agree_per_segment},
+          {"multipliers", Mults(lo.neighbour.multipliers)},
+          {"cvode_multipliers", Mults(lo.neighbour_check.integration.multipliers)},
           {"segments", lo.neighbour_check.segments},
           {"segment_difference", Jnum(lo.neighbour_check.segment_difference)},
           {"segment_deflated_difference", Jnum(lo.neighbour_check.segment_deflated_difference)},

@@ -569,8 +569,10 @@ namespace {
 
 // The largest distance between the multipliers of a and their greedy
 // nearest matches in b, relative to max(1, |mu|) (inf for a non-finite one,
-// empty sets or sets of unequal size).
-double MatchedDifference(const VectorXcd& a, const VectorXcd& b) {
+// empty sets or sets of unequal size); *worst_at (if not null) the
+// multiplier of a where it is.
+double MatchedDifference(const VectorXcd& a, const VectorXcd& b,
+                         std::complex<double>* worst_at = nullptr) {
   const int n = static_cast<int>(a.size());
   if (n == 0 || b.size() != n) return std::numeric_limits<double>::infinity();
   std::vector<bool> used(n, false);
@@ -582,7 +584,11 @@ double MatchedDifference(const VectorXcd& a, const VectorXcd& b) {
       if (!used[j] && std::abs(a[i] - b[j]) < bd) bd = std::abs(a[i] - b[j]), bj = j;
     if (bj < 0) return std::numeric_limits<double>::infinity();  // non-finite: no match
     used[bj] = true;
-    worst = std::max(worst, bd / std::max(1.0, std::abs(a[i])));
+    const double rel = bd / std::max(1.0, std::abs(a[i]));
+    if (rel > worst || i == 0) {
+      worst = std::max(worst, rel);
+      if (worst_at) *worst_at = a[i];
+    }
   }
   return worst;
 }
@@ -1019,7 +1025,9 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
                             ? (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
                                   std::max(1.0, m.cwiseAbs().maxCoeff())
                             : std::numeric_limits<double>::infinity();
-  c.multiplier_difference = MatchedDifference(c.collocation.multipliers, c.integration.multipliers);
+  std::complex<double> worst_at = 1.0;
+  c.multiplier_difference =
+      MatchedDifference(c.collocation.multipliers, c.integration.multipliers, &worst_at);
   {
     VectorXd f0(n);
     const bool have_f = vf.F(orbit.profile.col(0), orbit.params, &f0) == EvalStatus::kOk;
@@ -1096,8 +1104,23 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
              c.multiplier_difference <= std::max(c.multiplier_condition * c.matrix_difference,
                                                  std::sqrt(c.matrix_difference))) {
     lim << "the multipliers are ill-conditioned (condition number " << c.multiplier_condition
-        << "): next to a fold of cycles the multiplier 1 is nearly double (a Jordan block), where a "
-           "matrix difference d moves the multipliers by up to ~sqrt(d)";
+        << "): ";
+    // Why: a nearly double multiplier 1 (next to a fold of cycles), or
+    // another ill-conditioned eigenvalue of a far-from-normal monodromy (on
+    // the car's approach to its full stop at 5 deg the trivial multiplier
+    // alone is near 1, the other four ~0).
+    int near_one = 0;
+    for (Eigen::Index i = 0; i < c.collocation.multipliers.size(); ++i)
+      near_one += std::abs(c.collocation.multipliers[i] - 1.0) <= 0.1;
+    if (near_one >= 2)
+      lim << "next to a fold of cycles the multiplier 1 is nearly double (a Jordan block), where a "
+             "matrix difference d moves the multipliers by up to ~sqrt(d)";
+    else
+      lim << "they differ most at " << worst_at.real() << (worst_at.imag() < 0.0 ? "-" : "+")
+          << std::abs(worst_at.imag())
+          << "i, an ill-conditioned eigenvalue of a far-from-normal monodromy (a matrix difference "
+             "d moves it by up to the condition number x d, or ~d^(1/k) where k multipliers form a "
+             "Jordan block)";
     if (c.largest_cluster > 1)
       lim << "; the means of the clusters of nearly equal multipliers, which d moves by O(d), "
           << (c.cluster_difference <= tol ? "agree" : "differ") << " to " << c.cluster_difference;

@@ -1115,6 +1115,12 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
         EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
         EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
         EXPECT_NEAR(nc.segment_deflated_collocation[0].real(), 1.0, 1e-6) << nc.message;
+      } else if (!nc.agree) {
+        // Where it does not agree (the matrices 7e-7 apart, the trivial
+        // multipliers 0.98 and 1.18) it says why, and not by a fold of
+        // cycles: only the trivial multiplier is near 1 there.
+        EXPECT_FALSE(nc.limitation.empty()) << nc.message;
+        EXPECT_EQ(nc.limitation.find("fold of cycles"), std::string::npos) << nc.limitation;
       }
       ++standstill;
     }

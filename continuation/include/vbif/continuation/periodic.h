@@ -348,11 +348,14 @@ struct MonodromyCheck {
   // Non-empty when the comparison cannot reach tol, and why: CVODE left a
   // strongly unstable orbit (closure above 1e-4 max(1, |u|) even with
   // multiple shooting), the collocation does not resolve the orbit (its
-  // trivial multiplier is off by more than tol), or the multipliers are ill-conditioned
-  // (matrix difference d <= 10 tol and a multiplier difference within
-  // max(condition number x d, sqrt(d)): the nearly double multiplier 1 next
-  // to a fold of cycles; or within condition number x d with a condition
-  // number above 1e3; the message then adds how the cluster means compare);
+  // trivial multiplier is off by more than tol), or the multipliers are
+  // ill-conditioned (matrix difference d <= tol and a multiplier difference
+  // within max(condition number x d, sqrt(d)): the nearly double multiplier
+  // 1 next to a fold of cycles where two multipliers lie within 0.1 of 1,
+  // else an ill-conditioned eigenvalue of a far-from-normal monodromy, the
+  // message saying where they differ most; or within condition number x d
+  // with a condition number above 1e3; the message then adds how the
+  // cluster means compare);
   // or CVODE failed where the field's Jacobian peaks along the orbit (above
   // 1e3 times its median over the orbit, at the nodes within 1 % of the
   // period of where CVODE stopped or at its last state): the orbit passes
