@@ -585,8 +585,8 @@ double MatchedDifference(const VectorXcd& a, const VectorXcd& b,
     if (bj < 0) return std::numeric_limits<double>::infinity();  // non-finite: no match
     used[bj] = true;
     const double rel = bd / std::max(1.0, std::abs(a[i]));
-    if (rel > worst || i == 0) {
-      worst = std::max(worst, rel);
+    if (rel >= worst) {
+      worst = rel;
       if (worst_at) *worst_at = a[i];
     }
   }

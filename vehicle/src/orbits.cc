@@ -300,16 +300,15 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
 }
 
 // The nearest of the branch's orbits before points[index] (1, 2, 4, ...,
-// 64 points back) that Refine refines (on ntst to max_ntst intervals, at
-// fixed period first): *back says how far back. On the car's NSM at
+// 64 points back) that Refine refines (on ntst to max_ntst intervals, the
+// constraints tried in order): *back says how far back. On the car's NSM at
 // T = 78.84 s, 5 deg, the orbits 1, 2, 4 and 8 points back (T = 78.848 to
 // 78.944 s on the branch's 80 intervals) do not correct on 240 intervals,
 // and the one 16 back (T = 79.25 s) refines to 1920.
 bool NearestRefinedBefore(const VectorField& vf, const PeriodicBranch& br, int index, int ntst,
-                          int max_ntst, double trivial_goal, const PeriodicOptions& po,
-                          OrbitPoint* out, int* back) {
-  const std::vector<OrbitConstraint> constraints{OrbitConstraint::kPeriod,
-                                                 OrbitConstraint::kParameter};
+                          int max_ntst, double trivial_goal,
+                          const std::vector<OrbitConstraint>& constraints,
+                          const PeriodicOptions& po, OrbitPoint* out, int* back) {
   for (int b = 1; b <= 64 && index - b >= 0; b *= 2) {
     if (index - b >= static_cast<int>(br.points.size())) continue;
     const PeriodicOrbit& o = br.points[index - b].orbit;
@@ -597,9 +596,8 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       // from, as CVODE has them.
       if (!lo.check.agree && !lo.check.limitation.empty() && lo.special_point >= 0) {
         const PeriodicBranch& br = res.branches[lo.branch].result.branch;
-        if (NearestRefinedBefore(vf, br, br.special_points[lo.special_point].index, fine,
-                                 std::max(fine, std::min(options.max_refine_ntst, fine * 8)),
-                                 0.1 * options.monodromy_tol, po, &lo.neighbour,
+        if (NearestRefinedBefore(vf, br, br.special_points[lo.special_point].index, nt, max_nt,
+                                 0.1 * options.monodromy_tol, constraints, po, &lo.neighbour,
                                  &lo.neighbour_back)) {
           lo.neighbour_check = CheckMonodromy(vf, lo.neighbour.orbit, options.monodromy_tol);
           lo.neighbour_checked = true;
