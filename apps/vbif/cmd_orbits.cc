@@ -240,27 +240,29 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                               {"cvode_change", Jnum(lo.check.cvode_change)},
                               {"limitation", lo.check.limitation},
                               {"message", lo.check.message}};
-    if (lo.neighbour_checked) {
-      // The nearest refined orbit before a special point whose own check
-      // cannot reach the tolerance (vehicle::LabelledOrbit::neighbour).
-      j["neighbour_check"] = {
-          {"points_back", lo.neighbour_back},
-          {"Md", Jnum(lo.neighbour.param)},
-          {"period", Jnum(lo.neighbour.period)},
-          {"ntst", lo.neighbour.orbit.ntst()},
-          {"collocation", ToString(lo.neighbour.orbit.points)},
-          {"agree", lo.neighbour_check.agree},
-          {"agree_per_segment", lo.neighbour_check.agree_per_segment},
-          {"multipliers", Mults(lo.neighbour.multipliers)},
-          {"cvode_multipliers", Mults(lo.neighbour_check.integration.multipliers)},
-          {"segments", lo.neighbour_check.segments},
-          {"segment_difference", Jnum(lo.neighbour_check.segment_difference)},
-          {"segment_deflated_difference", Jnum(lo.neighbour_check.segment_deflated_difference)},
-          {"segment_deflated_multipliers",
-           {{"collocation", Mults(lo.neighbour_check.segment_deflated_collocation)},
-            {"cvode", Mults(lo.neighbour_check.segment_deflated_integration)}}},
-          {"limitation", lo.neighbour_check.limitation},
-          {"message", lo.neighbour_check.message}};
+    // The nearest refined orbits either side of a special point whose own
+    // check cannot reach the tolerance (vehicle::LabelledOrbit::neighbours).
+    if (!lo.neighbours.empty()) {
+      nlohmann::json ns = nlohmann::json::array();
+      for (const vehicle::NeighbourCheck& n : lo.neighbours)
+        ns.push_back({{"points", n.points},
+                      {"Md", Jnum(n.point.param)},
+                      {"period", Jnum(n.point.period)},
+                      {"ntst", n.point.orbit.ntst()},
+                      {"collocation", ToString(n.point.orbit.points)},
+                      {"agree", n.check.agree},
+                      {"agree_per_segment", n.check.agree_per_segment},
+                      {"multipliers", Mults(n.point.multipliers)},
+                      {"cvode_multipliers", Mults(n.check.integration.multipliers)},
+                      {"segments", n.check.segments},
+                      {"segment_difference", Jnum(n.check.segment_difference)},
+                      {"segment_deflated_difference", Jnum(n.check.segment_deflated_difference)},
+                      {"segment_deflated_multipliers",
+                       {{"collocation", Mults(n.check.segment_deflated_collocation)},
+                        {"cvode", Mults(n.check.segment_deflated_integration)}}},
+                      {"limitation", n.check.limitation},
+                      {"message", n.check.message}});
+      j["neighbour_checks"] = ns;
     }
     if (lo.point.orbit.profile.cols() > 0) {
       WriteFileAtomic(out + "/" + name + ".csv", OrbitProfileCsv(vf, lo.point.orbit, columns));
@@ -377,12 +379,12 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
           lo.rear_saturates ? "saturates" : "inside", lo.front_saturates ? "saturates" : "inside");
     if (!lo.message.empty()) Print(os, "  %s", lo.message.c_str());
     if (lo.checked) Print(os, "  CVODE: %s", lo.check.message.c_str());
-    if (lo.neighbour_checked)
+    for (const vehicle::NeighbourCheck& n : lo.neighbours)
       Print(os,
-            "  the nearest refined orbit before it (%d point(s) back on the branch: T = %.5f, %d"
+            "  the nearest refined orbit %s it (%d point(s) %s on the branch: T = %.5f, %d"
             " intervals), CVODE: %s",
-            lo.neighbour_back, lo.neighbour.period, lo.neighbour.orbit.ntst(),
-            lo.neighbour_check.message.c_str());
+            n.points < 0 ? "before" : "after", std::abs(n.points), n.points < 0 ? "back" : "on",
+            n.point.period, n.point.orbit.ntst(), n.check.message.c_str());
     Print(os, "\n");
   }
   return 0;

@@ -1022,7 +1022,7 @@ TEST(CarOrbits, Gamma5TwoStabilityChangesWithinOneStepAreReportedAsCvodeHasThem)
 // a product of Rayleigh quotients, within 1e-13 and 5e-12 of 1: the bound
 // 1e-9 keeps three decades). On the other two the orbit passes the front
 // tire's standstill, where the field is not Lipschitz: not attainable; the
-// nearest orbit before each that refines is checked instead.
+// nearest orbits either side of each that refine are checked instead.
 TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
   const OrbitStudyResult& r = Study5();
   int per_segment = 0, standstill = 0;
@@ -1039,7 +1039,7 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_TRUE(lo.deflated_per_segment());
       ExpectReportsDeflatedPerSegment(lo);
       EXPECT_LT(lo.point.trivial_distance, 1e-9) << lo.message;
-      EXPECT_FALSE(lo.neighbour_checked);  // only where the check cannot reach tol
+      EXPECT_TRUE(lo.neighbours.empty());  // only where the check cannot reach tol
       if (lo.point.period > 94.0) {
         stable_long = lo.point.stable;
         // The plain multipliers, in the message, said otherwise.
@@ -1088,39 +1088,49 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
         EXPECT_FALSE(lo.point.multipliers_reliable) << lo.message;
       }
       EXPECT_EQ(lo.point.multipliers_estimated.size(), 5);
-      // Instead, the nearest orbit before it on the branch that refines is
-      // checked (16 points back on both: T = 79.25 and 76.51 s, 1920
-      // intervals), on the same near-vertical segment (Md within 1e-8 N m).
-      ASSERT_TRUE(lo.neighbour_checked) << lo.message;
-      EXPECT_GT(lo.neighbour.period, lo.point.period);
-      EXPECT_LT(std::abs(lo.neighbour.param - lo.point.param), 1e-6);
-      EXPECT_TRUE(lo.neighbour.orbit.ntst() > lo.point.orbit.ntst());
-      const MonodromyCheck& nc = lo.neighbour_check;
-      EXPECT_EQ(nc.message.find("nan"), std::string::npos) << nc.message;
-      // Both sides' multipliers deflated per shooting segment: the trivial
-      // one and four below 1e-6 (1e-14 and less measured): the approach to
-      // either standstill is superstable, as the through-stop orbits are.
-      ASSERT_EQ(nc.segment_deflated_collocation.size(), 5) << nc.message;
-      ASSERT_EQ(nc.segment_deflated_integration.size(), 5) << nc.message;
-      for (int i = 1; i < 5; ++i) {
-        EXPECT_LT(std::abs(nc.segment_deflated_collocation[i]), 1e-6) << nc.message;
-        EXPECT_LT(std::abs(nc.segment_deflated_integration[i]), 1e-6) << nc.message;
-      }
-      if (lo.point.period > 77.0) {
-        // Before the front wheel's standstill CVODE agrees per segment
-        // (factors 9.4e-8, multipliers 3.3e-8 apart, the trivial ones
-        // 1 - 7e-8 and 1 - 1e-7).
-        EXPECT_TRUE(nc.agree) << nc.message;
-        EXPECT_TRUE(nc.agree_per_segment) << nc.message;
-        EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
-        EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
-        EXPECT_NEAR(nc.segment_deflated_collocation[0].real(), 1.0, 1e-6) << nc.message;
-      } else if (!nc.agree) {
-        // Where it does not agree (the matrices 7e-7 apart, the trivial
-        // multipliers 0.98 and 1.18) it says why, and not by a fold of
-        // cycles: only the trivial multiplier is near 1 there.
-        EXPECT_FALSE(nc.limitation.empty()) << nc.message;
-        EXPECT_EQ(nc.limitation.find("fold of cycles"), std::string::npos) << nc.limitation;
+      // Instead, the nearest orbit on each side of it on the branch that
+      // refines is checked: 16 points before both (T = 79.25 and 76.51 s),
+      // 64 and 32 after them (T = 78.26 and 76.39 s), all on 1920 intervals
+      // and on the same near-vertical segment (Md within 1e-8 N m).
+      ASSERT_EQ(lo.neighbours.size(), 2) << lo.message;
+      EXPECT_LT(lo.neighbours[0].points, 0);
+      EXPECT_GT(lo.neighbours[1].points, 0);
+      for (const NeighbourCheck& n : lo.neighbours) {
+        const MonodromyCheck& nc = n.check;
+        EXPECT_EQ(n.points < 0, n.point.period > lo.point.period);  // T falls along the branch
+        EXPECT_LT(std::abs(n.point.param - lo.point.param), 1e-6);
+        EXPECT_GT(n.point.orbit.ntst(), lo.point.orbit.ntst());
+        EXPECT_EQ(nc.message.find("nan"), std::string::npos) << nc.message;
+        // Both sides' multipliers deflated per shooting segment: the trivial
+        // one and four below 1e-6 (3e-14 and less measured): on either side
+        // of either standstill the orbits are superstable, as the
+        // through-stop orbits are.
+        ASSERT_EQ(nc.segment_deflated_collocation.size(), 5) << nc.message;
+        ASSERT_EQ(nc.segment_deflated_integration.size(), 5) << nc.message;
+        for (int i = 1; i < 5; ++i) {
+          EXPECT_LT(std::abs(nc.segment_deflated_collocation[i]), 1e-6) << nc.message;
+          EXPECT_LT(std::abs(nc.segment_deflated_integration[i]), 1e-6) << nc.message;
+        }
+        if (n.points > 0) {
+          // After either: those multipliers agree per segment to 1e-6
+          // (2.0e-7 and 1.7e-8), the factors not (2.1e-3 and 8.8e-6 apart).
+          EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
+        } else if (lo.point.period > 77.0) {
+          // Before the front wheel's standstill CVODE agrees per segment
+          // (factors 9.4e-8, multipliers 3.3e-8 apart, the trivial ones
+          // 1 - 7e-8 and 1 - 1e-7).
+          EXPECT_TRUE(nc.agree) << nc.message;
+          EXPECT_TRUE(nc.agree_per_segment) << nc.message;
+          EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
+          EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
+          EXPECT_NEAR(nc.segment_deflated_collocation[0].real(), 1.0, 1e-6) << nc.message;
+        } else if (!nc.agree) {
+          // Before the full stop it does not agree (the matrices 7e-7
+          // apart, the trivial multipliers 0.98 and 1.18), and it says why,
+          // not by a fold of cycles: only the trivial multiplier is near 1.
+          EXPECT_FALSE(nc.limitation.empty()) << nc.message;
+          EXPECT_EQ(nc.limitation.find("fold of cycles"), std::string::npos) << nc.limitation;
+        }
       }
       ++standstill;
     }

@@ -299,25 +299,27 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
   }
 }
 
-// The nearest of the branch's orbits before points[index] (1, 2, 4, ...,
-// 64 points back) that Refine refines (on ntst to max_ntst intervals, the
-// constraints tried in order): *back says how far back. On the car's NSM at
-// T = 78.84 s, 5 deg, the orbits 1, 2, 4 and 8 points back (T = 78.848 to
-// 78.944 s on the branch's 80 intervals) do not correct on 240 intervals,
-// and the one 16 back (T = 79.25 s) refines to 1920.
-bool NearestRefinedBefore(const VectorField& vf, const PeriodicBranch& br, int index, int ntst,
-                          int max_ntst, double trivial_goal,
-                          const std::vector<OrbitConstraint>& constraints,
-                          const PeriodicOptions& po, OrbitPoint* out, int* back) {
-  for (int b = 1; b <= 64 && index - b >= 0; b *= 2) {
-    if (index - b >= static_cast<int>(br.points.size())) continue;
-    const PeriodicOrbit& o = br.points[index - b].orbit;
+// The nearest of the branch's orbits on one side of points[index] (side
+// -1: before it, +1: after it; 1, 2, 4, ..., 64 points away) that Refine
+// refines (on ntst to max_ntst intervals, the constraints tried in order):
+// *points says where (signed). On the car's NSM at T = 78.84 s, 5 deg, the
+// orbits 1, 2, 4 and 8 points before it (T = 78.848 to 78.944 s on the
+// branch's 80 intervals) do not correct on 240 intervals, and the one 16
+// before it (T = 79.25 s) refines to 1920.
+bool NearestRefined(const VectorField& vf, const PeriodicBranch& br, int index, int side, int ntst,
+                    int max_ntst, double trivial_goal,
+                    const std::vector<OrbitConstraint>& constraints, const PeriodicOptions& po,
+                    OrbitPoint* out, int* points) {
+  for (int b = 1; b <= 64; b *= 2) {
+    const int j = index + side * b;
+    if (j < 0 || j >= static_cast<int>(br.points.size())) break;
+    const PeriodicOrbit& o = br.points[j].orbit;
     if (o.profile.cols() == 0) continue;
     std::string why;
     std::vector<std::pair<int, double>> trivial;
     RefinedMultipliers mult;
     if (Refine(vf, o, ntst, max_ntst, trivial_goal, constraints, po, out, &why, &trivial, &mult)) {
-      *back = b;
+      *points = side * b;
       return true;
     }
   }
@@ -591,16 +593,18 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       }
       // Where the check cannot reach the tolerance on a special point (the
       // orbit touches a point where the field is not Lipschitz, or is not
-      // resolved), the nearest orbit before it on the branch that refines
-      // is checked instead: the multipliers on the side the branch comes
-      // from, as CVODE has them.
+      // resolved), the nearest orbit on each side of it on the branch that
+      // refines is checked instead: the multipliers either side, as CVODE
+      // has them.
       if (!lo.check.agree && !lo.check.limitation.empty() && lo.special_point >= 0) {
         const PeriodicBranch& br = res.branches[lo.branch].result.branch;
-        if (NearestRefinedBefore(vf, br, br.special_points[lo.special_point].index, nt, max_nt,
-                                 0.1 * options.monodromy_tol, constraints, po, &lo.neighbour,
-                                 &lo.neighbour_back)) {
-          lo.neighbour_check = CheckMonodromy(vf, lo.neighbour.orbit, options.monodromy_tol);
-          lo.neighbour_checked = true;
+        for (const int side : {-1, 1}) {
+          NeighbourCheck n;
+          if (!NearestRefined(vf, br, br.special_points[lo.special_point].index, side, nt, max_nt,
+                              0.1 * options.monodromy_tol, constraints, po, &n.point, &n.points))
+            continue;
+          n.check = CheckMonodromy(vf, n.point.orbit, options.monodromy_tol);
+          lo.neighbours.push_back(std::move(n));
         }
       }
     }

@@ -75,6 +75,14 @@ struct OrbitStudyOptions {
   bool IsValid(std::string* error) const;
 };
 
+// The nearest orbit on one side of a labelled special point that refines,
+// and its CVODE check (LabelledOrbit::neighbours).
+struct NeighbourCheck {
+  int points = 0;  // how far along the branch: < 0 before the point, > 0 after
+  OrbitPoint point;
+  MonodromyCheck check;
+};
+
 // One labelled orbit: a special point of a branch or a requested Md value.
 struct LabelledOrbit {
   std::string label;   // "PD", "NSM", ..., or "Md=487.7"
@@ -94,18 +102,16 @@ struct LabelledOrbit {
   bool checked = false;
   // Where the check of a special point's orbit cannot reach monodromy_tol
   // (check.limitation is not empty: the orbit touches a point where the
-  // field is not Lipschitz, or is not resolved) and does not agree: the
-  // nearest orbit before it on the branch that refines (neighbour_back
-  // points back: 1, 2, 4, ..., 64), refined like the labelled orbits, and
-  // its own check. On the car's NSM at T = 78.84 s, 5 deg (the front
-  // wheel's centre and the wheel at rest together) the orbit 16 points back
-  // (T = 79.25 s, 1920 intervals) agrees per shooting segment; at the NSM
-  // at T = 76.46 s (the car's full stop) the one found does not (README).
-  OrbitPoint neighbour;
-  int neighbour_back = 0;
-  MonodromyCheck neighbour_check;
-  bool neighbour_checked = false;
-  // point's multipliers are the check's segment_deflated_collocation
+  // field is not Lipschitz, or is not resolved) and does not agree: on each
+  // side of it, the nearest orbit on the branch that refines (1, 2, 4, ...,
+  // 64 points away), refined like the labelled orbits, with its own check;
+  // the one before it first (where one refines). On the car's NSM at
+  // T = 78.84 s, 5 deg (the front wheel's centre and the wheel at rest
+  // together) the orbit 16 points before it (T = 79.25 s, 1920 intervals)
+  // agrees per shooting segment; on the other three sides of the two
+  // standstill NSMs the multipliers deflated per segment agree to 2e-7,
+  // 1.6e-6 and 1.7e-8, the factors not (README).
+  std::vector<NeighbourCheck> neighbours;  // point's multipliers are the check's segment_deflated_collocation
   // (ContinueOrbits5 reports those where the check agrees per shooting
   // segment only), not the branch's plain ones.
   bool deflated_per_segment() const { return checked && check.agree_per_segment; }
