@@ -111,7 +111,8 @@ struct LabelledOrbit {
   // agrees per shooting segment; on the other three sides of the two
   // standstill NSMs the multipliers deflated per segment agree to 2e-7,
   // 1.6e-6 and 1.7e-8, the factors not (README).
-  std::vector<NeighbourCheck> neighbours;  // point's multipliers are the check's segment_deflated_collocation
+  std::vector<NeighbourCheck> neighbours;
+  // point's multipliers are the check's segment_deflated_collocation
   // (ContinueOrbits5 reports those where the check agrees per shooting
   // segment only), not the branch's plain ones.
   bool deflated_per_segment() const { return checked && check.agree_per_segment; }
