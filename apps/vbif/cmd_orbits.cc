@@ -253,6 +253,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                       {"agree", n.check.agree},
                       {"agree_per_segment", n.check.agree_per_segment},
                       {"multipliers", Mults(n.point.multipliers)},
+                      {"multipliers_deflated_per_segment", n.check.agree_per_segment},
+                      {"n_unstable", n.point.n_unstable},
                       {"cvode_multipliers", Mults(n.check.integration.multipliers)},
                       {"segments", n.check.segments},
                       {"segment_difference", Jnum(n.check.segment_difference)},

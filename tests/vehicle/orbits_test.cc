@@ -1124,6 +1124,12 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
           EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
           EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
           EXPECT_NEAR(nc.segment_deflated_collocation[0].real(), 1.0, 1e-6) << nc.message;
+          // Those are the neighbour's reported multipliers, stable (its
+          // plain ones, 10.6, ~0, ..., said unstable).
+          ASSERT_EQ(n.point.multipliers.size(), 5);
+          EXPECT_EQ(n.point.multipliers, nc.segment_deflated_collocation);
+          EXPECT_TRUE(n.point.stable);
+          EXPECT_TRUE(n.point.multipliers_reliable);
         } else if (!nc.agree) {
           // Before the full stop it does not agree (the matrices 7e-7
           // apart, the trivial multipliers 0.98 and 1.18), and it says why,

@@ -299,6 +299,19 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
   }
 }
 
+// Where a check agrees per shooting segment only (an ill-conditioned or
+// strongly non-normal product), the collocation's multipliers deflated per
+// segment are the ones CVODE confirms: *p reports those, with their
+// stability.
+void TakeDeflatedPerSegment(const MonodromyCheck& c, const PeriodicOptions& po, OrbitPoint* p) {
+  const FloquetResult d = ClassifyDeflatedMultipliers(c.segment_deflated_collocation, po.tol_stability);
+  p->multipliers = d.multipliers;
+  p->trivial_distance = d.trivial_distance;
+  p->n_unstable = d.n_unstable;
+  p->stable = d.n_unstable == 0;
+  p->multipliers_reliable = d.trivial_distance <= po.trivial_tol;
+}
+
 // The nearest of the branch's orbits on one side of points[index] (side
 // -1: before it, +1: after it; 1, 2, 4, ..., 64 points away) that Refine
 // refines (on ntst to max_ntst intervals, the constraints tried in order):
@@ -572,8 +585,6 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       // are reported (on the car's 5 deg NSMs at 463.5209 N m the plain
       // ones lose the trivial multiplier and one of them its stability).
       if (lo.check.agree_per_segment) {
-        const FloquetResult d =
-            ClassifyDeflatedMultipliers(lo.check.segment_deflated_collocation, po.tol_stability);
         std::ostringstream why;
         why.precision(4);
         why << "multipliers deflated per shooting segment, as CVODE confirms them; the plain ones"
@@ -585,11 +596,7 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         why << " (trivial multiplier off by " << lo.point.trivial_distance << ", n_unstable "
             << lo.point.n_unstable << ")";
         lo.message = lo.message.empty() ? why.str() : lo.message + "; " + why.str();
-        lo.point.multipliers = d.multipliers;
-        lo.point.trivial_distance = d.trivial_distance;
-        lo.point.n_unstable = d.n_unstable;
-        lo.point.stable = d.n_unstable == 0;
-        lo.point.multipliers_reliable = d.trivial_distance <= po.trivial_tol;
+        TakeDeflatedPerSegment(lo.check, po, &lo.point);
       }
       // Where the check cannot reach the tolerance on a special point (the
       // orbit touches a point where the field is not Lipschitz, or is not
@@ -604,6 +611,10 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
                               0.1 * options.monodromy_tol, constraints, po, &n.point, &n.points))
             continue;
           n.check = CheckMonodromy(vf, n.point.orbit, options.monodromy_tol);
+          // Reported by the same rule as the labelled orbits' (the plain
+          // multipliers of the 79.25 s neighbour of the 78.84 s NSM, 10.6,
+          // ~0, ..., say unstable; deflated per segment: 1 - 7e-8, ~0, ...).
+          if (n.check.agree_per_segment) TakeDeflatedPerSegment(n.check, po, &n.point);
           lo.neighbours.push_back(std::move(n));
         }
       }

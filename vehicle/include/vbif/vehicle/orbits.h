@@ -79,6 +79,8 @@ struct OrbitStudyOptions {
 // and its CVODE check (LabelledOrbit::neighbours).
 struct NeighbourCheck {
   int points = 0;  // how far along the branch: < 0 before the point, > 0 after
+  // Refined; its multipliers are check's segment_deflated_collocation where
+  // the check agrees per shooting segment only (as a labelled orbit's).
   OrbitPoint point;
   MonodromyCheck check;
 };
