@@ -202,6 +202,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                         {"ntst", lo.point.orbit.ntst()},
                         {"collocation", ToString(lo.point.orbit.points)},
                         {"refined", lo.refined},
+                        {"refined_from", lo.refined_from},
                         {"rear_saturates", lo.rear_saturates},
                         {"front_saturates", lo.front_saturates}};
     j["multipliers_reliable"] = lo.point.multipliers_reliable;

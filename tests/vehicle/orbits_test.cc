@@ -1020,12 +1020,19 @@ TEST(CarOrbits, Gamma5TwoStabilityChangesWithinOneStepAreReportedAsCvodeHasThem)
 // segment to 3e-9 and 1.1e-10: 1, -1.07e17, ... and 1, -4.6e-7, ...; the
 // second orbit is stable. Those are reported (their trivial multiplier,
 // a product of Rayleigh quotients, within 1e-13 and 5e-12 of 1: the bound
-// 1e-9 keeps three decades). On the other two the orbit passes the front
-// tire's standstill, where the field is not Lipschitz: not attainable; the
-// nearest orbits either side of each that refine are checked instead.
+// 1e-9 keeps three decades). The third (T = 78.84 s) passes 2.9e-5 m/s
+// from the front tire's standstill (its centre and the wheel at rest
+// together, where the field is not Lipschitz). It does not refine from its
+// own orbit on 80 intervals; carried to its period from the refined orbit
+// 16 points before it (ContinueToPeriod, orbits.cc), it agrees per segment
+// (factors 1.7e-7, multipliers 8.1e-8 apart, the trivial ones 1 + 8.2e-9
+// and 1 - 7.3e-8: bound 1e-7, the refinement's goal). On the fourth
+// (T = 76.46 s, between the front wheel's standstill and the car's full
+// stop) neither that nor the check is attainable; the nearest orbits either
+// side of it that refine are checked instead.
 TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
   const OrbitStudyResult& r = Study5();
-  int per_segment = 0, standstill = 0;
+  int per_segment = 0, standstill = 0, refined_from_neighbour = 0;
   bool stable_long = false;
   for (const LabelledOrbit& lo : r.labelled) {
     if (lo.label != "NSM" || std::abs(lo.point.param - 463.5209) > 1e-4) continue;
@@ -1038,43 +1045,63 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_LE(lo.check.segment_deflated_difference, 1e-6) << lo.check.message;
       EXPECT_TRUE(lo.deflated_per_segment());
       ExpectReportsDeflatedPerSegment(lo);
-      EXPECT_LT(lo.point.trivial_distance, 1e-9) << lo.message;
       EXPECT_TRUE(lo.neighbours.empty());  // only where the check cannot reach tol
+      EXPECT_TRUE(lo.refined) << lo.message;
+      if (lo.point.period < 80.0) {
+        // Refined from the branch's orbit 16 points before it, at its own
+        // period (the special point's), on the same segment, on 1920
+        // intervals; and stable, as CVODE has it.
+        EXPECT_EQ(lo.refined_from, -16) << lo.message;
+        EXPECT_NE(lo.message.find("refined from the orbit 16 point(s) before it"), std::string::npos)
+            << lo.message;
+        const OrbitSpecialPoint& sp = r.branches[lo.branch].result.branch.special_points[lo.special_point];
+        EXPECT_NEAR(lo.point.period, sp.point.period, 1e-12 * sp.point.period);
+        EXPECT_LT(std::abs(lo.point.param - sp.point.param), 1e-8);
+        EXPECT_EQ(lo.point.orbit.ntst(), 1920);
+        EXPECT_LT(lo.point.trivial_distance, 1e-7) << lo.message;
+        EXPECT_NEAR(lo.check.segment_deflated_integration[0].real(), 1.0, 1e-7) << lo.check.message;
+        EXPECT_TRUE(lo.point.stable) << lo.message;
+        ++refined_from_neighbour;
+        continue;
+      }
+      EXPECT_EQ(lo.refined_from, 0) << lo.message;
+      EXPECT_LT(lo.point.trivial_distance, 1e-9) << lo.message;
       if (lo.point.period > 94.0) {
         stable_long = lo.point.stable;
         // The plain multipliers, in the message, said otherwise.
         EXPECT_NE(lo.message.find("n_unstable 1)"), std::string::npos) << lo.message;
       }
     } else {
-      // CVODE either stalls at the standstill (T = 78.84 s: it runs out of
-      // steps there, crawling along the surfaces rather than across, which
-      // no bridge carries) or gets round stepping across it (T = 76.46 s),
-      // where the two sides disagree on an orbit the collocation does not
-      // resolve (its trivial multiplier 0.054 off, 0.12 with the saltation
-      // matrices): not attainable either way, and the check says why. The
-      // product of its transfer matrices overflows: the matrix difference
-      // is then inf, not NaN.
+      // T = 76.46 s. CVODE gets round stepping across the standstill, where
+      // the two sides disagree on an orbit the collocation does not resolve
+      // (its trivial multiplier 0.054 off, 0.12 with the saltation
+      // matrices): not attainable, and the check says why. The product of
+      // its transfer matrices overflows: the matrix difference is then inf,
+      // not NaN.
+      EXPECT_LT(lo.point.period, 77.0);
       EXPECT_FALSE(lo.check.agree) << lo.check.message;
       EXPECT_FALSE(std::isnan(lo.check.matrix_difference)) << lo.check.message;
       EXPECT_EQ(lo.check.message.find("nan"), std::string::npos) << lo.check.message;
       EXPECT_FALSE(lo.check.limitation.empty()) << lo.check.message;
-      if (lo.point.period < 77.0) {
-        // The car stops fully on it, but refined with the stop on a mesh
-        // point (as the 530 N m end point is) the solution passes 2.8e-5
-        // from rest there: refused, and the message says so.
-        EXPECT_FALSE(lo.refined) << lo.message;
-        EXPECT_NE(lo.message.find("with the car's full stop on a mesh point: the solution passes"),
-                  std::string::npos)
-            << lo.message;
-        EXPECT_TRUE(lo.check.integration.ok) << lo.check.message;
-        EXPECT_GE(lo.check.bridges, 1) << lo.check.message;
-        EXPECT_NE(lo.check.message.find("saltation matrices"), std::string::npos)
-            << lo.check.message;
-      } else {
-        EXPECT_FALSE(lo.check.integration.ok) << lo.check.message;
-        EXPECT_EQ(lo.check.cvode_failure, CvodeStatus::kMaxSteps) << lo.check.message;
-        EXPECT_NE(lo.check.limitation.find("not Lipschitz"), std::string::npos) << lo.check.message;
-      }
+      // The car stops fully on it, but refined with the stop on a mesh
+      // point (as the 530 N m end point is) the solution passes 2.8e-5 from
+      // rest there: refused, and the message says so. From its refined
+      // neighbours the continuation at fixed period stalls short of its
+      // period, on both sides (at T = 76.4643 and 76.3903 s).
+      EXPECT_FALSE(lo.refined) << lo.message;
+      EXPECT_EQ(lo.refined_from, 0) << lo.message;
+      EXPECT_NE(lo.message.find("with the car's full stop on a mesh point: the solution passes"),
+                std::string::npos)
+          << lo.message;
+      EXPECT_NE(lo.message.find("before it (T = 76.5144 s): the continuation at fixed period stopped"),
+                std::string::npos)
+          << lo.message;
+      EXPECT_NE(lo.message.find("after it (T = 76.3856 s): the continuation at fixed period stopped"),
+                std::string::npos)
+          << lo.message;
+      EXPECT_TRUE(lo.check.integration.ok) << lo.check.message;
+      EXPECT_GE(lo.check.bridges, 1) << lo.check.message;
+      EXPECT_NE(lo.check.message.find("saltation matrices"), std::string::npos) << lo.check.message;
       // Their trivial multiplier is lost on the branch's mesh (refinement
       // failed). Where the saltation matrices at the wheels' reversals bring
       // it back (neither does here this release), those multipliers are
@@ -1089,9 +1116,9 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       }
       EXPECT_EQ(lo.point.multipliers_estimated.size(), 5);
       // Instead, the nearest orbit on each side of it on the branch that
-      // refines is checked: 16 points before both (T = 79.25 and 76.51 s),
-      // 64 and 32 after them (T = 78.26 and 76.39 s), all on 1920 intervals
-      // and on the same near-vertical segment (Md within 1e-8 N m).
+      // refines is checked: 16 points before it (T = 76.51 s) and 32 after
+      // it (T = 76.39 s), both on 1920 intervals and on the same
+      // near-vertical segment (Md within 1e-8 N m).
       ASSERT_EQ(lo.neighbours.size(), 2) << lo.message;
       EXPECT_LT(lo.neighbours[0].points, 0);
       EXPECT_GT(lo.neighbours[1].points, 0);
@@ -1112,28 +1139,14 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
           EXPECT_LT(std::abs(nc.segment_deflated_integration[i]), 1e-6) << nc.message;
         }
         if (n.points > 0) {
-          // After either: those multipliers agree per segment to 1e-6
-          // (2.0e-7 and 1.7e-8), the factors not (2.1e-3 and 8.8e-6 apart).
+          // After it: those multipliers agree per segment to 1e-6 (1.7e-8),
+          // the factors not (8.8e-6 apart).
           EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
-        } else if (lo.point.period > 77.0) {
-          // Before the front wheel's standstill CVODE agrees per segment
-          // (factors 9.4e-8, multipliers 3.3e-8 apart, the trivial ones
-          // 1 - 7e-8 and 1 - 1e-7).
-          EXPECT_TRUE(nc.agree) << nc.message;
-          EXPECT_TRUE(nc.agree_per_segment) << nc.message;
-          EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
-          EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
-          EXPECT_NEAR(nc.segment_deflated_collocation[0].real(), 1.0, 1e-6) << nc.message;
-          // Those are the neighbour's reported multipliers, stable (its
-          // plain ones, 10.6, ~0, ..., said unstable).
-          ASSERT_EQ(n.point.multipliers.size(), 5);
-          EXPECT_EQ(n.point.multipliers, nc.segment_deflated_collocation);
-          EXPECT_TRUE(n.point.stable);
-          EXPECT_TRUE(n.point.multipliers_reliable);
-        } else if (!nc.agree) {
-          // Before the full stop it does not agree (the matrices 7e-7
-          // apart, the trivial multipliers 0.98 and 1.18), and it says why,
-          // not by a fold of cycles: only the trivial multiplier is near 1.
+        } else {
+          // Before it the check does not agree (the matrices 7e-7 apart,
+          // the trivial multipliers 0.98 and 1.18), and it says why, not by
+          // a fold of cycles: only the trivial multiplier is near 1.
+          EXPECT_FALSE(nc.agree) << nc.message;
           EXPECT_FALSE(nc.limitation.empty()) << nc.message;
           EXPECT_EQ(nc.limitation.find("fold of cycles"), std::string::npos) << nc.limitation;
         }
@@ -1141,8 +1154,9 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       ++standstill;
     }
   }
-  EXPECT_EQ(per_segment, 2);
-  EXPECT_EQ(standstill, 2);
+  EXPECT_EQ(per_segment, 3);
+  EXPECT_EQ(refined_from_neighbour, 1);
+  EXPECT_EQ(standstill, 1);
   EXPECT_TRUE(stable_long);
 }
 

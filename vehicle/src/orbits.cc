@@ -339,6 +339,56 @@ bool NearestRefined(const VectorField& vf, const PeriodicBranch& br, int index, 
   return false;
 }
 
+// Carries `from` (a refined orbit of the branch next to a labelled special
+// point whose own refinement failed) to the given period by natural
+// continuation at fixed period: each correction on the last solution's mesh
+// moved onto its switching crossings (AdaptMesh with the field), the step
+// halved where it does not correct and 1.5 x where it does, up to
+// kMaxCorrections corrections. *corrections counts them. On the car's NSM at
+// T = 78.843898 s, 5 deg (the front wheel's centre and the wheel nearly at
+// rest together, min |w_f| 2.9e-5 m/s): the branch's orbits 1 to 8 points
+// before it do not correct on 240 intervals, the one 16 before it (T =
+// 79.2506 s) refines to 1920, and from there 35 corrections (13 of them
+// halved) reach the NSM's period, where its check agrees per shooting
+// segment (README).
+bool ContinueToPeriod(const VectorField& vf, const PeriodicOrbit& from, double period,
+                      const PeriodicOptions& po, PeriodicOrbit* out, int* corrections,
+                      std::string* why) {
+  constexpr int kMaxCorrections = 64;
+  PeriodicOptions o = po;
+  o.p_min = -std::numeric_limits<double>::infinity();
+  o.p_max = std::numeric_limits<double>::infinity();
+  o.ntst = from.ntst();
+  const double span = period - from.period;
+  double h = span / 16.0;
+  PeriodicOrbit cur = from;
+  *corrections = 0;
+  while (cur.period != period) {
+    if (*corrections >= kMaxCorrections || std::abs(h) < 1e-5 * std::abs(span)) {
+      std::ostringstream m;
+      m.precision(8);
+      m << "the continuation at fixed period stopped at T = " << cur.period << " after "
+        << *corrections << " corrections (" << *why << ")";
+      *why = m.str();
+      return false;
+    }
+    PeriodicOrbit s = cur;
+    s.period = std::abs(period - cur.period) <= std::abs(h) ? period : cur.period + h;
+    s = AdaptMesh(vf, s);
+    ++*corrections;
+    const OrbitCorrection c = CorrectOrbit(vf, s, o, OrbitConstraint::kPeriod);
+    if (!c.ok) {
+      *why = c.message;
+      h *= 0.5;
+      continue;
+    }
+    cur = c.point.orbit;
+    h *= 1.5;
+  }
+  *out = std::move(cur);
+  return true;
+}
+
 }  // namespace
 
 PeriodicOptions DefaultOrbitOptions5() {
@@ -522,13 +572,73 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
     const int max_nt = std::max(nt, std::min(options.max_refine_ntst, nt * 8));
     std::vector<std::pair<int, double>> trivial;
     RefinedMultipliers mult;
-    if (Refine(vf, lo.point.orbit, nt, max_nt, 0.1 * options.monodromy_tol, constraints, po, &refined,
-               &why, &trivial, &mult)) {
+    const double goal = 0.1 * options.monodromy_tol;
+    bool ok = Refine(vf, lo.point.orbit, nt, max_nt, goal, constraints, po, &refined, &why,
+                     &trivial, &mult);
+    // The nearest refined orbits of the branch on either side of a special
+    // point (NearestRefined), searched once: where its own refinement fails,
+    // the refinement starts from them, and where its check cannot reach the
+    // tolerance they are checked.
+    std::vector<NeighbourCheck> near;
+    bool searched = false;
+    const auto find_neighbours = [&]() {
+      if (searched) return;
+      searched = true;
+      const PeriodicBranch& br = res.branches[lo.branch].result.branch;
+      for (const int side : {-1, 1}) {
+        NeighbourCheck n;
+        if (NearestRefined(vf, br, br.special_points[lo.special_point].index, side, nt, max_nt, goal,
+                           constraints, po, &n.point, &n.points))
+          near.push_back(std::move(n));
+      }
+    };
+    // Where a special point's own refinement fails: from the nearest refined
+    // orbit before it (then after it), carried to its period at fixed
+    // period (ContinueToPeriod) and refined there on that orbit's mesh. With
+    // the check only: the search for those orbits is the check's, and costs
+    // the 5 deg study 25 s without it (10.7 s against 36 s).
+    std::ostringstream via;
+    via.precision(6);
+    if (!ok && lo.special_point >= 0 && options.check_monodromy) {
+      find_neighbours();
+      for (const NeighbourCheck& n : near) {
+        PeriodicOrbit arrived;
+        int corrections = 0;
+        std::string how;
+        const char* side = n.points < 0 ? "before" : "after";
+        if (!ContinueToPeriod(vf, n.point.orbit, lo.point.orbit.period, po, &arrived, &corrections,
+                              &how)) {
+          via << "; from the refined orbit " << std::abs(n.points) << " point(s) " << side
+              << " it (T = " << n.point.orbit.period << " s): " << how;
+          continue;
+        }
+        trivial.clear();
+        mult = RefinedMultipliers{};
+        if (!Refine(vf, arrived, arrived.ntst(), arrived.ntst(), goal, {OrbitConstraint::kPeriod}, po,
+                    &refined, &how, &trivial, &mult)) {
+          via << "; from the refined orbit " << std::abs(n.points) << " point(s) " << side
+              << " it, carried to its period in " << corrections << " corrections: " << how;
+          continue;
+        }
+        ok = true;
+        lo.refined_from = n.points;
+        std::ostringstream m;
+        m.precision(6);
+        m << "refined from the orbit " << std::abs(n.points) << " point(s) " << side
+          << " it on the branch (T = " << n.point.orbit.period << " s, " << arrived.ntst()
+          << " intervals), carried to its period by continuation at fixed period in "
+          << corrections << " corrections; its own refinement failed: " << why;
+        why = m.str();
+        break;
+      }
+    }
+    if (ok) {
       refined.type = lo.point.type;
       refined.step = lo.point.step;
       refined.s = lo.point.s;
       lo.point = refined;
       lo.refined = true;
+      if (lo.refined_from != 0) lo.message = why;
       // Where the trivial multiplier stays off (the collocation monodromy
       // does not converge with the mesh): how it went.
       if (trivial.size() >= 2 && trivial.back().second > 0.1 * options.monodromy_tol) {
@@ -538,10 +648,10 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         for (size_t i = 0; i < trivial.size(); ++i)
           m << (i ? ", " : " ") << trivial[i].second << " on " << trivial[i].first;
         m << " intervals";
-        lo.message = m.str();
+        lo.message = lo.message.empty() ? m.str() : lo.message + "; " + m.str();
       }
     } else {
-      lo.message = "refinement failed: " + why;
+      lo.message = "refinement failed: " + why + via.str();
     }
     const PeriodicOrbit& o = lo.point.orbit;
     // Where the plain trivial multiplier stays off: the field may jump at a
@@ -604,12 +714,8 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       // refines is checked instead: the multipliers either side, as CVODE
       // has them.
       if (!lo.check.agree && !lo.check.limitation.empty() && lo.special_point >= 0) {
-        const PeriodicBranch& br = res.branches[lo.branch].result.branch;
-        for (const int side : {-1, 1}) {
-          NeighbourCheck n;
-          if (!NearestRefined(vf, br, br.special_points[lo.special_point].index, side, nt, max_nt,
-                              0.1 * options.monodromy_tol, constraints, po, &n.point, &n.points))
-            continue;
+        find_neighbours();
+        for (NeighbourCheck& n : near) {
           n.check = CheckMonodromy(vf, n.point.orbit, options.monodromy_tol);
           // Reported by the same rule as the labelled orbits' (the plain
           // multipliers of the 79.25 s neighbour of the 78.84 s NSM, 10.6,

@@ -69,6 +69,9 @@ struct OrbitStudyOptions {
   // so a labelled orbit.
   bool locate_estimated = true;
   // CVODE monodromy check of every labelled orbit (tolerance of agreement).
+  // With it, a special point whose own refinement fails is refined from its
+  // nearest refined neighbours (LabelledOrbit::refined_from); without it
+  // such a point stays on the branch's mesh.
   bool check_monodromy = true;
   double monodromy_tol = 1e-6;
 
@@ -92,6 +95,12 @@ struct LabelledOrbit {
   int special_point = -1;  // index in the branch's special_points, -1 for a requested value
   OrbitPoint point;    // the refined orbit with its multipliers
   bool refined = false;
+  // 0: refined from its own orbit. Otherwise a special point whose own
+  // refinement failed, refined from the nearest refined orbit this many
+  // points along the branch (< 0 before it), carried to its period by
+  // continuation at fixed period (the car's NSM at T = 78.84 s, 5 deg: -16;
+  // with check_monodromy only).
+  int refined_from = 0;
   // point's multipliers are SaltatedMultipliers' (the plain trivial one
   // stayed off, and the saltation matrices at the switching crossings bring
   // it ten times closer to 1: the field jumps there).
@@ -108,11 +117,10 @@ struct LabelledOrbit {
   // side of it, the nearest orbit on the branch that refines (1, 2, 4, ...,
   // 64 points away), refined like the labelled orbits, with its own check;
   // the one before it first (where one refines). On the car's NSM at
-  // T = 78.84 s, 5 deg (the front wheel's centre and the wheel at rest
-  // together) the orbit 16 points before it (T = 79.25 s, 1920 intervals)
-  // agrees per shooting segment; on the other three sides of the two
-  // standstill NSMs the multipliers deflated per segment agree to 2e-7,
-  // 1.6e-6 and 1.7e-8, the factors not (README).
+  // T = 76.46 s, 5 deg (between the front wheel's standstill and the car's
+  // full stop) the multipliers deflated per segment agree to 1.6e-6 and
+  // 1.7e-8 either side, the factors not (README). (The NSM at T = 78.84 s
+  // refines from its neighbour and agrees: refined_from.)
   std::vector<NeighbourCheck> neighbours;
   // point's multipliers are the check's segment_deflated_collocation
   // (ContinueOrbits5 reports those where the check agrees per shooting
