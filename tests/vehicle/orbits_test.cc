@@ -1026,7 +1026,10 @@ TEST(CarOrbits, Gamma5TwoStabilityChangesWithinOneStepAreReportedAsCvodeHasThem)
 // own orbit on 80 intervals; carried to its period from the refined orbit
 // 16 points before it (ContinueToPeriod, orbits.cc), it agrees per segment
 // (factors 1.7e-7, multipliers 8.1e-8 apart, the trivial ones 1 + 8.2e-9
-// and 1 - 7.3e-8: bound 1e-7, the refinement's goal). On the fourth
+// and 1 - 7.3e-8: bound 1e-7, the refinement's goal). That holds where
+// the branch's NSM lies on the near side of the grazing on the fine mesh,
+// as on this path (1.1e-4 s of period above it); on paths that put it on
+// the far side it does not (README). On the fourth
 // (T = 76.46 s, between the front wheel's standstill and the car's full
 // stop) neither that nor the check is attainable; the nearest orbits either
 // side of it that refine are checked instead.
