@@ -368,7 +368,8 @@ bool ContinueToPeriod(const VectorField& vf, const PeriodicOrbit& from, double p
       std::ostringstream m;
       m.precision(8);
       m << "the continuation at fixed period stopped at T = " << cur.period << " after "
-        << *corrections << " corrections (" << *why << ")";
+        << *corrections << " corrections";
+      if (!why->empty()) m << " (" << *why << ")";
       *why = m.str();
       return false;
     }
