@@ -1052,8 +1052,10 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_TRUE(lo.refined) << lo.message;
       if (lo.point.period < 80.0) {
         // Refined from the branch's orbit 16 points before it, at its own
-        // period (the special point's), on the same segment, on 1920
-        // intervals; and stable, as CVODE has it.
+        // period (the special point's), on the same segment (Md within 1e-8
+        // N m: 4.2e-9 measured, where the branch's own Md moves by ~1e-9 N m
+        // from point to point), on 1920 intervals; and stable, as CVODE has
+        // it.
         EXPECT_EQ(lo.refined_from, -16) << lo.message;
         EXPECT_NE(lo.message.find("refined from the orbit 16 point(s) before it"), std::string::npos)
             << lo.message;
@@ -1096,10 +1098,12 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_NE(lo.message.find("with the car's full stop on a mesh point: the solution passes"),
                 std::string::npos)
           << lo.message;
-      EXPECT_NE(lo.message.find("before it (T = 76.5144 s): the continuation at fixed period stopped"),
+      EXPECT_NE(lo.message.find("before it on the branch (T = 76.5144 s, 1920 intervals): the "
+                                "continuation at fixed period stopped"),
                 std::string::npos)
           << lo.message;
-      EXPECT_NE(lo.message.find("after it (T = 76.3856 s): the continuation at fixed period stopped"),
+      EXPECT_NE(lo.message.find("after it on the branch (T = 76.3856 s, 1920 intervals): the "
+                                "continuation at fixed period stopped"),
                 std::string::npos)
           << lo.message;
       EXPECT_TRUE(lo.check.integration.ok) << lo.check.message;

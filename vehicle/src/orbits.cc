@@ -606,29 +606,30 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         PeriodicOrbit arrived;
         int corrections = 0;
         std::string how;
-        const char* side = n.points < 0 ? "before" : "after";
+        std::ostringstream from;
+        from.precision(6);
+        from << " the orbit " << std::abs(n.points) << " point(s) "
+             << (n.points < 0 ? "before" : "after") << " it on the branch (T = " << n.point.orbit.period << " s, " << n.point.orbit.ntst()
+             << " intervals)";
         if (!ContinueToPeriod(vf, n.point.orbit, lo.point.orbit.period, po, &arrived, &corrections,
                               &how)) {
-          via << "; from the refined orbit " << std::abs(n.points) << " point(s) " << side
-              << " it (T = " << n.point.orbit.period << " s): " << how;
+          via << "; from" << from.str() << ": " << how;
           continue;
         }
         trivial.clear();
         mult = RefinedMultipliers{};
         if (!Refine(vf, arrived, arrived.ntst(), arrived.ntst(), goal, {OrbitConstraint::kPeriod}, po,
                     &refined, &how, &trivial, &mult)) {
-          via << "; from the refined orbit " << std::abs(n.points) << " point(s) " << side
-              << " it, carried to its period in " << corrections << " corrections: " << how;
+          via << "; from" << from.str() << ", carried to its period in " << corrections
+              << " corrections: " << how;
           continue;
         }
         ok = true;
         lo.refined_from = n.points;
         std::ostringstream m;
-        m.precision(6);
-        m << "refined from the orbit " << std::abs(n.points) << " point(s) " << side
-          << " it on the branch (T = " << n.point.orbit.period << " s, " << arrived.ntst()
-          << " intervals), carried to its period by continuation at fixed period in "
-          << corrections << " corrections; its own refinement failed: " << why;
+        m << "refined from" << from.str()
+          << ", carried to its period by continuation at fixed period in " << corrections
+          << " corrections; its own refinement failed: " << why;
         why = m.str();
         break;
       }
