@@ -335,6 +335,20 @@ VectorXd SwitchingGradient(const VectorField& vf, const VectorXd& x, const Vecto
   return g;
 }
 
+// The passages whose transfer the saltated factors take: those that
+// collapse, each but the first of two that share an interval left out.
+std::vector<StandstillPassage> AppliedPassages(const std::vector<StandstillPassage>& all, int nt) {
+  std::vector<StandstillPassage> out;
+  std::vector<bool> covered(nt, false);
+  for (const StandstillPassage& ps : all) {
+    const int j = ps.mesh_point;
+    if (!ps.collapses || j < 1 || j >= nt || covered[j - 1] || covered[j]) continue;
+    covered[j - 1] = covered[j] = true;
+    out.push_back(ps);
+  }
+  return out;
+}
+
 // The collocation's transfer matrices with the saltation matrix of each
 // transversal switching crossing folded into the interval the crossing lies
 // in (S T_j or T_j S, by the nearer end; SaltatedMultipliers): one factor per interval, so that
@@ -342,8 +356,9 @@ VectorXd SwitchingGradient(const VectorField& vf, const VectorXd& x, const Vecto
 // apply the same matrices at its own crossings (CheckMonodromy). r's counts
 // set, r.floquet untouched; empty where the orbit has fewer than 3
 // intervals (r.floquet.message says why).
-std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit& orbit,
-                                      const std::vector<MatrixXd>& transfer, SaltationResult* r) {
+std::vector<MatrixXd> SaltatedFactorsWith(const VectorField& vf, const PeriodicOrbit& orbit,
+                                          const std::vector<MatrixXd>& transfer, bool standstills,
+                                          SaltationResult* r) {
   const int n = vf.dim(), ns = vf.num_switching(), nt = orbit.ntst(), m = orbit.ncol;
   if (nt < 3) {
     r->floquet.message = "needs at least 3 mesh intervals";
@@ -351,6 +366,20 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
   }
   std::vector<MatrixXd> factors = transfer;
   r->jumps = VectorXd::Zero(ns);
+  // Passages through a standstill of the field: their transfer S for the
+  // two intervals that meet there (S for the first, I for the second, so
+  // that there is still one factor per interval), and no saltation within
+  // them (S carries the field's jump).
+  r->passages = StandstillPassages(vf, orbit);
+  std::vector<bool> covered(nt, false);
+  for (const StandstillPassage& ps :
+       standstills ? AppliedPassages(r->passages, nt) : std::vector<StandstillPassage>{}) {
+    const int j = ps.mesh_point;
+    covered[j - 1] = covered[j] = true;
+    factors[j - 1] = ps.transfer;
+    factors[j] = MatrixXd::Identity(n, n);
+    ++r->standstills;
+  }
   // The sign changes of each switching function between mesh points, at
   // tc within (t_j, t_j+1] (one at a mesh point is the interval's that ends
   // there).
@@ -409,6 +438,7 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
   for (size_t a = 0; a < found.size(); ++a) {
     if (gone[a]) continue;
     const auto [k, j, tc] = found[a];
+    if (covered[j] || (tc - orbit.mesh[j] <= 1e-6 * width(j) && covered[(j + nt - 1) % nt])) continue;
     // The field's limits either side along the orbit: at a mesh point (to
     // 1e-6 of the interval) the derivatives of the interpolants of the
     // intervals that end and start there; inside an interval (whose
@@ -470,6 +500,54 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
   return factors;
 }
 
+// The distance from 1 of the trivial multiplier of `factors` (one per mesh
+// interval) deflated per interval (DeflatedProductMultipliers, f at the
+// mesh points; at a standstill passage's, where f is not defined, the
+// departure's, half an interval on); inf where not available.
+double IntervalTrivialDistance(const VectorField& vf, const PeriodicOrbit& orbit,
+                               const std::vector<MatrixXd>& factors,
+                               const std::vector<StandstillPassage>& passages) {
+  const int n = vf.dim();
+  const VectorXcd mu = internal::IntervalDeflated(factors, n, [&](int k, VectorXd* f) {
+    VectorXd x = orbit.profile.col(k * orbit.ncol);
+    for (const StandstillPassage& ps : passages)
+      if (ps.mesh_point == k) x = orbit.Evaluate(orbit.mesh[k] + 0.5 * (orbit.mesh[k + 1] - orbit.mesh[k]));
+    return vf.F(x, orbit.params, f) == EvalStatus::kOk;
+  });
+  return mu.size() == n && mu.allFinite() ? std::abs(mu[0] - 1.0)
+                                          : std::numeric_limits<double>::infinity();
+}
+
+// SaltatedFactorsWith, the standstill passages' transfers taken where they
+// bring the trivial multiplier deflated per interval closer to 1 than the
+// saltation matrices alone (at a passage those give the jump of the field
+// but not the collapse of the directions transverse to the wheel's
+// velocities, which the transfer matrices next to it do not resolve on the
+// car's orbit at T = 78.26 s, 5 deg: 0.157 off without the transfer,
+// 8.4e-6 with it on a mesh graded towards the passage; on its end point at
+// 550 N m, 10 deg, the saltation alone gives 1e-8 on 480 intervals and the
+// transfer 8.8e-5 on 1920 graded ones).
+std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit& orbit,
+                                      const std::vector<MatrixXd>& transfer, SaltationResult* r) {
+  SaltationResult with;
+  std::vector<MatrixXd> f = SaltatedFactorsWith(vf, orbit, transfer, true, &with);
+  if (with.standstills == 0) {
+    *r = std::move(with);
+    return f;
+  }
+  SaltationResult without;
+  std::vector<MatrixXd> g = SaltatedFactorsWith(vf, orbit, transfer, false, &without);
+  const std::vector<StandstillPassage> applied = AppliedPassages(with.passages, orbit.ntst());
+  const double dw = IntervalTrivialDistance(vf, orbit, f, applied);
+  const double dg = IntervalTrivialDistance(vf, orbit, g, applied);
+  if (dw < dg) {
+    *r = std::move(with);
+    return f;
+  }
+  *r = std::move(without);
+  return g;
+}
+
 // The multipliers of the product of `factors` (the periodic product
 // eigensolver, or the eigenvalues of the assembled matrix where it does not
 // converge), classified, with monodromy the assembled product.
@@ -517,7 +595,8 @@ SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& 
 }
 
 bool SaltationPreferred(double plain_trivial_distance, const SaltationResult& saltated, double tol) {
-  return plain_trivial_distance > 0.1 * tol && saltated.saltations > 0 && saltated.floquet.ok &&
+  return plain_trivial_distance > 0.1 * tol && saltated.saltations + saltated.standstills > 0 &&
+         saltated.floquet.ok &&
          saltated.floquet.trivial_distance < 0.1 * plain_trivial_distance;
 }
 
@@ -749,8 +828,10 @@ std::string Indices(const std::vector<int>& ks) {
 // consecutive nodes, not a single node on the other side, which only
 // touches the surface) where the field's Jacobian at the nodes next to the
 // crossing exceeds 1e3 times its median over the orbit (the stretch
-// SingularStretch reports where CVODE fails on it).
-std::vector<int> SingularCrossings(const VectorField& vf, const PeriodicOrbit& orbit) {
+// SingularStretch reports where CVODE fails on it), not counting those
+// within the intervals of `passages` (whose transfers carry them).
+std::vector<int> SingularCrossings(const VectorField& vf, const PeriodicOrbit& orbit,
+                                   const std::vector<StandstillPassage>& passages = {}) {
   const int ns = vf.num_switching(), nodes = orbit.num_nodes();
   std::vector<int> out;
   if (ns == 0 || nodes < 4) return out;
@@ -765,7 +846,14 @@ std::vector<int> SingularCrossings(const VectorField& vf, const PeriodicOrbit& o
     h.col(j) = hj;
   }
   const auto neg = [&](int k, int j) { return h(k, ((j % m) + m) % m) < 0.0; };
+  const auto within_passage = [&](int node) {
+    const int interval = (((node % m) + m) % m) / orbit.ncol;
+    for (const StandstillPassage& ps : passages)
+      if (interval == ps.mesh_point - 1 || interval == ps.mesh_point) return true;
+    return false;
+  };
   for (int j = 1; j <= m; ++j) {
+    if (within_passage(j - 1) || within_passage(j)) continue;
     double peak = 0.0;
     for (int i = j - 2; i <= j + 1; ++i) peak = std::max(peak, norms[((i % m) + m) % m]);
     for (int k = 0; k < ns; ++k) {
@@ -808,6 +896,10 @@ std::vector<int> VanishingSurfaces(const VectorField& vf, const PeriodicOrbit& o
   return out;
 }
 
+// Shooting segments start outside the stretch around a standstill passage
+// where h T |J| exceeds this on every interval (CheckMonodromyAt).
+constexpr double kPassageStiff = 100.0;
+
 // Segments of the multiple-shooting retry (CheckMonodromy).
 constexpr int kRetrySegments = 64;
 
@@ -815,11 +907,16 @@ constexpr int kRetrySegments = 64;
 // shooting segments (at most one per mesh interval), against the
 // collocation's multipliers `collocation` (FloquetMultipliers of the orbit).
 // transfer: the collocation's transfer matrices at the orbit (empty where
-// not available), for the comparison per segment.
+// not available), for the comparison per segment. passages: the standstill
+// passages whose transfer S the collocation's factors carry
+// (SaltatedFactors): CVODE integrates to the start of the first interval
+// of each, multiplies Phi by S and goes on from the orbit's state at the
+// end of the second (no shooting segment starts at the passage itself).
 MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbit, double tol,
                                 const CvodeOptions& cvode, const FloquetResult& collocation,
                                 const std::vector<MatrixXd>& transfer, int min_segments = 1,
-                                const std::vector<int>& bridged = {}) {
+                                const std::vector<int>& bridged = {},
+                                const std::vector<StandstillPassage>& passages = {}) {
   MonodromyCheck c;
   c.cvode_rtol = cvode.rtol;
   c.collocation = collocation;
@@ -912,14 +1009,14 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   long steps_left = cvode.max_steps;
   // Where CVODE failed: how far its state was from the orbit's there.
   double failed_off = 0.0;
-  const auto segment = [&](double t0, double t1, MatrixXd* phi, double* closure) {
-    VectorXd y(n + n * n);
-    y.head(n) = orbit.Evaluate(t0);
-    if (t0 == 0.0) y.head(n) = orbit.profile.col(0);
-    Eigen::Map<MatrixXd>(y.data() + n, n, n).setIdentity();
+  // CVODE from tau = *t to t1 (*y: the state and Phi), restarted at the
+  // switching functions' zeros and across the bridged bands; false with
+  // c.message set where it fails.
+  const auto advance = [&](double* tp, double t1, VectorXd* yp) {
     CvodeOptions co = cvode;
     co.stop_at_root = true;
-    double t = t0;
+    double& t = *tp;
+    VectorXd& y = *yp;
     while (true) {
       co.max_steps = std::max(1L, steps_left);
       const CvodeResult cr = integrator.Integrate(prob, t, y, t1, {}, co);
@@ -945,6 +1042,33 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       t = cr.t;
       if (nb > 0 && bridge_at(&t, &y) && !(t < t1)) break;
     }
+    t = t1;
+    return true;
+  };
+  const auto segment = [&](double t0, double t1, MatrixXd* phi, double* closure) {
+    VectorXd y(n + n * n);
+    y.head(n) = orbit.Evaluate(t0);
+    if (t0 == 0.0) y.head(n) = orbit.profile.col(0);
+    Eigen::Map<MatrixXd>(y.data() + n, n, n).setIdentity();
+    double t = t0;
+    // The skipped stretches within [t0, t1]: t_j-1 to t_j (Phi <- S Phi)
+    // and t_j to t_j+1 (I) of each passage.
+    for (const StandstillPassage& ps : passages) {
+      const int j = ps.mesh_point;
+      for (int half = 0; half < 2; ++half) {
+        const double a = orbit.mesh[j - 1 + half], b = orbit.mesh[j + half];
+        if (a < t || b > t1) continue;
+        if (t < a && !advance(&t, a, &y)) return false;
+        if (half == 0) {
+          Eigen::Map<MatrixXd> phi(y.data() + n, n, n);
+          const MatrixXd next = ps.transfer * phi;
+          phi = next;
+        }
+        y.head(n) = b == 1.0 ? VectorXd(orbit.profile.col(0)) : orbit.Evaluate(b);
+        t = b;
+      }
+    }
+    if (t < t1 && !advance(&t, t1, &y)) return false;
     const VectorXd end = t1 == 1.0 ? VectorXd(orbit.profile.col(0)) : orbit.Evaluate(t1);
     *closure = (y.head(n) - end).lpNorm<Eigen::Infinity>();
     *phi = Eigen::Map<const MatrixXd>(y.data() + n, n, n);
@@ -958,6 +1082,46 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   // accurate next to a large one).
   const double scale = std::max(1.0, orbit.profile.cwiseAbs().maxCoeff());
   const int nt = orbit.ntst();
+  // The mesh point where shooting segment q of k starts: (q nt) / k, or the
+  // one after it where that is a standstill passage's (where f is not
+  // defined, and CVODE could not start).
+  // Nor inside the stiff stretch around a passage (the intervals next to
+  // it with h T |J| above kPassageStiff, contiguous), moved to its end:
+  // there the field collapses the directions transverse to the wheel's
+  // velocities at rates ~ 1 / |z|, which CVODE follows and a factor's Gauss
+  // collocation (not L-stable: its transfer keeps a mode that decays by
+  // exp(h lambda) at |R(h lambda)| -> 1) does not, so that a factor
+  // starting from Phi = I there differs in those directions, which the
+  // passage's transfer (or the one after it) annihilates within a factor
+  // that spans it. On the car's orbit at T = 78.26 s (5 deg, 1936
+  // intervals graded at the front wheel's standstill) h T |J| is 1e2 to
+  // 2e4 over the 97 intervals around it and below 25 next to them, and a
+  // factor starting 4 intervals after it differs by 6.3e-3 (1e-7 where
+  // none starts there).
+  std::vector<std::pair<int, int>> zones;  // [first, last] interval
+  if (!passages.empty()) {
+    const NodeJacobians nj = JacobianNorms(vf, orbit);
+    const auto stiff = [&](int i) {
+      if (i < 0 || i >= nt) return false;
+      double peak = 0.0;
+      for (int r = 0; r <= orbit.ncol; ++r)
+        peak = std::max(peak, nj.norms[std::min<size_t>(i * orbit.ncol + r, nj.norms.size() - 1)]);
+      return (orbit.mesh[i + 1] - orbit.mesh[i]) * period * peak > kPassageStiff;
+    };
+    for (const StandstillPassage& ps : passages) {
+      int lo = ps.mesh_point - 1, hi = ps.mesh_point;
+      while (lo > 1 && stiff(lo - 1)) --lo;
+      while (hi < nt - 2 && stiff(hi + 1)) ++hi;
+      zones.push_back({lo, hi});
+    }
+  }
+  const auto first_interval = [&](int q, int k) {
+    int j = (q * nt) / k;
+    if (q > 0 && q < k)
+      for (const auto& [lo, hi] : zones)
+        if (lo < j && j <= hi) j = hi + 1;
+    return j;
+  };
   std::vector<MatrixXd> factors;
   // Where CVODE failed after it had left the orbit (a strongly unstable one
   // amplifies its error until the trajectory reaches a stiff or singular
@@ -973,8 +1137,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
     steps_left = cvode.max_steps;
     for (int q = 0; q < k; ++q) {
       double closure = 0.0;
-      const double t0 = q == 0 ? 0.0 : orbit.mesh[(q * nt) / k];
-      const double t1 = q == k - 1 ? 1.0 : orbit.mesh[((q + 1) * nt) / k];
+      const double t0 = q == 0 ? 0.0 : orbit.mesh[first_interval(q, k)];
+      const double t1 = q == k - 1 ? 1.0 : orbit.mesh[first_interval(q + 1, k)];
       // A failure on the orbit (CVODE's steps collapsing on a stiff or
       // singular stretch) is not cured by more segments: reported as it is.
       // One after CVODE had left the orbit is the shooting's: more segments.
@@ -1048,7 +1212,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
     std::vector<MatrixXd> grouped(k);
     c.segment_difference = 0.0;
     for (int q = 0; q < k; ++q) {
-      const int j0 = (q * nt) / k, j1 = ((q + 1) * nt) / k;
+      const int j0 = first_interval(q, k), j1 = first_interval(q + 1, k);
       MatrixXd p = MatrixXd::Identity(n, n);
       for (int j = j0; j < j1; ++j) p = transfer[j] * p;
       const double d = (p - factors[q]).cwiseAbs().maxCoeff() /
@@ -1060,7 +1224,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
     if (!std::isfinite(c.segment_difference)) c.segment_difference = kInf;
     MatrixXd fs;
     const auto f_at = [&](int q, VectorXd* f) {
-      const Eigen::Index j0 = (q * nt) / k;
+      const Eigen::Index j0 = first_interval(q, k);
       return vf.F(orbit.profile.col(j0 * orbit.ncol), orbit.params, f) == EvalStatus::kOk;
     };
     if (internal::FactorDirections(n, k, f_at, &fs)) {
@@ -1209,9 +1373,10 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
   bool sf_done = false;
   // Whether there are saltated factors, computed where first asked.
   const auto have_saltated = [&] {
-    if (!sf_done && collocation.ok && !transfer.empty() && vf.num_switching() > 0) {
+    if (!sf_done && collocation.ok && !transfer.empty() &&
+        (vf.num_switching() > 0 || !vf.Standstills(orbit.params).empty())) {
       sf = SaltatedFactors(vf, orbit, transfer, &sr);
-      if (sr.saltations > 0 && internal::AllFinite(sf))
+      if (sr.saltations + sr.standstills > 0 && internal::AllFinite(sf))
         sr.floquet = ProductFloquet(sf, 1e-6);
       else
         sf.clear();
@@ -1225,22 +1390,29 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
   // where the field is not Lipschitz (CVODE would fail there: the car's
   // front wheel turning back while its tire sticks, whose crossings the
   // saltation matrices are for).
+  std::vector<StandstillPassage> skips;  // CVODE's, where the factors carry their S
   const auto use_saltated = [&] {
     coll = sr.floquet;
     factors = sf;
     saltated = true;
+    if (sr.standstills > 0) skips = AppliedPassages(sr.passages, orbit.ntst());
     saltations = sr.saltations;
-    for (int k : SingularCrossings(vf, orbit))
+    for (int k : SingularCrossings(vf, orbit, skips))
       if (std::find(bridged.begin(), bridged.end(), k) == bridged.end()) bridged.push_back(k);
     for (int k = 0; k < vf.num_switching(); ++k)
       if (sr.jumps[k] > kBridgeJump &&
           std::find(bridged.begin(), bridged.end(), k) == bridged.end())
         bridged.push_back(k);
   };
-  if (collocation.trivial_distance > 0.1 * tol && have_saltated() &&
-      SaltationPreferred(collocation.trivial_distance, sr, tol))
+  // Where the orbit passes through a standstill of the field (transfers in
+  // the saltated factors), the plain factors miss its collapse whatever the
+  // mesh, and CVODE cannot integrate across it: the saltated side from the
+  // start.
+  if ((collocation.trivial_distance > 0.1 * tol && have_saltated() &&
+       SaltationPreferred(collocation.trivial_distance, sr, tol)) ||
+      (have_saltated() && sr.standstills > 0))
     use_saltated();
-  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
+  MonodromyCheck c = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged, skips);
   // CVODE failed on a stretch where the field is not Lipschitz (the orbit
   // passes through a point where |J| is unbounded: the car's front tire
   // sticking while its wheel turns back, |J| ~ 1 / |r Omega_f|): again with
@@ -1272,7 +1444,7 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
     if (!saltated && have_saltated() &&
         sr.floquet.trivial_distance <= collocation.trivial_distance)
       use_saltated();
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, 1, bridged, skips);
     if (unbridged.empty())
       unbridged = std::string(bridged.size() > more.size() ? "; bridging fewer, " : "; without, ") +
                   c.message.substr(0, c.message.find("; not attainable"));
@@ -1292,7 +1464,7 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
   // if it agrees or comes closer.
   const int retry = std::min(kRetrySegments, orbit.ntst());
   if (!c.agree && c.integration.ok && c.collocation.ok && c.segments < retry) {
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, retry, bridged);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, cvode, coll, factors, retry, bridged, skips);
     if (d.integration.ok && (d.agree || best(d) < best(c))) {
       std::ostringstream more;
       more.precision(3);
@@ -1323,7 +1495,7 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
        ++k) {
     tight.rtol /= 10.0;
     tight.atol /= 10.0;
-    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, coll, factors, c.segments, bridged);
+    MonodromyCheck d = CheckMonodromyAt(vf, orbit, tol, tight, coll, factors, c.segments, bridged, skips);
     if (!d.integration.ok) break;
     const MatrixXd& m0 = c.integration.monodromy;
     const MatrixXd& m1 = d.integration.monodromy;
@@ -1341,12 +1513,17 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
   }
   c.collocation_saltated = saltated;
   c.bridged = bridged;
+  c.standstills = static_cast<int>(skips.size());
   if (saltated || c.bridges > 0) {
     std::ostringstream more;
-    if (saltated)
+    if (saltated) {
       more << " (the collocation's multipliers with the saltation matrices at its " << saltations
-           << " switching crossing(s): plain, the trivial one is off by "
-           << collocation.trivial_distance << ")";
+           << " switching crossing(s)";
+      if (!skips.empty())
+        more << " and the transfer across " << skips.size()
+             << " standstill passage(s), by which CVODE's monodromy is carried across them too";
+      more << ": plain, the trivial one is off by " << collocation.trivial_distance << ")";
+    }
     if (c.bridges > 0)
       more << " (CVODE stepped across " << c.bridges
            << " crossing(s) of the switching surface(s) " << Indices(bridged)

@@ -1958,6 +1958,125 @@ TEST(SaltatedMultipliers, MonodromyCheckBridgesTheJumpWithItsSaltationMatrix) {
   EXPECT_NEAR(radial, std::exp(-2.0 * period), 1e-6 * std::exp(-2.0 * period));
 }
 
+// A field with a standstill: z = (z1, z2) with z1' = w1 and z2' = c z2 / |z|
+// (the direction of z alone near z = 0, so the field is not Lipschitz
+// there), driven by the oscillator w' = (-w2, w1), and y' = k z2 / |z|. Its
+// orbit z1 = -cos t, z2 = 0, w = (sin t, -cos t), y = 0 (period 2 pi)
+// passes through z = 0 at t = pi / 2 and 3 pi / 2, with speed 1 along z1.
+// Along it z2' = c z2 / |cos t|: for c < 0 a perturbation of z2 dies at a
+// passage, as |t - t_s|^-c, and kicks y by k / |c| times itself (the
+// integral of k exp(c G) dG over G = ln(sec t + tan t) from 0 to infinity).
+struct StandstillOscillator {
+  static constexpr int kDim = 5, kNumParams = 2, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const {
+    return {{"z1", "1", ""}, {"z2", "1", ""}, {"w1", "1", ""}, {"w2", "1", ""}, {"y", "1", ""}};
+  }
+  std::vector<VariableInfo> Params() const { return {{"c", "1", ""}, {"k", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 5>& x, const Vec<T, 2>& p, Vec<T, 5>* dx) const {
+    using std::sqrt;
+    const T r = sqrt(x[0] * x[0] + x[1] * x[1]);
+    if (!(r > 0.0)) return EvalStatus::kUndefined;
+    (*dx)[0] = x[2];
+    (*dx)[1] = p[0] * x[1] / r;
+    (*dx)[2] = -x[3];
+    (*dx)[3] = x[2];
+    (*dx)[4] = p[1] * x[1] / r;
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 5>&, const Vec<T, 2>&, Vec<T, 0>*) const {}
+  std::vector<MatrixXd> Standstills(const Vec<double, 2>&) const {
+    MatrixXd p = MatrixXd::Zero(2, 5);
+    p(0, 0) = p(1, 1) = 1.0;
+    return {p};
+  }
+};
+
+// Its exact orbit on `mesh` (c = -3, k = 2).
+PeriodicOrbit StandstillOrbit(const VectorXd& mesh) {
+  PeriodicOrbit o;
+  o.ncol = 4;
+  o.points = CollocationPoints::kGauss;
+  o.mesh = mesh;
+  o.period = 2.0 * kPi;
+  o.params.resize(2);
+  o.params << -3.0, 2.0;
+  o.profile.resize(5, (mesh.size() - 1) * 4 + 1);
+  for (int k = 0; k < o.num_nodes(); ++k) {
+    const double t = 2.0 * kPi * o.NodeTime(k);
+    o.profile.col(k) << -std::cos(t), 0.0, std::sin(t), -std::cos(t), 0.0;
+  }
+  return o;
+}
+
+TEST(StandstillPassages, TransferCollapsesTheTransverseDirectionsWithTheirKick) {
+  const VectorField vf = MakeVectorField(StandstillOscillator{});
+  const PeriodicOrbit o = StandstillOrbit(UniformMesh(40));
+  ASSERT_EQ(vf.Standstills(o.params).size(), 1u);
+  const std::vector<StandstillPassage> ps = StandstillPassages(vf, o);
+  ASSERT_EQ(ps.size(), 2u);
+  const double h = 1.0 / 40;
+  for (int i = 0; i < 2; ++i) {
+    SCOPED_TRACE(i);
+    EXPECT_EQ(ps[i].mesh_point, 10 + 20 * i);
+    EXPECT_TRUE(ps[i].collapses) << ps[i].message;
+    // |P f| half an interval from the passage: |sin(pi/2 - pi h)|.
+    EXPECT_NEAR(ps[i].speed_before, std::cos(kPi * h), 1e-12);
+    // M = P N = diag(0, c): the collapse rate c over that speed.
+    ASSERT_EQ(ps[i].rates.size(), 1);
+    EXPECT_NEAR(ps[i].rates[0].real(), -3.0 / std::cos(kPi * h), 1e-9);
+    const MatrixXd& s = ps[i].transfer;
+    ASSERT_EQ(s.rows(), 5);
+    // z2 is annihilated, in and out (the collapses before and after it),
+    // and kicks y by k / |c| = 2/3 in the limit, which S is (N is exact on
+    // this orbit, where z2 = 0): to round-off.
+    EXPECT_LT(s.row(1).norm(), 1e-12) << s;
+    EXPECT_NEAR(s(4, 1), 2.0 / 3.0, 1e-12) << s;
+    EXPECT_NEAR(s(4, 4), 1.0, 1e-12) << s;
+    // S maps f- onto f+ (the field half an interval either side).
+    const double tm = o.mesh[ps[i].mesh_point] - 0.5 * h, tp = o.mesh[ps[i].mesh_point] + 0.5 * h;
+    VectorXd fm(5), fp(5);
+    ASSERT_EQ(vf.F(o.Evaluate(tm), o.params, &fm), EvalStatus::kOk);
+    ASSERT_EQ(vf.F(o.Evaluate(tp), o.params, &fp), EvalStatus::kOk);
+    EXPECT_LT((s * fm - fp).norm(), 1e-12 * fp.norm());
+  }
+  // Graded: 8 halvings either side of each passage, 32 intervals more.
+  const PeriodicOrbit g = GradedAtStandstills(o, ps, 8);
+  EXPECT_EQ(g.ntst(), 72);
+  const std::vector<StandstillPassage> gs = StandstillPassages(vf, StandstillOrbit(g.mesh));
+  ASSERT_EQ(gs.size(), 2u);
+  const int j = gs[0].mesh_point;
+  EXPECT_NEAR(g.mesh[j] - g.mesh[j - 1], h / 256, 1e-15);
+  EXPECT_NEAR(g.mesh[j + 1] - g.mesh[j], h / 256, 1e-15);
+  EXPECT_THROW(GradedAtStandstills(o, ps, -1), std::invalid_argument);
+}
+
+// A passage whose neighbourhood the collocation resolves (Gauss points on
+// z2' = c z2 / |cos t| converge here: z2's multiplier 1e-56 and below, the
+// others 1 to 2e-14): the saltated multipliers keep the transfer matrices
+// there (the transfer's own error, first order in the intervals next to
+// the passage, would be the larger), and the check compares them plainly.
+// (On the car's orbits through the front wheel's standstill the transfer is
+// the one that resolves it: CarOrbits.Gamma5SteepSegmentOrbitsAgree...)
+TEST(StandstillPassages, TransferTakenOnlyWhereItBringsTheTrivialMultiplierCloser) {
+  const VectorField vf = MakeVectorField(StandstillOscillator{});
+  const PeriodicOrbit o = StandstillOrbit(UniformMesh(40));
+  const PeriodicOrbit g = StandstillOrbit(GradedAtStandstills(o, StandstillPassages(vf, o), 8).mesh);
+  const SaltationResult sr = SaltatedMultipliers(vf, g);
+  EXPECT_EQ(sr.passages.size(), 2u);
+  EXPECT_EQ(sr.standstills, 0);
+  const FloquetResult plain = FloquetMultipliers(vf, g, 0, 1e-6, false);
+  ASSERT_TRUE(plain.ok) << plain.message;
+  ASSERT_EQ(plain.multipliers.size(), 5);
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(std::abs(plain.multipliers[i]), 1.0, 1e-12);
+  EXPECT_LT(std::abs(plain.multipliers[4]), 1e-12);
+  const MonodromyCheck m = CheckMonodromy(vf, g);
+  EXPECT_EQ(m.standstills, 0) << m.message;
+  EXPECT_TRUE(m.agree) << m.message;
+}
+
 }  // namespace
 }  // namespace vbif
 

@@ -1098,7 +1098,7 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_NE(lo.message.find("with the car's full stop on a mesh point: the solution passes"),
                 std::string::npos)
           << lo.message;
-      EXPECT_NE(lo.message.find("before it on the branch (T = 76.5144 s, 1920 intervals): the "
+      EXPECT_NE(lo.message.find("before it on the branch (T = 76.5144 s, 1936 intervals): the "
                                 "continuation at fixed period stopped"),
                 std::string::npos)
           << lo.message;
@@ -1123,9 +1123,10 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       }
       EXPECT_EQ(lo.point.multipliers_estimated.size(), 5);
       // Instead, the nearest orbit on each side of it on the branch that
-      // refines is checked: 16 points before it (T = 76.51 s) and 32 after
-      // it (T = 76.39 s), both on 1920 intervals and on the same
-      // near-vertical segment (Md within 1e-8 N m).
+      // refines is checked: 16 points before it (T = 76.51 s, 1936
+      // intervals: 1920 and 16 more graded towards the front wheel's
+      // standstill, which it passes through) and 32 after it (T = 76.39 s,
+      // 1920), both on the same near-vertical segment (Md within 1e-8 N m).
       ASSERT_EQ(lo.neighbours.size(), 2) << lo.message;
       EXPECT_LT(lo.neighbours[0].points, 0);
       EXPECT_GT(lo.neighbours[1].points, 0);
@@ -1150,12 +1151,21 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
           // the factors not (8.8e-6 apart).
           EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
         } else {
-          // Before it the check does not agree (the matrices 7e-7 apart,
-          // the trivial multipliers 0.98 and 1.18), and it says why, not by
-          // a fold of cycles: only the trivial multiplier is near 1.
-          EXPECT_FALSE(nc.agree) << nc.message;
-          EXPECT_FALSE(nc.limitation.empty()) << nc.message;
-          EXPECT_EQ(nc.limitation.find("fold of cycles"), std::string::npos) << nc.limitation;
+          // Before it the orbit passes through the front wheel's standstill
+          // (the wheel's velocities come to rest together and go on in
+          // another direction), on a mesh graded towards it. With the
+          // transfer across it (StandstillPassage) in the collocation's
+          // factors and in CVODE's, the two agree per segment: factors 1.5e-8
+          // apart, multipliers deflated per segment 3.6e-8 (8 segments; the
+          // last release, without the transfer: factors 1.9e-3, multipliers
+          // 1.6e-6, and the check did not agree).
+          EXPECT_EQ(n.point.orbit.ntst(), 1936);
+          EXPECT_EQ(nc.standstills, 1) << nc.message;
+          EXPECT_TRUE(nc.agree) << nc.message;
+          EXPECT_TRUE(nc.agree_per_segment) << nc.message;
+          EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
+          EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
+          EXPECT_NE(nc.message.find("standstill passage(s)"), std::string::npos) << nc.message;
         }
       }
       ++standstill;

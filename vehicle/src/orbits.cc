@@ -268,6 +268,31 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
         }
       }
     }
+    // Through a wheel's standstill (StandstillPassages: the front wheel's
+    // centre and the wheel come to rest together and go on in another
+    // direction, on the far side of the NSM at T = 78.84 s, 5 deg): the
+    // mesh graded towards it, so that the standstill's transfer S (in the
+    // saltated multipliers and CVODE's check), whose error is of the order
+    // of the two intervals next to it, holds to ~1e-5 (on the orbit at
+    // T = 78.26 s, 1920 intervals: 8.4e-6 with 8 levels; with 10 and more
+    // the collocation no longer corrects: the direction of the wheel's
+    // velocities is known only to round-off / |z| there).
+    {
+      const std::vector<StandstillPassage> passages = StandstillPassages(vf, p.orbit);
+      const auto collapsing = [](const std::vector<StandstillPassage>& v) {
+        return std::count_if(v.begin(), v.end(), [](const StandstillPassage& s) { return s.collapses; });
+      };
+      // Kept where the saltated multipliers take the transfer there (they
+      // choose it where it brings the trivial multiplier closer to 1 than
+      // the saltation matrices alone: not on the 550 N m end point at
+      // 10 deg, which passes the front wheel's standstill too, and whose
+      // saltated trivial multiplier is 1e-8 off on the ungraded mesh).
+      OrbitPoint g;
+      if (collapsing(passages) > 0 && correct(GradedAtStandstills(p.orbit, passages, 8), &g) &&
+          collapsing(StandstillPassages(vf, g.orbit)) >= collapsing(passages) &&
+          SaltatedMultipliers(vf, g.orbit, po.tol_stability).standstills > 0)
+        p = g;
+    }
     *out = p;
     have = true;
     base = p.orbit;

@@ -1,5 +1,6 @@
 #include "vbif/vehicle/single_track.h"
 
+#include <cmath>
 #include <stdexcept>
 
 namespace vbif::vehicle {
@@ -27,6 +28,23 @@ std::vector<VariableInfo> SingleTrack5::SwitchingNames() const {
           {"adhesion_front", "m^2/s^2 N^2/m^4", "front adhesion ellipse (>= 0 total sliding)"},
           {"Omega_r", "rad/s", "rear wheel speed"},
           {"Omega_f", "rad/s", "front wheel speed"}};
+}
+
+std::vector<Eigen::MatrixXd> SingleTrack5::Standstills(const Vec<double, kNumParams>& p) const {
+  const double cg = std::cos(p[kGamma]), sg = std::sin(p[kGamma]);
+  Eigen::MatrixXd rear = Eigen::MatrixXd::Zero(3, kDim), front = Eigen::MatrixXd::Zero(3, kDim);
+  rear(0, kV) = 1.0;  // v_x,r = v, v_y,r = sigma - d omega (10)
+  rear(1, kSigma) = 1.0;
+  rear(1, kOmega) = -vp_.d;
+  rear(2, kOmegaR) = vp_.r;
+  front(0, kV) = cg;  // (12), with lat = sigma + q omega
+  front(0, kSigma) = sg;
+  front(0, kOmega) = vp_.q * sg;
+  front(1, kV) = -sg;
+  front(1, kSigma) = cg;
+  front(1, kOmega) = vp_.q * cg;
+  front(2, kOmegaF) = vp_.r;
+  return {rear, front};
 }
 
 SingleTrack25::SingleTrack25(const VehicleParams& vp) : vp_(vp) {

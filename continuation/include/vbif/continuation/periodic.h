@@ -157,6 +157,63 @@ Eigen::VectorXcd DeflatedProductMultipliers(const std::vector<Eigen::MatrixXd>& 
 FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& orbit, int split,
                                    double tol_stability = 1e-6);
 
+// A passage of a periodic orbit through a standstill of its field
+// (VectorField::Standstills: z = P x = 0, where the field depends on the
+// direction of z only) at a mesh point t_j, 1 <= j < ntst: |z(t_j)| below
+// 1e-6 of |z| in the middle of the intervals either side, and z linear in
+// time on both (|z| there within 10 % of |P f| times the time to t_j). The
+// orbit passes through z = 0 (z = a-(t - t_s) before, a+(t - t_s) after),
+// not next to it. There |J| ~ 1 / |z|, and the transfer matrices of the
+// intervals next to t_j do not converge with the mesh however short those
+// are (h |J| at their collocation points does not fall with h). In the
+// limit of short ones the map across them is
+//   S = C+ [I + (f+ - f-) n^T / (n^T f-)] C-   (transfer)
+// with J ~ N P / |z| near t_s (N = |z| J P^+ at a state on the ray,
+// 1e-3 of the interval from t_j), M = P N (M d = 0 along the ray's
+// direction d = z / |z|), eta M's left null vector, and
+// C = I - N M^+ Pi P, M^+ the pseudo-inverse of rank m - 1 and
+// Pi = I - d eta^T / (eta^T d) the projector onto M's range along d, on
+// the arrival (C-, whose eta gives n = P^T eta) and on the departure
+// (C+). C- is the collapse of the perturbations of z transverse to the
+// arrival, which the field turns onto it as the orbit nears the
+// standstill, with the kick that gives the rest of the state (the
+// linearisation there is dz'/dt = M z / (|a| |t - t_s|), an Euler equation
+// whose transverse solutions die as powers of |t - t_s|); C+ the same
+// collapse onto the departure (which the intervals after it would have to
+// resolve); the middle factor the saltation of the field's jump from f- to
+// f+ (the limits at t_s, taken half an interval either side), with the
+// time shift read off eta^T z. S maps f- onto f+. It holds where the
+// transverse directions collapse on both sides: M's other eigenvalues in
+// the open left half plane (collapses); elsewhere (a saddle ray, as the
+// car's full stop entered along ray b, README) the passage has no
+// transfer. Its error is of the order of the two intervals' length: on
+// the car's orbit at T = 78.26 s (5 deg, 1920 Gauss intervals, the front
+// wheel's standstill) the trivial multiplier deflated per interval is 0.157
+// off without S, 3.5e-6 with it and the intervals either side of t_j
+// 1/256 of the mesh's (GradedAtStandstills; a harness without C+: 1.1e-3,
+// 1.4e-4 and 8.4e-6 for 1/2, 1/16 and 1/256).
+struct StandstillPassage {
+  int standstill = -1;  // index into VectorField::Standstills
+  int mesh_point = -1;  // j
+  double tau = 0.0;     // t_j
+  double distance = 0.0;                       // |z(t_j)|
+  double speed_before = 0.0, speed_after = 0.0;  // |P f-|, |P f+|
+  bool collapses = false;
+  Eigen::MatrixXd transfer;  // S (n x n; empty unless collapses)
+  // M's eigenvalues other than the one along d, over |P f-| (the rates of
+  // the collapse relative to the arrival's).
+  Eigen::VectorXcd rates;
+  std::string message;  // what was found, or why there is no transfer
+};
+std::vector<StandstillPassage> StandstillPassages(const VectorField& vf, const PeriodicOrbit& orbit);
+
+// The orbit interpolated onto its mesh with each passage's two intervals
+// halved towards t_j `levels` times (2 levels more mesh intervals per
+// passage; the intervals either side of t_j then 2^-levels of the mesh's).
+// Throws std::invalid_argument ("levels") unless 0 <= levels <= 30.
+PeriodicOrbit GradedAtStandstills(const PeriodicOrbit& orbit,
+                                  const std::vector<StandstillPassage>& passages, int levels = 8);
+
 // The collocation multipliers of `orbit` with a saltation matrix at each
 // transversal crossing of a switching surface (between the transfer
 // matrices either side of the mesh point nearest the crossing): S = I + (f+ - f-) g^T
@@ -178,11 +235,19 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 // the transfer matrices and the saltation matrices, not deflated (the
 // trivial one's distance from 1 is the error indicator); a grazing or
 // sliding passage (g^T f- and g^T f+ not of one sign) gets none (skipped).
+// Passages through a standstill of the field (StandstillPassages) whose
+// transverse directions collapse get its transfer S instead.
 struct SaltationResult {
   FloquetResult floquet;
   int crossings = 0;   // sign changes between mesh points: transversal or not, touches too
   int saltations = 0;  // matrices inserted
   int skipped = 0;     // crossings not transversal from both sides
+  // The passages through a standstill (StandstillPassages) whose transfer S
+  // replaces the transfer matrices of the two intervals that meet there (S
+  // for the first, I for the second; crossings within them get no
+  // saltation: S carries the field's jump), and all that were found.
+  int standstills = 0;
+  std::vector<StandstillPassage> passages;
   // Largest |f+ - f-| / max(|f-|, |f+|) over the saltations.
   double largest_jump = 0.0;
   // The same per switching function (0 where it has none).
@@ -193,8 +258,8 @@ SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& 
 
 // Whether the saltated multipliers are the ones to take (CheckMonodromy,
 // the car's labelled orbits): the plain trivial multiplier is off by more
-// than 0.1 tol, and saltation matrices (at least one) bring it ten times
-// closer to 1.
+// than 0.1 tol, and saltation matrices or standstill transfers (at least
+// one) bring it ten times closer to 1.
 bool SaltationPreferred(double plain_trivial_distance, const SaltationResult& saltated, double tol);
 
 // The stability of the branch's orbits whose multipliers are not reliable
@@ -268,6 +333,17 @@ struct MonodromyCheck {
   // bridges (its monodromy then has saltation matrices, so the
   // collocation's takes them too).
   bool collocation_saltated = false;
+  // The standstill passages (StandstillPassages) whose transfer S the
+  // saltated collocation side carries, where it brings the trivial
+  // multiplier closer to 1 (SaltatedMultipliers): CVODE integrates up to
+  // the two intervals that meet at each, multiplies its variational matrix
+  // by the same S and goes on from the orbit's state after them (its
+  // variational equations cannot be integrated through the standstill,
+  // where |J| ~ 1 / |z|). No shooting segment starts within the stiff
+  // stretch around one. The comparison is then of everything but the
+  // standstill itself, as across a jump with the saltation matrices; S's
+  // own error shows in the trivial multiplier's distance from 1.
+  int standstills = 0;
   // tau, the state and the status where CVODE failed (NaN, empty,
   // kSuccess where it did not), and the switching
   // functions whose crossings were bridged.

@@ -48,6 +48,16 @@ class VectorField {
   // The switching functions h_k(x, p).
   void Switching(const VectorXd& x, const VectorXd& p, VectorXd* h) const { sw_(x, p, h); }
 
+  // The model's standstills (optional, Model::Standstills): linear maps
+  // z = P x, one m x n matrix P each at the parameters p, near whose zero
+  // set the field depends on the direction of z only (a tire at its wheel's
+  // standstill: its slips are ratios of velocities that vanish together),
+  // so that the field is not Lipschitz at z = 0 (|J| ~ 1 / |z|). Empty for
+  // a model without them.
+  std::vector<MatrixXd> Standstills(const VectorXd& p) const {
+    return standstills_ ? standstills_(p) : std::vector<MatrixXd>{};
+  }
+
   // Index of a state or parameter by name, or -1.
   int StateIndex(const std::string& name) const;
   int ParamIndex(const std::string& name) const;
@@ -62,6 +72,7 @@ class VectorField {
   std::function<EvalStatus(const VectorXd&, const VectorXd&, VectorXd*, MatrixXd*, MatrixXd*)> jac_;
   std::function<EvalStatus(const double*, const VectorXd&, int, double*, double*, double*)> jac_col_;
   std::function<void(const VectorXd&, const VectorXd&, VectorXd*)> sw_;
+  std::function<std::vector<MatrixXd>(const VectorXd&)> standstills_;
 };
 
 // Exact Jacobians of a model at (x, p): one AD pass over kDim + kNumParams
@@ -203,6 +214,11 @@ VectorField MakeVectorField(M model) {
     m->template Switching<double>(Vec<double, n>(x), Vec<double, np>(p), &hv);
     *h = hv;
   };
+  if constexpr (requires(const M& mm, const Vec<double, np>& pp) {
+                  { mm.Standstills(pp) } -> std::convertible_to<std::vector<Eigen::MatrixXd>>;
+                }) {
+    vf.standstills_ = [m](const Eigen::VectorXd& p) { return m->Standstills(Vec<double, np>(p)); };
+  }
   return vf;
 }
 

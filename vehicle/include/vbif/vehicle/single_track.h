@@ -123,6 +123,12 @@ class SingleTrack5 {
     return EvalStatus::kOk;
   }
 
+  // The wheels' standstills (VectorField::Standstills): the velocities
+  // (v_x, v_y, r Omega) of the rear and of the front wheel, linear in x by
+  // (10) and (12). Where one vanishes, that tire's slips (and forces) depend
+  // on its direction only.
+  std::vector<Eigen::MatrixXd> Standstills(const Vec<double, kNumParams>& p) const;
+
   // Switching functions: the adhesion ellipse of each tire in velocity form
   // ((r Omega)^2 h: same zero set and sign as h = kx^2 Sx^2 + ky^2 Sy^2 -
   // (3 mu0 Fz/(2a^2))^2, finite through Omega = 0; >= 0 total sliding), and
