@@ -353,12 +353,15 @@ std::vector<StandstillPassage> AppliedPassages(const std::vector<StandstillPassa
 // transversal switching crossing folded into the interval the crossing lies
 // in (S T_j or T_j S, by the nearer end; SaltatedMultipliers): one factor per interval, so that
 // the products over shooting segments compare with CVODE's factors that
-// apply the same matrices at its own crossings (CheckMonodromy). r's counts
-// set, r.floquet untouched; empty where the orbit has fewer than 3
-// intervals (r.floquet.message says why).
+// apply the same matrices at its own crossings (CheckMonodromy); with
+// `standstills`, the transfers of the orbit's passages (StandstillPassages)
+// in place of the transfer matrices next to them. r's counts set,
+// r.floquet untouched; empty where the orbit has fewer than 3 intervals
+// (r.floquet.message says why).
 std::vector<MatrixXd> SaltatedFactorsWith(const VectorField& vf, const PeriodicOrbit& orbit,
-                                          const std::vector<MatrixXd>& transfer, bool standstills,
-                                          SaltationResult* r) {
+                                          const std::vector<MatrixXd>& transfer,
+                                          const std::vector<StandstillPassage>& passages,
+                                          bool standstills, SaltationResult* r) {
   const int n = vf.dim(), ns = vf.num_switching(), nt = orbit.ntst(), m = orbit.ncol;
   if (nt < 3) {
     r->floquet.message = "needs at least 3 mesh intervals";
@@ -370,7 +373,7 @@ std::vector<MatrixXd> SaltatedFactorsWith(const VectorField& vf, const PeriodicO
   // two intervals that meet there (S for the first, I for the second, so
   // that there is still one factor per interval), and no saltation within
   // them (S carries the field's jump).
-  r->passages = StandstillPassages(vf, orbit);
+  r->passages = passages;
   std::vector<bool> covered(nt, false);
   for (const StandstillPassage& ps :
        standstills ? AppliedPassages(r->passages, nt) : std::vector<StandstillPassage>{}) {
@@ -529,14 +532,15 @@ double IntervalTrivialDistance(const VectorField& vf, const PeriodicOrbit& orbit
 // transfer 8.8e-5 on 1920 graded ones).
 std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit& orbit,
                                       const std::vector<MatrixXd>& transfer, SaltationResult* r) {
+  const std::vector<StandstillPassage> passages = StandstillPassages(vf, orbit);
   SaltationResult with;
-  std::vector<MatrixXd> f = SaltatedFactorsWith(vf, orbit, transfer, true, &with);
+  std::vector<MatrixXd> f = SaltatedFactorsWith(vf, orbit, transfer, passages, true, &with);
   if (with.standstills == 0) {
     *r = std::move(with);
     return f;
   }
   SaltationResult without;
-  std::vector<MatrixXd> g = SaltatedFactorsWith(vf, orbit, transfer, false, &without);
+  std::vector<MatrixXd> g = SaltatedFactorsWith(vf, orbit, transfer, passages, false, &without);
   const std::vector<StandstillPassage> applied = AppliedPassages(with.passages, orbit.ntst());
   const double dw = IntervalTrivialDistance(vf, orbit, f, applied);
   const double dg = IntervalTrivialDistance(vf, orbit, g, applied);

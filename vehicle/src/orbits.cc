@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -277,6 +278,7 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     // T = 78.26 s, 1920 intervals: 8.4e-6 with 8 levels; with 10 and more
     // the collocation no longer corrects: the direction of the wheel's
     // velocities is known only to round-off / |z| there).
+    std::optional<SaltationResult> graded;  // the graded orbit's, where it is kept
     {
       const std::vector<StandstillPassage> passages = StandstillPassages(vf, p.orbit);
       const auto collapsing = [](const std::vector<StandstillPassage>& v) {
@@ -289,9 +291,13 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
       // saltated trivial multiplier is 1e-8 off on the ungraded mesh).
       OrbitPoint g;
       if (collapsing(passages) > 0 && correct(GradedAtStandstills(p.orbit, passages, 8), &g) &&
-          collapsing(StandstillPassages(vf, g.orbit)) >= collapsing(passages) &&
-          SaltatedMultipliers(vf, g.orbit, po.tol_stability).standstills > 0)
-        p = g;
+          collapsing(StandstillPassages(vf, g.orbit)) >= collapsing(passages)) {
+        SaltationResult sr = SaltatedMultipliers(vf, g.orbit, po.tol_stability);
+        if (sr.standstills > 0) {
+          p = g;
+          graded = std::move(sr);
+        }
+      }
     }
     *out = p;
     have = true;
@@ -303,9 +309,9 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     // is then the indicator (the 550 N m end point at 10 deg: 1e-8 saltated
     // on 480 intervals, 3.9e-4 plain on every mesh).
     mult->plain = f;
-    mult->saltated = f.ok && f.trivial_distance > trivial_goal
-                         ? SaltatedMultipliers(vf, p.orbit, po.tol_stability)
-                         : SaltationResult{};
+    mult->saltated = !(f.ok && f.trivial_distance > trivial_goal) ? SaltationResult{}
+                     : graded ? std::move(*graded)
+                              : SaltatedMultipliers(vf, p.orbit, po.tol_stability);
     const SaltationResult& sr = mult->saltated;
     constexpr double kInf = std::numeric_limits<double>::infinity();
     double indicator = kInf;
