@@ -503,33 +503,21 @@ std::vector<MatrixXd> SaltatedFactorsWith(const VectorField& vf, const PeriodicO
   return factors;
 }
 
-// The distance from 1 of the trivial multiplier of `factors` (one per mesh
-// interval) deflated per interval (DeflatedProductMultipliers, f at the
-// mesh points; at a standstill passage's, where f is not defined, the
-// departure's, half an interval on); inf where not available.
-double IntervalTrivialDistance(const VectorField& vf, const PeriodicOrbit& orbit,
-                               const std::vector<MatrixXd>& factors,
-                               const std::vector<StandstillPassage>& passages) {
-  const int n = vf.dim();
-  const VectorXcd mu = internal::IntervalDeflated(factors, n, [&](int k, VectorXd* f) {
-    VectorXd x = orbit.profile.col(k * orbit.ncol);
-    for (const StandstillPassage& ps : passages)
-      if (ps.mesh_point == k) x = orbit.Evaluate(orbit.mesh[k] + 0.5 * (orbit.mesh[k + 1] - orbit.mesh[k]));
-    return vf.F(x, orbit.params, f) == EvalStatus::kOk;
-  });
-  return mu.size() == n && mu.allFinite() ? std::abs(mu[0] - 1.0)
-                                          : std::numeric_limits<double>::infinity();
-}
+FloquetResult ProductFloquet(const std::vector<MatrixXd>& factors, double tol_stability);
 
-// SaltatedFactorsWith, the standstill passages' transfers taken where they
-// bring the trivial multiplier deflated per interval closer to 1 than the
-// saltation matrices alone (at a passage those give the jump of the field
-// but not the collapse of the directions transverse to the wheel's
-// velocities, which the transfer matrices next to it do not resolve on the
-// car's orbit at T = 78.26 s, 5 deg: 0.157 off without the transfer,
-// 8.4e-6 with it on a mesh graded towards the passage; on its end point at
-// 550 N m, 10 deg, the saltation alone gives 1e-8 on 480 intervals and the
-// transfer 8.8e-5 on 1920 graded ones).
+// SaltatedFactorsWith, the standstill passages' transfers taken unless the
+// saltation matrices alone give a trivial multiplier ten times closer to 1
+// (the product eigensolver's over the factors). At a passage those give the
+// jump of the field but not the collapse of the directions transverse to
+// the wheel's velocities, which the transfer matrices next to it do not
+// resolve: on the car's orbit at T = 78.26 s, 5 deg, both products have lost
+// the trivial multiplier (superstable, |M| ~ 1e9), and deflated per interval
+// it is 0.157 off without the transfer, 3.5e-6 with it on the graded mesh;
+// on the 76.39 s orbit through the full stop the check agrees per segment
+// with it only. On the 530 N m end point (5 deg) the saltation alone gives
+// 9.7e-9 and the transfer 3.2e-7, on the 550 N m one (10 deg) 5.9e-12 and
+// 8.8e-5: there the transfer's own error, first order in the intervals next
+// to the passage, is the larger.
 std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit& orbit,
                                       const std::vector<MatrixXd>& transfer, SaltationResult* r) {
   const std::vector<StandstillPassage> passages = StandstillPassages(vf, orbit);
@@ -541,10 +529,11 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
   }
   SaltationResult without;
   std::vector<MatrixXd> g = SaltatedFactorsWith(vf, orbit, transfer, passages, false, &without);
-  const std::vector<StandstillPassage> applied = AppliedPassages(with.passages, orbit.ntst());
-  const double dw = IntervalTrivialDistance(vf, orbit, f, applied);
-  const double dg = IntervalTrivialDistance(vf, orbit, g, applied);
-  if (dw < dg) {
+  const double dw = internal::AllFinite(f) ? ProductFloquet(f, 1e-6).trivial_distance
+                                           : std::numeric_limits<double>::infinity();
+  const double dg = internal::AllFinite(g) ? ProductFloquet(g, 1e-6).trivial_distance
+                                           : std::numeric_limits<double>::infinity();
+  if (!(dg <= 0.1 * dw)) {
     *r = std::move(with);
     return f;
   }

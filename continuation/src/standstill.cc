@@ -53,8 +53,8 @@ bool Collapse(const VectorField& vf, const PeriodicOrbit& orbit, const MatrixXd&
   const VectorXd z = P * x;
   const double nz = z.norm();
   Eigen::JacobiSVD<MatrixXd> svp(P);
-  if (rows >= n || !(nz > 0.0) || svp.rank() < rows) {
-    *why = "the standstill's map is not of full row rank below the state's dimension";
+  if (rows > n || !(nz > 0.0) || svp.rank() < rows) {
+    *why = "the standstill's map is not of full row rank";
     return false;
   }
   const MatrixXd N = nz * jx * P.transpose() * (P * P.transpose()).inverse();
@@ -146,48 +146,64 @@ std::vector<StandstillPassage> StandstillPassages(const VectorField& vf, const P
   const int n = vf.dim(), nt = orbit.ntst(), m = orbit.ncol;
   if (nt < 3 || orbit.profile.rows() != n) return out;
   const std::vector<MatrixXd> maps = vf.Standstills(orbit.params);
-  for (int k = 0; k < static_cast<int>(maps.size()); ++k) {
-    const MatrixXd& P = maps[k];
-    if (P.cols() != n || P.rows() < 1) continue;
-    for (int j = 1; j < nt; ++j) {
-      const double z = (P * orbit.profile.col(j * m)).norm();
-      const double hl = orbit.mesh[j] - orbit.mesh[j - 1], hr = orbit.mesh[j + 1] - orbit.mesh[j];
-      const VectorXd xl = orbit.Evaluate(orbit.mesh[j] - 0.5 * hl);
-      const VectorXd xr = orbit.Evaluate(orbit.mesh[j] + 0.5 * hr);
-      const double zl = (P * xl).norm(), zr = (P * xr).norm();
-      if (!(z <= kAtStandstill * std::min(zl, zr))) continue;
-      VectorXd fm(n), fp(n);
-      if (vf.F(xl, orbit.params, &fm) != EvalStatus::kOk ||
-          vf.F(xr, orbit.params, &fp) != EvalStatus::kOk)
-        continue;
-      const double al = (P * fm).norm(), ar = (P * fp).norm();
-      const double tl = 0.5 * hl * orbit.period, tr = 0.5 * hr * orbit.period;
-      if (!(std::abs(zl - al * tl) <= kLinear * zl && std::abs(zr - ar * tr) <= kLinear * zr))
-        continue;
-      StandstillPassage ps;
-      ps.standstill = k;
-      ps.mesh_point = j;
-      ps.tau = orbit.mesh[j];
-      ps.distance = z;
-      ps.speed_before = al;
-      ps.speed_after = ar;
-      Transfer(vf, orbit, P, fm, fp, &ps);
+  // Whether the orbit passes through P x = 0 at mesh point j (into *ps:
+  // distance and speeds; *fm, *fp the field half an interval either side).
+  const auto passes = [&](const MatrixXd& P, int j, StandstillPassage* ps, VectorXd* fm,
+                          VectorXd* fp) {
+    const double z = (P * orbit.profile.col(j * m)).norm();
+    const double hl = orbit.mesh[j] - orbit.mesh[j - 1], hr = orbit.mesh[j + 1] - orbit.mesh[j];
+    const VectorXd xl = orbit.Evaluate(orbit.mesh[j] - 0.5 * hl);
+    const VectorXd xr = orbit.Evaluate(orbit.mesh[j] + 0.5 * hr);
+    const double zl = (P * xl).norm(), zr = (P * xr).norm();
+    if (!(z <= kAtStandstill * std::min(zl, zr))) return false;
+    fm->resize(n);
+    fp->resize(n);
+    if (vf.F(xl, orbit.params, fm) != EvalStatus::kOk ||
+        vf.F(xr, orbit.params, fp) != EvalStatus::kOk)
+      return false;
+    const double al = (P * *fm).norm(), ar = (P * *fp).norm();
+    const double tl = 0.5 * hl * orbit.period, tr = 0.5 * hr * orbit.period;
+    if (!(std::abs(zl - al * tl) <= kLinear * zl && std::abs(zr - ar * tr) <= kLinear * zr))
+      return false;
+    ps->mesh_point = j;
+    ps->tau = orbit.mesh[j];
+    ps->distance = z;
+    ps->speed_before = al;
+    ps->speed_after = ar;
+    return true;
+  };
+  for (int j = 1; j < nt; ++j) {
+    std::vector<int> ks;
+    StandstillPassage ps;
+    VectorXd fm, fp;
+    for (int k = 0; k < static_cast<int>(maps.size()); ++k)
+      if (maps[k].cols() == n && maps[k].rows() >= 1 && passes(maps[k], j, &ps, &fm, &fp))
+        ks.push_back(k);
+    if (ks.empty()) continue;
+    if (ks.size() == 1) {
+      ps.standstill = ks[0];
+      Transfer(vf, orbit, maps[ks[0]], fm, fp, &ps);
       out.push_back(std::move(ps));
+      continue;
     }
+    // Several standstills passed at one mesh point (the car's full stop,
+    // where both wheels' velocities vanish with the state): the field there
+    // depends on the direction of all of them together, z = Q x with Q an
+    // orthonormal basis of their maps' rows (Q = I at the full stop).
+    MatrixXd stacked(0, n);
+    for (int k : ks) {
+      stacked.conservativeResize(stacked.rows() + maps[k].rows(), n);
+      stacked.bottomRows(maps[k].rows()) = maps[k];
+    }
+    Eigen::JacobiSVD<MatrixXd> sv(stacked, Eigen::ComputeFullV);
+    const int rank = static_cast<int>(sv.rank());
+    const MatrixXd q = sv.matrixV().leftCols(rank).transpose();
+    StandstillPassage all;
+    if (!passes(q, j, &all, &fm, &fp)) continue;
+    all.standstill = -1;
+    Transfer(vf, orbit, q, fm, fp, &all);
+    out.push_back(std::move(all));
   }
-  // Two standstills passed at one mesh point (the car's full stop, where
-  // both wheels' velocities vanish with the state): the field there depends
-  // on the direction of both, which neither transfer alone accounts for.
-  for (StandstillPassage& a : out)
-    for (const StandstillPassage& b : out)
-      if (&a != &b && a.mesh_point == b.mesh_point) {
-        a.collapses = false;
-        a.transfer.resize(0, 0);
-        a.message = "another standstill is passed at the same point: no transfer across it";
-      }
-  std::sort(out.begin(), out.end(), [](const StandstillPassage& a, const StandstillPassage& b) {
-    return a.mesh_point < b.mesh_point;
-  });
   return out;
 }
 

@@ -2053,28 +2053,38 @@ TEST(StandstillPassages, TransferCollapsesTheTransverseDirectionsWithTheirKick) 
   EXPECT_THROW(GradedAtStandstills(o, ps, -1), std::invalid_argument);
 }
 
-// A passage whose neighbourhood the collocation resolves (Gauss points on
-// z2' = c z2 / |cos t| converge here: z2's multiplier 1e-56 and below, the
-// others 1 to 2e-14): the saltated multipliers keep the transfer matrices
-// there (the transfer's own error, first order in the intervals next to
-// the passage, would be the larger), and the check compares them plainly.
-// (On the car's orbits through the front wheel's standstill the transfer is
-// the one that resolves it: CarOrbits.Gamma5SteepSegmentOrbitsAgree...)
-TEST(StandstillPassages, TransferTakenOnlyWhereItBringsTheTrivialMultiplierCloser) {
+// The monodromy across the passages. Gauss points resolve z2' = c z2 /
+// |cos t| here (the plain multipliers: four at 1 to 1e-12, z2's below
+// 1e-12). With the transfers (taken: the saltation matrices alone, none
+// here, do not give a trivial multiplier ten times closer to 1) the moduli
+// are the same, z2's at round-off (S annihilates it), and CVODE carried
+// across the passages by the same transfers agrees.
+TEST(StandstillPassages, MonodromyWithTheTransfersAgreesWithCvodeCarriedAcross) {
   const VectorField vf = MakeVectorField(StandstillOscillator{});
   const PeriodicOrbit o = StandstillOrbit(UniformMesh(40));
   const PeriodicOrbit g = StandstillOrbit(GradedAtStandstills(o, StandstillPassages(vf, o), 8).mesh);
-  const SaltationResult sr = SaltatedMultipliers(vf, g);
-  EXPECT_EQ(sr.passages.size(), 2u);
-  EXPECT_EQ(sr.standstills, 0);
   const FloquetResult plain = FloquetMultipliers(vf, g, 0, 1e-6, false);
   ASSERT_TRUE(plain.ok) << plain.message;
   ASSERT_EQ(plain.multipliers.size(), 5);
   for (int i = 0; i < 4; ++i) EXPECT_NEAR(std::abs(plain.multipliers[i]), 1.0, 1e-12);
   EXPECT_LT(std::abs(plain.multipliers[4]), 1e-12);
+  const SaltationResult sr = SaltatedMultipliers(vf, g);
+  ASSERT_TRUE(sr.floquet.ok) << sr.floquet.message;
+  EXPECT_EQ(sr.passages.size(), 2u);
+  EXPECT_EQ(sr.standstills, 2);
+  ASSERT_EQ(sr.floquet.multipliers.size(), 5);
+  // The moduli: four at 1 to round-off, z2's at round-off. (The
+  // oscillator's pair turns by 1.7e-3 rad: S takes the rotation over the
+  // intervals next to the passages, 2 x 2 / 10240 of the period, as its
+  // limit, the first-order error CVODE shares through the same S.)
+  for (int i = 0; i < 4; ++i)
+    EXPECT_NEAR(std::abs(sr.floquet.multipliers[i]), 1.0, 1e-12) << sr.floquet.multipliers.transpose();
+  EXPECT_LT(std::abs(sr.floquet.multipliers[4]), 1e-15) << sr.floquet.multipliers.transpose();
   const MonodromyCheck m = CheckMonodromy(vf, g);
-  EXPECT_EQ(m.standstills, 0) << m.message;
+  EXPECT_EQ(m.standstills, 2) << m.message;
+  EXPECT_TRUE(m.collocation_saltated) << m.message;
   EXPECT_TRUE(m.agree) << m.message;
+  EXPECT_LE(m.matrix_difference, 1e-7) << m.message;
 }
 
 }  // namespace

@@ -1123,10 +1123,9 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       }
       EXPECT_EQ(lo.point.multipliers_estimated.size(), 5);
       // Instead, the nearest orbit on each side of it on the branch that
-      // refines is checked: 16 points before it (T = 76.51 s, 1936
-      // intervals: 1920 and 16 more graded towards the front wheel's
-      // standstill, which it passes through) and 32 after it (T = 76.39 s,
-      // 1920), both on the same near-vertical segment (Md within 1e-8 N m).
+      // refines is checked: 16 points before it (T = 76.51 s) and 32 after
+      // it (T = 76.39 s), both on the same near-vertical segment (Md within
+      // 1e-8 N m).
       ASSERT_EQ(lo.neighbours.size(), 2) << lo.message;
       EXPECT_LT(lo.neighbours[0].points, 0);
       EXPECT_GT(lo.neighbours[1].points, 0);
@@ -1146,27 +1145,23 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
           EXPECT_LT(std::abs(nc.segment_deflated_collocation[i]), 1e-6) << nc.message;
           EXPECT_LT(std::abs(nc.segment_deflated_integration[i]), 1e-6) << nc.message;
         }
-        if (n.points > 0) {
-          // After it: those multipliers agree per segment to 1e-6 (1.7e-8),
-          // the factors not (8.8e-6 apart).
-          EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
-        } else {
-          // Before it the orbit passes through the front wheel's standstill
-          // (the wheel's velocities come to rest together and go on in
-          // another direction), on a mesh graded towards it. With the
-          // transfer across it (StandstillPassage) in the collocation's
-          // factors and in CVODE's, the two agree per segment: factors 1.5e-8
-          // apart, multipliers deflated per segment 3.6e-8 (8 segments; the
-          // last release, without the transfer: factors 1.9e-3, multipliers
-          // 1.6e-6, and the check did not agree).
-          EXPECT_EQ(n.point.orbit.ntst(), 1936);
-          EXPECT_EQ(nc.standstills, 1) << nc.message;
-          EXPECT_TRUE(nc.agree) << nc.message;
-          EXPECT_TRUE(nc.agree_per_segment) << nc.message;
-          EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
-          EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
-          EXPECT_NE(nc.message.find("standstill passage(s)"), std::string::npos) << nc.message;
-        }
+        // Both pass through a standstill: before it the front wheel's (its
+        // velocities come to rest together and go on in another direction),
+        // refined on a mesh graded towards it (1936 intervals); after it the
+        // car's full stop (both wheels' at once, z = x, on the stop path's
+        // 1920 intervals). With the transfer across it (StandstillPassage)
+        // in the collocation's factors and in CVODE's, both agree per
+        // segment: before it factors 1.5e-8 apart and multipliers deflated
+        // per segment 3.6e-8, after it 2.3e-7 and 1.7e-8 (8 segments; the
+        // last release, without the transfer: 1.9e-3 and 1.6e-6, 8.8e-6 and
+        // 1.7e-8, neither agreeing).
+        EXPECT_EQ(n.point.orbit.ntst(), n.points < 0 ? 1936 : 1920);
+        EXPECT_EQ(nc.standstills, 1) << nc.message;
+        EXPECT_TRUE(nc.agree) << nc.message;
+        EXPECT_TRUE(nc.agree_per_segment) << nc.message;
+        EXPECT_LE(nc.segment_difference, 1e-6) << nc.message;
+        EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
+        EXPECT_NE(nc.message.find("standstill passage(s)"), std::string::npos) << nc.message;
       }
       ++standstill;
     }

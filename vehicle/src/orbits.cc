@@ -281,8 +281,13 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     std::optional<SaltationResult> graded;  // the graded orbit's, where it is kept
     {
       const std::vector<StandstillPassage> passages = StandstillPassages(vf, p.orbit);
+      // (Not the car's full stop, both wheels' standstills at once: the
+      // orbits through it have their own refinement, through_stop above, on
+      // which the saltation at the stop gives 1e-8 ungraded.)
       const auto collapsing = [](const std::vector<StandstillPassage>& v) {
-        return std::count_if(v.begin(), v.end(), [](const StandstillPassage& s) { return s.collapses; });
+        return std::count_if(v.begin(), v.end(), [](const StandstillPassage& s) {
+          return s.collapses && s.standstill >= 0;
+        });
       };
       // Kept where the saltated multipliers take the transfer there (they
       // choose it where it brings the trivial multiplier closer to 1 than

@@ -193,7 +193,11 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 // 1/256 of the mesh's (GradedAtStandstills; a harness without C+: 1.1e-3,
 // 1.4e-4 and 8.4e-6 for 1/2, 1/16 and 1/256).
 struct StandstillPassage {
-  int standstill = -1;  // index into VectorField::Standstills
+  // Index into VectorField::Standstills; -1 where several are passed at
+  // the mesh point (the car's full stop): then z = Q x, Q an orthonormal
+  // basis of their maps' rows (the identity at the full stop, where the
+  // transfer has rank one: every direction collapses onto the arrival's).
+  int standstill = -1;
   int mesh_point = -1;  // j
   double tau = 0.0;     // t_j
   double distance = 0.0;                       // |z(t_j)|
