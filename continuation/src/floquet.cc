@@ -518,8 +518,11 @@ FloquetResult ProductFloquet(const std::vector<MatrixXd>& factors, double tol_st
 // 9.7e-9 and the transfer 3.2e-7, on the 550 N m one (10 deg) 5.9e-12 and
 // 8.8e-5: there the transfer's own error, first order in the intervals next
 // to the passage, is the larger.
+// r->floquet is the chosen factors' ProductFloquet (tol_stability) where
+// both were compared, else untouched.
 std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit& orbit,
-                                      const std::vector<MatrixXd>& transfer, SaltationResult* r) {
+                                      const std::vector<MatrixXd>& transfer, SaltationResult* r,
+                                      double tol_stability) {
   const std::vector<StandstillPassage> passages = StandstillPassages(vf, orbit);
   SaltationResult with;
   std::vector<MatrixXd> f = SaltatedFactorsWith(vf, orbit, transfer, passages, true, &with);
@@ -529,10 +532,10 @@ std::vector<MatrixXd> SaltatedFactors(const VectorField& vf, const PeriodicOrbit
   }
   SaltationResult without;
   std::vector<MatrixXd> g = SaltatedFactorsWith(vf, orbit, transfer, passages, false, &without);
-  const double dw = internal::AllFinite(f) ? ProductFloquet(f, 1e-6).trivial_distance
-                                           : std::numeric_limits<double>::infinity();
-  const double dg = internal::AllFinite(g) ? ProductFloquet(g, 1e-6).trivial_distance
-                                           : std::numeric_limits<double>::infinity();
+  if (internal::AllFinite(f)) with.floquet = ProductFloquet(f, tol_stability);
+  if (internal::AllFinite(g)) without.floquet = ProductFloquet(g, tol_stability);
+  const double dw = with.floquet.ok ? with.floquet.trivial_distance : std::numeric_limits<double>::infinity();
+  const double dg = without.floquet.ok ? without.floquet.trivial_distance : std::numeric_limits<double>::infinity();
   if (!(dg <= 0.1 * dw)) {
     *r = std::move(with);
     return f;
@@ -582,8 +585,8 @@ SaltationResult SaltatedMultipliers(const VectorField& vf, const PeriodicOrbit& 
   }
   std::vector<MatrixXd> transfer;
   if (!OrbitTransferMatrices(vf, orbit, &transfer, &r.floquet.message)) return r;
-  const std::vector<MatrixXd> factors = SaltatedFactors(vf, orbit, transfer, &r);
-  r.floquet = ProductFloquet(factors, tol_stability);
+  const std::vector<MatrixXd> factors = SaltatedFactors(vf, orbit, transfer, &r, tol_stability);
+  if (r.floquet.multipliers.size() == 0) r.floquet = ProductFloquet(factors, tol_stability);
   return r;
 }
 
@@ -1368,11 +1371,12 @@ MonodromyCheck CheckMonodromyFromZero(const VectorField& vf, const PeriodicOrbit
   const auto have_saltated = [&] {
     if (!sf_done && collocation.ok && !transfer.empty() &&
         (vf.num_switching() > 0 || !vf.Standstills(orbit.params).empty())) {
-      sf = SaltatedFactors(vf, orbit, transfer, &sr);
-      if (sr.saltations + sr.standstills > 0 && internal::AllFinite(sf))
-        sr.floquet = ProductFloquet(sf, 1e-6);
-      else
+      sf = SaltatedFactors(vf, orbit, transfer, &sr, 1e-6);
+      if (sr.saltations + sr.standstills > 0 && internal::AllFinite(sf)) {
+        if (sr.floquet.multipliers.size() == 0) sr.floquet = ProductFloquet(sf, 1e-6);
+      } else {
         sf.clear();
+      }
     }
     sf_done = true;
     return !sf.empty();
