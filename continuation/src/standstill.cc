@@ -52,6 +52,14 @@ bool Collapse(const VectorField& vf, const PeriodicOrbit& orbit, const MatrixXd&
   }
   const VectorXd z = P * x;
   const double nz = z.norm();
+  // One row: no direction transverse to the ray, nothing to collapse (a
+  // switching surface z = 0 whose field depends on the sign of z).
+  if (rows == 1 && nz > 0.0) {
+    *c = MatrixXd::Identity(n, n);
+    rates->resize(0);
+    *eta = VectorXd::Constant(1, 1.0);
+    return true;
+  }
   Eigen::JacobiSVD<MatrixXd> svp(P);
   if (rows > n || !(nz > 0.0) || svp.rank() < rows) {
     *why = "the standstill's map is not of full row rank";
@@ -63,7 +71,11 @@ bool Collapse(const VectorField& vf, const PeriodicOrbit& orbit, const MatrixXd&
   Eigen::JacobiSVD<MatrixXd> sv(M, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const VectorXd s = sv.singularValues();
   // M d = 0: the field along the ray does not turn it.
-  if (!(s[0] > 0.0) || !((M * d).norm() <= 1e-2 * s[0]) || !(s[rows - 1] <= 1e-2 * s[0])) {
+  if (!(s[0] > 0.0)) {
+    *why = std::string("the field's Jacobian has no part of order 1 / |z| on the ") + where;
+    return false;
+  }
+  if (!((M * d).norm() <= 1e-2 * s[0]) || !(s[rows - 1] <= 1e-2 * s[0])) {
     m << "the field turns the " << where << " direction (|M d| = " << (M * d).norm() / s[0]
       << " |M|): not a passage along a ray";
     *why = m.str();
@@ -155,7 +167,9 @@ std::vector<StandstillPassage> StandstillPassages(const VectorField& vf, const P
     const VectorXd xl = orbit.Evaluate(orbit.mesh[j] - 0.5 * hl);
     const VectorXd xr = orbit.Evaluate(orbit.mesh[j] + 0.5 * hr);
     const double zl = (P * xl).norm(), zr = (P * xr).norm();
-    if (!(z <= kAtStandstill * std::min(zl, zr))) return false;
+    // (Not where z vanishes either side too: it does not pass through z = 0
+    // there, it stays on it.)
+    if (!(std::min(zl, zr) > 0.0) || !(z <= kAtStandstill * std::min(zl, zr))) return false;
     fm->resize(n);
     fp->resize(n);
     if (vf.F(xl, orbit.params, fm) != EvalStatus::kOk ||

@@ -1994,6 +1994,17 @@ struct StandstillOscillator {
   }
 };
 
+// The same field with its standstill declared as two maps, z1 and z2
+// apart: both vanish at the passages (z2 all along the orbit).
+struct StandstillOscillatorSplit : StandstillOscillator {
+  std::vector<MatrixXd> Standstills(const Vec<double, 2>&) const {
+    MatrixXd a = MatrixXd::Zero(1, 5), b = MatrixXd::Zero(1, 5);
+    a(0, 0) = 1.0;
+    b(0, 1) = 1.0;
+    return {a, b};
+  }
+};
+
 // Its exact orbit on `mesh` (c = -3, k = 2).
 PeriodicOrbit StandstillOrbit(const VectorXd& mesh) {
   PeriodicOrbit o;
@@ -2051,6 +2062,31 @@ TEST(StandstillPassages, TransferCollapsesTheTransverseDirectionsWithTheirKick) 
   EXPECT_NEAR(g.mesh[j] - g.mesh[j - 1], h / 256, 1e-15);
   EXPECT_NEAR(g.mesh[j + 1] - g.mesh[j], h / 256, 1e-15);
   EXPECT_THROW(GradedAtStandstills(o, ps, -1), std::invalid_argument);
+}
+
+// A map whose z vanishes along the orbit (z2's here) is not passed through
+// anywhere: the orbit stays on its zero set. (Where two maps are passed at
+// one point they are one standstill, z = Q x with Q a basis of their rows:
+// the car's full stop, CarOrbits.Gamma5SteepSegmentOrbitsAgree...)
+TEST(StandstillPassages, AMapThatVanishesAlongTheOrbitIsNotPassed) {
+  const PeriodicOrbit o = StandstillOrbit(UniformMesh(40));
+  const std::vector<StandstillPassage> one =
+      StandstillPassages(MakeVectorField(StandstillOscillator{}), o);
+  const std::vector<StandstillPassage> two =
+      StandstillPassages(MakeVectorField(StandstillOscillatorSplit{}), o);
+  ASSERT_EQ(one.size(), 2u);
+  ASSERT_EQ(two.size(), 2u);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(one[i].standstill, 0);
+    EXPECT_EQ(two[i].standstill, 0);  // z1's map alone
+    EXPECT_EQ(two[i].mesh_point, one[i].mesh_point);
+    EXPECT_TRUE(two[i].collapses) << two[i].message;
+  }
+  // z1's map alone has no transverse direction to collapse (M is 1 x 1,
+  // its only eigenvalue the arrival's 0): S is the saltation of the field
+  // alone, and z2 is not annihilated.
+  EXPECT_EQ(two[0].rates.size(), 0);
+  EXPECT_GT(two[0].transfer.col(1).norm(), 0.5);
 }
 
 // The monodromy across the passages. Gauss points resolve z2' = c z2 /
