@@ -21,9 +21,11 @@ using Eigen::VectorXcd;
 using Eigen::VectorXd;
 
 // |z(t_j)| below this times |z| half an interval either side: the orbit
-// reaches the standstill at the mesh point (on the car's refined orbit at
-// T = 78.26 s, 5 deg, 1.9e-13 m/s against ~1e-2; on its near side, at the
-// NSM T = 78.84 s, 2.9e-5 against 3e-2).
+// reaches the standstill at the mesh point. On the car's refined orbit at
+// T = 78.26 s, 5 deg, 1.9e-13 m/s against ~1e-2 (2e-11); next to the
+// graze at T = 78.8428 s, where it arrives at 0.05 m/s, 2e-10 against
+// 4e-5 (5e-6); on the near side, at the NSM T = 78.84 s, it passes next to
+// the standstill, 2.9e-5 against 3e-2 (1e-3), and is not counted.
 constexpr double kAtStandstill = 1e-4;
 // z linear in time either side: |z| half an interval away within this of
 // |P f| times that time.

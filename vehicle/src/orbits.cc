@@ -275,7 +275,7 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
     // mesh graded towards it, so that the standstill's transfer S (in the
     // saltated multipliers and CVODE's check), whose error is of the order
     // of the two intervals next to it, holds to ~1e-5 (on the orbit at
-    // T = 78.26 s, 1920 intervals: 8.4e-6 with 8 levels; with 10 and more
+    // T = 78.26 s, 1920 intervals: 3.5e-6 with 8 levels; with 10 and more
     // the collocation no longer corrects: the direction of the wheel's
     // velocities is known only to round-off / |z| there).
     std::optional<SaltationResult> graded;  // the graded orbit's, where it is kept
@@ -295,10 +295,9 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
       // 10 deg, which passes the front wheel's standstill too, and whose
       // saltated trivial multiplier is 1e-8 off on the ungraded mesh).
       OrbitPoint g;
-      if (collapsing(passages) > 0 && correct(GradedAtStandstills(p.orbit, passages, 8), &g) &&
-          collapsing(StandstillPassages(vf, g.orbit)) >= collapsing(passages)) {
+      if (collapsing(passages) > 0 && correct(GradedAtStandstills(p.orbit, passages, 8), &g)) {
         SaltationResult sr = SaltatedMultipliers(vf, g.orbit, po.tol_stability);
-        if (sr.standstills > 0) {
+        if (sr.standstills > 0 && collapsing(sr.passages) >= collapsing(passages)) {
           p = g;
           graded = std::move(sr);
         }

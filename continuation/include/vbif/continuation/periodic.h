@@ -160,7 +160,7 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 // A passage of a periodic orbit through a standstill of its field
 // (VectorField::Standstills: z = P x = 0, where the field depends on the
 // direction of z only) at a mesh point t_j, 1 <= j < ntst: |z(t_j)| below
-// 1e-6 of |z| in the middle of the intervals either side, and z linear in
+// 1e-4 of |z| in the middle of the intervals either side, and z linear in
 // time on both (|z| there within 10 % of |P f| times the time to t_j). The
 // orbit passes through z = 0 (z = a-(t - t_s) before, a+(t - t_s) after),
 // not next to it. There |J| ~ 1 / |z|, and the transfer matrices of the
