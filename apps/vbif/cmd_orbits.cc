@@ -266,7 +266,14 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                       {"limitation", n.check.limitation},
                       {"message", n.check.message}});
       j["neighbour_checks"] = ns;
+      j["one_sided"] = {{"agree", lo.one_sided.agree},
+                        {"difference", Jnum(lo.one_sided.difference)},
+                        {"multipliers", Mults(lo.one_sided.limit.multipliers)},
+                        {"n_unstable", lo.one_sided.limit.n_unstable},
+                        {"message", lo.one_sided.message}};
     }
+    // The labelled orbit's multipliers are the limit of its neighbours'.
+    j["multipliers_one_sided_limit"] = lo.one_sided_limit;
     if (lo.point.orbit.profile.cols() > 0) {
       WriteFileAtomic(out + "/" + name + ".csv", OrbitProfileCsv(vf, lo.point.orbit, columns));
       j["profile"] = name + ".csv";
@@ -365,6 +372,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     // Where the trivial multiplier is lost the plain stability is not
     // known: said so, with the branch's estimate where settled.
     std::string stability = lo.point.stable ? "stable" : "unstable";
+    if (lo.one_sided_limit) stability += " (the limit of its neighbours' multipliers)";
     if (!lo.point.multipliers_reliable) {
       std::ostringstream st;
       st.precision(3);
@@ -386,7 +394,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       Print(os,
             "  the nearest refined orbit %s it (%d point(s) %s on the branch: T = %.5f, %d"
             " intervals), CVODE: %s",
-            n.points < 0 ? "before" : "after", std::abs(n.points), n.points < 0 ? "back" : "on",
+            n.points < 0 ? "before" : "after", std::abs(n.points), n.points < 0 ? "back" : "further",
             n.point.period, n.point.orbit.ntst(), n.check.message.c_str());
     Print(os, "\n");
   }

@@ -1594,4 +1594,64 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
   return d;
 }
 
+OneSidedMultipliers CompareOneSided(const VectorXcd& before, const VectorXcd& after, double tol,
+                                    double tol_stability) {
+  if (!(tol > 0.0)) Invalid("tol must be > 0");
+  OneSidedMultipliers r;
+  std::ostringstream m;
+  m.precision(3);
+  const bool have_before = before.size() > 0 && before.allFinite();
+  const bool have_after = after.size() > 0 && after.allFinite();
+  if (!have_before || !have_after) {
+    m << (have_before ? "only the side before it has"
+                      : have_after ? "only the side after it has" : "neither side has")
+      << " multipliers that CVODE confirms: no limit";
+    r.message = m.str();
+    return r;
+  }
+  const int n = static_cast<int>(before.size());
+  if (after.size() != n) {
+    m << "the sides have " << n << " and " << after.size() << " multipliers: no limit";
+    r.message = m.str();
+    return r;
+  }
+  // The trivial ones with each other (first on both sides), the others
+  // matched greedily, as the check matches the collocation's with CVODE's.
+  const auto rel = [](std::complex<double> a, std::complex<double> b) {
+    return std::abs(a - b) / std::max(1.0, std::abs(a));
+  };
+  VectorXcd mean(n);
+  mean[0] = 0.5 * (before[0] + after[0]);
+  double worst = rel(before[0], after[0]);
+  std::vector<bool> used(n, false);
+  for (int i = 1; i < n; ++i) {
+    int bj = -1;
+    for (int j = 1; j < n; ++j)
+      if (!used[j] && (bj < 0 || std::abs(before[i] - after[j]) < std::abs(before[i] - after[bj])))
+        bj = j;
+    used[bj] = true;
+    mean[i] = 0.5 * (before[i] + after[bj]);
+    worst = std::max(worst, rel(before[i], after[bj]));
+  }
+  r.difference = worst;
+  r.agree = worst <= tol;
+  m << "the multipliers either side, as CVODE confirms them, " << (r.agree ? "agree to " : "differ by ")
+    << worst << " (tol " << tol << ")";
+  if (r.agree) {
+    r.limit = ClassifyDeflatedMultipliers(mean, tol_stability);
+    m << ": as their limit (the means)";
+    for (int i = 0; i < n; ++i) {
+      const std::complex<double> mu = r.limit.multipliers[i];
+      m << (i ? ", " : " ") << mu.real();
+      if (mu.imag() != 0.0) m << (mu.imag() < 0.0 ? "-" : "+") << std::abs(mu.imag()) << 'i';
+    }
+    m << " (trivial one off by " << r.limit.trivial_distance << ", n_unstable "
+      << r.limit.n_unstable << ")";
+  } else {
+    m << ": the multipliers jump at this point";
+  }
+  r.message = m.str();
+  return r;
+}
+
 }  // namespace vbif

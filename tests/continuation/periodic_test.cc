@@ -2355,5 +2355,63 @@ TEST(PeriodicOrbits, FailedFirstTrialLocatingTheParameterBoundIsNotACrash) {
   }
 }
 
+// The one-sided multipliers of a point whose own are not resolved
+// (CompareOneSided): the trivial ones compared with each other, the others
+// matched whatever their order, the difference relative to max(1, |mu|).
+// Values built by hand: agreeing sides give their means, a multiplier
+// leaving the circle between the sides is a jump, a missing side no limit.
+TEST(OneSidedMultipliers, AgreeingSidesGiveTheirMeanAndAJumpIsNoLimit) {
+  using C = std::complex<double>;
+  Eigen::VectorXcd before(5), after(5);
+  before << C(1.0 - 1e-8), C(3.0), C(0.5, 0.2), C(0.5, -0.2), C(1e-20);
+  // Permuted, and 3.0 off by 2e-6: 6.7e-7 relative to |mu| = 3.
+  after << C(1.0 + 1e-8), C(0.5, -0.2 + 1e-9), C(-1e-20), C(3.0 + 2e-6), C(0.5, 0.2);
+  const OneSidedMultipliers a = CompareOneSided(before, after, 1e-6, 1e-6);
+  EXPECT_TRUE(a.agree) << a.message;
+  EXPECT_NEAR(a.difference, 2e-6 / 3.0, 1e-12);
+  ASSERT_TRUE(a.limit.ok);
+  ASSERT_EQ(a.limit.multipliers.size(), 5);
+  // Sorted by modulus, the trivial one tracked: 3, 1, the pair, ~0.
+  EXPECT_NEAR(std::abs(a.limit.multipliers[0] - C(3.0 + 1e-6)), 0.0, 1e-12);
+  EXPECT_EQ(a.limit.trivial_index, 1);
+  EXPECT_LT(a.limit.trivial_distance, 1e-15);
+  EXPECT_NEAR(std::abs(a.limit.multipliers[2].imag()), 0.2, 1e-9);
+  EXPECT_NEAR(a.limit.multipliers[2].real(), 0.5, 1e-15);
+  EXPECT_NEAR(a.limit.multipliers[2].imag(), -a.limit.multipliers[3].imag(), 1e-9);
+  EXPECT_LT(std::abs(a.limit.multipliers[4]), 1e-19);
+  EXPECT_EQ(a.limit.n_unstable, 1);  // 3, not the trivial one
+  EXPECT_NE(a.message.find("agree to"), std::string::npos) << a.message;
+  EXPECT_NE(a.message.find("n_unstable 1"), std::string::npos) << a.message;
+
+  // The pair leaves the unit circle between the sides: a jump, no limit.
+  Eigen::VectorXcd jumped = after;
+  jumped[4] = C(1.1, 0.5);
+  const OneSidedMultipliers j = CompareOneSided(before, jumped, 1e-6, 1e-6);
+  EXPECT_FALSE(j.agree);
+  EXPECT_FALSE(j.limit.ok);
+  EXPECT_GT(j.difference, 0.5);
+  EXPECT_NE(j.message.find("jump"), std::string::npos) << j.message;
+  // The trivial one is compared with the other side's trivial one only:
+  // swapped with 3.0 there, the sides differ by 2 (|1 - 3| relative to 1;
+  // matched greedily they would agree).
+  Eigen::VectorXcd swapped = after;
+  std::swap(swapped[0], swapped[3]);
+  const OneSidedMultipliers w = CompareOneSided(before, swapped, 1e-6, 1e-6);
+  EXPECT_NEAR(w.difference, 2.0, 1e-5);
+  EXPECT_FALSE(w.agree);
+
+  // A side missing or of another size: no limit, and the message says so.
+  const OneSidedMultipliers m = CompareOneSided(before, Eigen::VectorXcd(), 1e-6, 1e-6);
+  EXPECT_FALSE(m.agree);
+  EXPECT_TRUE(std::isinf(m.difference));
+  EXPECT_NE(m.message.find("only the side before it"), std::string::npos) << m.message;
+  EXPECT_FALSE(CompareOneSided(before, before.head(4), 1e-6, 1e-6).agree);
+  Eigen::VectorXcd bad = before;
+  bad[2] = C(std::numeric_limits<double>::quiet_NaN());
+  EXPECT_NE(CompareOneSided(bad, after, 1e-6, 1e-6).message.find("only the side after it"),
+            std::string::npos);
+  EXPECT_THROW(CompareOneSided(before, after, 0.0, 1e-6), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace vbif

@@ -1109,18 +1109,10 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_TRUE(lo.check.integration.ok) << lo.check.message;
       EXPECT_GE(lo.check.bridges, 1) << lo.check.message;
       EXPECT_NE(lo.check.message.find("saltation matrices"), std::string::npos) << lo.check.message;
-      // Their trivial multiplier is lost on the branch's mesh (refinement
-      // failed). Where the saltation matrices at the wheels' reversals bring
-      // it back (neither does here this release), those multipliers are
-      // reported, with the stability the branch's estimate has; else the
-      // stability is flagged. The estimate is beside it either way.
-      if (lo.saltated) {
-        EXPECT_TRUE(lo.point.multipliers_reliable) << lo.message;
-        EXPECT_NE(lo.message.find("saltation"), std::string::npos) << lo.message;
-        EXPECT_EQ(lo.point.n_unstable, lo.point.n_unstable_estimated) << lo.message;
-      } else {
-        EXPECT_FALSE(lo.point.multipliers_reliable) << lo.message;
-      }
+      // Its trivial multiplier is lost on the branch's mesh (refinement
+      // failed; the saltation matrices at the wheels' reversals do not bring
+      // it back). The branch's estimate is beside it.
+      EXPECT_FALSE(lo.saltated) << lo.message;
       EXPECT_EQ(lo.point.multipliers_estimated.size(), 5);
       // Instead, the nearest orbit on each side of it on the branch that
       // refines is checked: 16 points before it (T = 76.51 s) and 32 after
@@ -1163,6 +1155,28 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
         EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
         EXPECT_NE(nc.message.find("standstill passage(s)"), std::string::npos) << nc.message;
       }
+      // The two sides' multipliers (CompareOneSided) agree to 1e-6 (1.5e-7
+      // measured: the trivial ones 1 - 1.5e-7 and 1 - 6e-9, each within
+      // 1e-7 of CVODE's): reported as the orbit's, their limit, 1 and four
+      // below 1e-6: stable. (Without the standstill transfer neither side
+      // agreed with CVODE, and the orbit had its own multipliers with the
+      // trivial one 0.067 off, flagged unreliable.)
+      const OneSidedMultipliers& os = lo.one_sided;
+      EXPECT_TRUE(os.agree) << os.message;
+      EXPECT_LE(os.difference, 1e-6) << os.message;
+      ASSERT_TRUE(lo.one_sided_limit) << lo.message;
+      ASSERT_EQ(lo.point.multipliers.size(), 5);
+      EXPECT_EQ(lo.point.multipliers, os.limit.multipliers);
+      EXPECT_EQ(os.limit.trivial_index, 0);
+      EXPECT_LT(std::abs(lo.point.multipliers[0] - 1.0), 1e-6) << os.message;
+      for (int i = 1; i < 5; ++i) EXPECT_LT(std::abs(lo.point.multipliers[i]), 1e-6) << os.message;
+      EXPECT_LT(lo.point.trivial_distance, 1e-6);
+      EXPECT_TRUE(lo.point.multipliers_reliable) << lo.message;
+      EXPECT_TRUE(lo.point.stable) << lo.message;
+      EXPECT_NE(lo.message.find("one-sided: the multipliers either side, as CVODE confirms them, "
+                                "agree to"),
+                std::string::npos)
+          << lo.message;
       ++standstill;
     }
   }

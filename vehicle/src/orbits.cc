@@ -760,6 +760,26 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
           if (n.check.agree_per_segment) TakeDeflatedPerSegment(n.check, po, &n.point);
           lo.neighbours.push_back(std::move(n));
         }
+        // The two sides' multipliers that CVODE confirms (trivial first),
+        // compared: where they agree, the point's are their limit.
+        Eigen::VectorXcd side[2];
+        for (const NeighbourCheck& n : lo.neighbours)
+          if (n.check.agree)
+            side[n.points > 0 ? 1 : 0] = n.check.agree_per_segment
+                                             ? n.check.segment_deflated_collocation
+                                             : n.check.deflated_collocation;
+        lo.one_sided = CompareOneSided(side[0], side[1], options.monodromy_tol, po.tol_stability);
+        const FloquetResult& lim = lo.one_sided.limit;
+        if (lo.one_sided.agree && lim.ok) {
+          lo.one_sided_limit = true;
+          lo.point.multipliers = lim.multipliers;
+          lo.point.trivial_distance = lim.trivial_distance;
+          lo.point.n_unstable = lim.n_unstable;
+          lo.point.stable = lim.n_unstable == 0;
+          lo.point.multipliers_reliable = lim.trivial_distance <= po.trivial_tol;
+        }
+        const std::string m = "one-sided: " + lo.one_sided.message;
+        lo.message = lo.message.empty() ? m : lo.message + "; " + m;
       }
     }
   }

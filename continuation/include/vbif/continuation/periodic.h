@@ -490,6 +490,35 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
                                 return o;
                               }());
 
+// The multipliers at a point of a branch where the orbit's own cannot be
+// checked (MonodromyCheck::limitation: it touches a point where the field
+// is not Lipschitz, and neither the collocation nor CVODE resolves its
+// linearisation), from the orbits on either side of it, each confirmed by
+// CVODE. At a nonsmooth bifurcation the Poincare map need not be
+// differentiable, and its multipliers are one-sided (di Bernardo, Budd,
+// Champneys, Kowalczyk, Piecewise-smooth Dynamical Systems, 2008, chs 6-7:
+// the grazing maps); where both sides agree to tol, their common value is
+// the point's multipliers as a limit, and otherwise the multipliers jump
+// there.
+struct OneSidedMultipliers {
+  // Both sides given, of the same size, and within tol of each other.
+  bool agree = false;
+  // The largest difference between the two sides' multipliers, relative to
+  // max(1, |mu|): the trivial ones with each other, the others matched
+  // greedily (inf where a side is missing or the sizes differ).
+  double difference = std::numeric_limits<double>::infinity();
+  // Where they agree: the matched pairs' means, classified
+  // (ClassifyDeflatedMultipliers, the trivial one tracked); else not ok.
+  FloquetResult limit;
+  std::string message;
+};
+
+// before, after: each side's multipliers with the trivial one first (as
+// DeflatedMultipliers gives them), empty for a side without multipliers
+// that CVODE confirms. Throws std::invalid_argument ("tol") unless tol > 0.
+OneSidedMultipliers CompareOneSided(const Eigen::VectorXcd& before, const Eigen::VectorXcd& after,
+                                    double tol, double tol_stability);
+
 // ---------------------------------------------------------------------------
 // Continuation.
 

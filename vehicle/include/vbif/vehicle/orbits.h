@@ -122,6 +122,13 @@ struct LabelledOrbit {
   // 1.7e-8 either side, the factors not (README). (The NSM at T = 78.84 s
   // refines from its neighbour and agrees: refined_from.)
   std::vector<NeighbourCheck> neighbours;
+  // With neighbours: their multipliers as CVODE confirms them, compared
+  // (CompareOneSided, to monodromy_tol). Where they agree, point's
+  // multipliers, trivial distance and stability are their limit
+  // (one_sided_limit): on the NSM at T = 76.46 s both sides are superstable,
+  // 1 and four below 1e-13, and so is the limit.
+  OneSidedMultipliers one_sided;
+  bool one_sided_limit = false;
   // point's multipliers are the check's segment_deflated_collocation
   // (ContinueOrbits5 reports those where the check agrees per shooting
   // segment only), not the branch's plain ones.
