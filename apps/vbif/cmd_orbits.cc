@@ -398,6 +398,20 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
             n.point.period, n.point.orbit.ntst(), n.check.message.c_str());
     Print(os, "\n");
   }
+  // How the labelled orbits' multipliers stand against CVODE's.
+  int checked = 0, agreed = 0, limits = 0;
+  for (const vehicle::LabelledOrbit& lo : res.labelled) {
+    if (!lo.checked) continue;
+    ++checked;
+    agreed += lo.check.agree;
+    limits += !lo.check.agree && lo.one_sided_limit;
+  }
+  if (checked > 0)
+    Print(os,
+          "CVODE monodromy check: %d of %d labelled orbit(s) agree; %d report(s) the limit of the"
+          " multipliers of neighbours either side that agree; %d neither (run.json:"
+          " monodromy_check, one_sided)\n",
+          agreed, checked, limits, checked - agreed - limits);
   return 0;
 }
 

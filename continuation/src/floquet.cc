@@ -1615,14 +1615,19 @@ OneSidedMultipliers CompareOneSided(const VectorXcd& before, const VectorXcd& af
     r.message = m.str();
     return r;
   }
-  // The trivial ones with each other (first on both sides), the others
-  // matched greedily, as the check matches the collocation's with CVODE's.
+  // The trivial multiplier is 1 on both sides, its distance from 1 each
+  // side's error (on the car's orbits through a wheel's standstill, that of
+  // the transfer across it: 8e-5 and 3.7e-4 next to the 78.84 s graze at
+  // 5 deg, on paths that put the NSM on its far side, while the other four
+  // are below 1e-13 on both sides): it is not compared, and the limit's
+  // trivial distance is the larger of the two. The others are matched
+  // greedily, as the check matches the collocation's with CVODE's.
   const auto rel = [](std::complex<double> a, std::complex<double> b) {
     return std::abs(a - b) / std::max(1.0, std::abs(a));
   };
   VectorXcd mean(n);
   mean[0] = 0.5 * (before[0] + after[0]);
-  double worst = rel(before[0], after[0]);
+  double worst = n > 1 ? 0.0 : std::numeric_limits<double>::infinity();
   std::vector<bool> used(n, false);
   for (int i = 1; i < n; ++i) {
     int bj = -1;
@@ -1633,20 +1638,22 @@ OneSidedMultipliers CompareOneSided(const VectorXcd& before, const VectorXcd& af
     mean[i] = 0.5 * (before[i] + after[bj]);
     worst = std::max(worst, rel(before[i], after[bj]));
   }
+  const double triv_before = std::abs(before[0] - 1.0), triv_after = std::abs(after[0] - 1.0);
   r.difference = worst;
   r.agree = worst <= tol;
-  m << "the multipliers either side, as CVODE confirms them, " << (r.agree ? "agree to " : "differ by ")
-    << worst << " (tol " << tol << ")";
+  m << "the non-trivial multipliers either side, as CVODE confirms them, "
+    << (r.agree ? "agree to " : "differ by ") << worst << " (tol " << tol
+    << "; the trivial ones off by " << triv_before << " before it and " << triv_after << " after it)";
   if (r.agree) {
     r.limit = ClassifyDeflatedMultipliers(mean, tol_stability);
+    r.limit.trivial_distance = std::max(triv_before, triv_after);
     m << ": as their limit (the means)";
     for (int i = 0; i < n; ++i) {
       const std::complex<double> mu = r.limit.multipliers[i];
       m << (i ? ", " : " ") << mu.real();
       if (mu.imag() != 0.0) m << (mu.imag() < 0.0 ? "-" : "+") << std::abs(mu.imag()) << 'i';
     }
-    m << " (trivial one off by " << r.limit.trivial_distance << ", n_unstable "
-      << r.limit.n_unstable << ")";
+    m << " (n_unstable " << r.limit.n_unstable << ")";
   } else {
     m << ": the multipliers jump at this point";
   }

@@ -130,6 +130,24 @@ TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
     EXPECT_NE(prof.find("Sx_r"), std::string::npos);
   }
   EXPECT_TRUE(g);
+  // The summary's count of the labelled orbits against CVODE, from
+  // run.json: those that agree, those that report the limit of their
+  // neighbours' multipliers (one_sided), the rest.
+  int checked = 0, agreed = 0, limits = 0;
+  for (const auto& lo : run["labelled"]) {
+    ASSERT_TRUE(lo.contains("multipliers_one_sided_limit"));
+    if (!lo.contains("monodromy_check")) continue;
+    ++checked;
+    const bool a = lo["monodromy_check"]["agree"].get<bool>();
+    agreed += a;
+    limits += !a && lo["multipliers_one_sided_limit"].get<bool>();
+  }
+  EXPECT_GE(checked, 2);
+  std::ostringstream want;
+  want << "CVODE monodromy check: " << agreed << " of " << checked << " labelled orbit(s) agree; "
+       << limits << " report(s) the limit of the multipliers of neighbours either side that agree; "
+       << checked - agreed - limits << " neither";
+  EXPECT_NE(r.out.find(want.str()), std::string::npos) << want.str() << "\n" << r.out;
   std::filesystem::remove_all(dir);
 }
 

@@ -2356,10 +2356,11 @@ TEST(PeriodicOrbits, FailedFirstTrialLocatingTheParameterBoundIsNotACrash) {
 }
 
 // The one-sided multipliers of a point whose own are not resolved
-// (CompareOneSided): the trivial ones compared with each other, the others
-// matched whatever their order, the difference relative to max(1, |mu|).
-// Values built by hand: agreeing sides give their means, a multiplier
-// leaving the circle between the sides is a jump, a missing side no limit.
+// (CompareOneSided): the non-trivial ones matched whatever their order, the
+// difference relative to max(1, |mu|); the trivial ones (1 on both sides)
+// not compared, the larger distance from 1 kept. Values built by hand:
+// agreeing sides give their means, a multiplier leaving the circle between
+// the sides is a jump, a missing side no limit.
 TEST(OneSidedMultipliers, AgreeingSidesGiveTheirMeanAndAJumpIsNoLimit) {
   using C = std::complex<double>;
   Eigen::VectorXcd before(5), after(5);
@@ -2374,7 +2375,16 @@ TEST(OneSidedMultipliers, AgreeingSidesGiveTheirMeanAndAJumpIsNoLimit) {
   // Sorted by modulus, the trivial one tracked: 3, 1, the pair, ~0.
   EXPECT_NEAR(std::abs(a.limit.multipliers[0] - C(3.0 + 1e-6)), 0.0, 1e-12);
   EXPECT_EQ(a.limit.trivial_index, 1);
-  EXPECT_LT(a.limit.trivial_distance, 1e-15);
+  EXPECT_NEAR(a.limit.trivial_distance, 1e-8, 1e-15);
+  EXPECT_NEAR(a.limit.multipliers[1].real(), 1.0, 1e-15);  // the means'
+  // A trivial multiplier off by 4e-4 on one side (a transfer's error) is
+  // no jump: kept as the limit's trivial distance.
+  Eigen::VectorXcd off = after;
+  off[0] = C(1.0 + 4e-4);
+  const OneSidedMultipliers o = CompareOneSided(before, off, 1e-6, 1e-6);
+  EXPECT_TRUE(o.agree) << o.message;
+  EXPECT_NEAR(o.difference, a.difference, 1e-15);
+  EXPECT_NEAR(o.limit.trivial_distance, 4e-4, 1e-15);
   EXPECT_NEAR(std::abs(a.limit.multipliers[2].imag()), 0.2, 1e-9);
   EXPECT_NEAR(a.limit.multipliers[2].real(), 0.5, 1e-15);
   EXPECT_NEAR(a.limit.multipliers[2].imag(), -a.limit.multipliers[3].imag(), 1e-9);
@@ -2391,13 +2401,13 @@ TEST(OneSidedMultipliers, AgreeingSidesGiveTheirMeanAndAJumpIsNoLimit) {
   EXPECT_FALSE(j.limit.ok);
   EXPECT_GT(j.difference, 0.5);
   EXPECT_NE(j.message.find("jump"), std::string::npos) << j.message;
-  // The trivial one is compared with the other side's trivial one only:
-  // swapped with 3.0 there, the sides differ by 2 (|1 - 3| relative to 1;
-  // matched greedily they would agree).
+  // The trivial one is the first on each side: with 3.0 first there, 3.0
+  // on this side is matched with the other's 1 and differs by 2/3
+  // (relative to 3; matched greedily over all five they would agree).
   Eigen::VectorXcd swapped = after;
   std::swap(swapped[0], swapped[3]);
   const OneSidedMultipliers w = CompareOneSided(before, swapped, 1e-6, 1e-6);
-  EXPECT_NEAR(w.difference, 2.0, 1e-5);
+  EXPECT_NEAR(w.difference, 2.0 / 3.0, 1e-5);
   EXPECT_FALSE(w.agree);
 
   // A side missing or of another size: no limit, and the message says so.

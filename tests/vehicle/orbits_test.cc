@@ -1155,10 +1155,10 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
         EXPECT_LE(nc.segment_deflated_difference, 1e-6) << nc.message;
         EXPECT_NE(nc.message.find("standstill passage(s)"), std::string::npos) << nc.message;
       }
-      // The two sides' multipliers (CompareOneSided) agree to 1e-6 (1.5e-7
-      // measured: the trivial ones 1 - 1.5e-7 and 1 - 6e-9, each within
-      // 1e-7 of CVODE's): reported as the orbit's, their limit, 1 and four
-      // below 1e-6: stable. (Without the standstill transfer neither side
+      // The two sides' non-trivial multipliers (CompareOneSided) agree to
+      // 1e-6 (all below 1e-22 measured; the trivial ones 1 - 1.5e-7 and
+      // 1 - 6e-9, each within 1e-7 of CVODE's): reported as the orbit's,
+      // their limit, 1 and four below 1e-6: stable. (Without the standstill transfer neither side
       // agreed with CVODE, and the orbit had its own multipliers with the
       // trivial one 0.067 off, flagged unreliable.)
       const OneSidedMultipliers& os = lo.one_sided;
@@ -1173,8 +1173,8 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       EXPECT_LT(lo.point.trivial_distance, 1e-6);
       EXPECT_TRUE(lo.point.multipliers_reliable) << lo.message;
       EXPECT_TRUE(lo.point.stable) << lo.message;
-      EXPECT_NE(lo.message.find("one-sided: the multipliers either side, as CVODE confirms them, "
-                                "agree to"),
+      EXPECT_NE(lo.message.find("one-sided: the non-trivial multipliers either side, as CVODE "
+                                "confirms them, agree to"),
                 std::string::npos)
           << lo.message;
       ++standstill;
@@ -1184,6 +1184,78 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
   EXPECT_EQ(refined_from_neighbour, 1);
   EXPECT_EQ(standstill, 1);
   EXPECT_TRUE(stable_long);
+}
+
+// The same steep segment on the path with the first step 0.9 times the
+// default: both standstill NSMs are checked through their neighbours, and
+// every labelled orbit either agrees with CVODE or reports the limit of two
+// neighbours that do (CompareOneSided). On this path the 78.84 s NSM lies
+// on the far side of the grazing, next to it: its own check cannot reach
+// the tolerance (CVODE runs out of steps at the front wheel's standstill),
+// and the orbit 16 points after it passes through that standstill, where
+// the transfer's own error leaves its trivial multiplier 8e-5 off (CVODE,
+// carried across by the same transfer, agrees per segment); the orbit 8
+// before it has it 4e-7 off. Their other four are below 1e-13 on both
+// sides: no jump, and the trivial ones are not compared (with them
+// compared, this read "the multipliers jump"). After the 76.46 s NSM the
+// through-stop orbits 1 to 64 points on do not refine (the stop path
+// corrects them 1e-5 to 7e-4 from rest), and the one 128 on does: the
+// search's bound is 256 points.
+TEST(CarOrbits, Gamma5PerturbedPathLabelledOrbitsAgreeOrReportTheirNeighboursLimit) {
+  OrbitStudyOptions so;
+  so.from = 460.0;
+  so.to = 470.0;
+  so.steady.seeds = 2;
+  so.periodic.ds *= 0.9;
+  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), 5.0 * M_PI / 180.0, so);
+  int agreed = 0, limits = 0;
+  for (const LabelledOrbit& lo : r.labelled) {
+    ASSERT_TRUE(lo.checked);
+    EXPECT_TRUE(lo.check.agree || lo.one_sided_limit) << lo.label << " " << lo.message;
+    agreed += lo.check.agree;
+    if (lo.check.agree) {
+      EXPECT_TRUE(lo.neighbours.empty());
+      EXPECT_FALSE(lo.one_sided_limit);
+      continue;
+    }
+    ++limits;
+    SCOPED_TRACE(lo.message);
+    EXPECT_EQ(lo.label, "NSM");
+    EXPECT_FALSE(lo.check.limitation.empty());
+    ASSERT_EQ(lo.neighbours.size(), 2);
+    for (const NeighbourCheck& n : lo.neighbours) EXPECT_TRUE(n.check.agree) << n.check.message;
+    const OneSidedMultipliers& os = lo.one_sided;
+    EXPECT_TRUE(os.agree);
+    EXPECT_LE(os.difference, 1e-6);
+    ASSERT_EQ(lo.point.multipliers.size(), 5);
+    EXPECT_EQ(lo.point.multipliers, os.limit.multipliers);
+    EXPECT_LT(std::abs(lo.point.multipliers[os.limit.trivial_index] - 1.0), 1e-3);
+    for (int i = 0; i < 5; ++i) {
+      if (i != os.limit.trivial_index) {
+        EXPECT_LT(std::abs(lo.point.multipliers[i]), 1e-6);
+      }
+    }
+    EXPECT_TRUE(lo.point.stable);
+    const auto trivial_off = [](const NeighbourCheck& n) {
+      return std::abs(n.check.segment_deflated_collocation[0] - 1.0);
+    };
+    ASSERT_EQ(lo.neighbours[0].check.segment_deflated_collocation.size(), 5);
+    ASSERT_EQ(lo.neighbours[1].check.segment_deflated_collocation.size(), 5);
+    const double off_before = trivial_off(lo.neighbours[0]), off_after = trivial_off(lo.neighbours[1]);
+    EXPECT_DOUBLE_EQ(lo.point.trivial_distance, std::max(off_before, off_after));
+    if (lo.point.period > 78.0) {
+      // The trivial ones differ by far more than the tolerance (8e-5
+      // measured), the others not.
+      EXPECT_GT(std::abs(off_before - off_after), 1e-5);
+      EXPECT_LT(lo.point.trivial_distance, 1e-3);
+    } else {
+      EXPECT_EQ(lo.neighbours[0].points, -64);
+      EXPECT_GT(lo.neighbours[1].points, 64);
+      EXPECT_LT(lo.point.trivial_distance, 1e-6);
+    }
+  }
+  EXPECT_EQ(limits, 2);
+  EXPECT_EQ(agreed + limits, static_cast<int>(r.labelled.size()));
 }
 
 // The 5 deg end point (530 N m) passes through the car's full stop: v,

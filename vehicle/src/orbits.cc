@@ -348,17 +348,21 @@ void TakeDeflatedPerSegment(const MonodromyCheck& c, const PeriodicOptions& po, 
 }
 
 // The nearest of the branch's orbits on one side of points[index] (side
-// -1: before it, +1: after it; 1, 2, 4, ..., 64 points away) that Refine
+// -1: before it, +1: after it; 1, 2, 4, ..., 256 points away) that Refine
 // refines (on ntst to max_ntst intervals, the constraints tried in order):
 // *points says where (signed). On the car's NSM at T = 78.84 s, 5 deg, the
 // orbits 1, 2, 4 and 8 points before it (T = 78.848 to 78.944 s on the
 // branch's 80 intervals) do not correct on 240 intervals, and the one 16
-// before it (T = 79.25 s) refines to 1920.
+// before it (T = 79.25 s) refines to 1920. After the NSM at T = 76.46 s,
+// on the path with the first step 0.9 times the default, the through-stop
+// orbits 1 to 64 points after it pass 1e-5 to 7e-4 from rest where the stop
+// path corrects them (not refined), and the one 128 after it (T = 75.89 s)
+// refines (256 is the bound; 64 was, and left that NSM one side only).
 bool NearestRefined(const VectorField& vf, const PeriodicBranch& br, int index, int side, int ntst,
                     int max_ntst, double trivial_goal,
                     const std::vector<OrbitConstraint>& constraints, const PeriodicOptions& po,
                     OrbitPoint* out, int* points) {
-  for (int b = 1; b <= 64; b *= 2) {
+  for (int b = 1; b <= 256; b *= 2) {
     const int j = index + side * b;
     if (j < 0 || j >= static_cast<int>(br.points.size())) break;
     const PeriodicOrbit& o = br.points[j].orbit;

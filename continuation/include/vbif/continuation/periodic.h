@@ -501,14 +501,17 @@ MonodromyCheck CheckMonodromy(const VectorField& vf, const PeriodicOrbit& orbit,
 // the point's multipliers as a limit, and otherwise the multipliers jump
 // there.
 struct OneSidedMultipliers {
-  // Both sides given, of the same size, and within tol of each other.
+  // Both sides given, of the same size, and their non-trivial multipliers
+  // within tol of each other.
   bool agree = false;
-  // The largest difference between the two sides' multipliers, relative to
-  // max(1, |mu|): the trivial ones with each other, the others matched
-  // greedily (inf where a side is missing or the sizes differ).
+  // The largest difference between the two sides' non-trivial multipliers
+  // (matched greedily), relative to max(1, |mu|); inf where a side is
+  // missing or the sizes differ. The trivial ones are not compared: 1 on
+  // both sides, their distance from 1 is each side's error.
   double difference = std::numeric_limits<double>::infinity();
   // Where they agree: the matched pairs' means, classified
-  // (ClassifyDeflatedMultipliers, the trivial one tracked); else not ok.
+  // (ClassifyDeflatedMultipliers, the trivial one tracked), with the
+  // larger of the two sides' trivial distances; else not ok.
   FloquetResult limit;
   std::string message;
 };

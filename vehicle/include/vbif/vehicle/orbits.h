@@ -115,7 +115,7 @@ struct LabelledOrbit {
   // (check.limitation is not empty: the orbit touches a point where the
   // field is not Lipschitz, or is not resolved) and does not agree: on each
   // side of it, the nearest orbit on the branch that refines (1, 2, 4, ...,
-  // 64 points away), refined like the labelled orbits, with its own check;
+  // 256 points away), refined like the labelled orbits, with its own check;
   // the one before it first (where one refines). On the car's NSM at
   // T = 76.46 s, 5 deg (between the front wheel's standstill and the car's
   // full stop) the multipliers deflated per segment agree to 1.6e-6 and
