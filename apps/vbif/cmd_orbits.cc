@@ -269,11 +269,12 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       j["one_sided"] = {{"agree", lo.one_sided.agree},
                         {"difference", Jnum(lo.one_sided.difference)},
                         {"multipliers", Mults(lo.one_sided.limit.multipliers)},
-                        {"n_unstable", lo.one_sided.limit.n_unstable},
+                        {"n_unstable", lo.one_sided.agree ? nlohmann::json(lo.one_sided.limit.n_unstable)
+                                                          : nlohmann::json(nullptr)},
                         {"message", lo.one_sided.message}};
     }
     // The labelled orbit's multipliers are the limit of its neighbours'.
-    j["multipliers_one_sided_limit"] = lo.one_sided_limit;
+    j["multipliers_one_sided_limit"] = lo.one_sided_limit();
     if (lo.point.orbit.profile.cols() > 0) {
       WriteFileAtomic(out + "/" + name + ".csv", OrbitProfileCsv(vf, lo.point.orbit, columns));
       j["profile"] = name + ".csv";
@@ -372,7 +373,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     // Where the trivial multiplier is lost the plain stability is not
     // known: said so, with the branch's estimate where settled.
     std::string stability = lo.point.stable ? "stable" : "unstable";
-    if (lo.one_sided_limit) stability += " (the limit of its neighbours' multipliers)";
+    if (lo.one_sided_limit()) stability += " (the limit of its neighbours' multipliers)";
     if (!lo.point.multipliers_reliable) {
       std::ostringstream st;
       st.precision(3);
@@ -404,7 +405,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     if (!lo.checked) continue;
     ++checked;
     agreed += lo.check.agree;
-    limits += !lo.check.agree && lo.one_sided_limit;
+    limits += !lo.check.agree && lo.one_sided_limit();
   }
   if (checked > 0)
     Print(os,

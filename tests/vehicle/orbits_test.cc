@@ -1164,7 +1164,7 @@ TEST(CarOrbits, Gamma5SteepSegmentOrbitsAgreePerSegmentOrSayWhyNot) {
       const OneSidedMultipliers& os = lo.one_sided;
       EXPECT_TRUE(os.agree) << os.message;
       EXPECT_LE(os.difference, 1e-6) << os.message;
-      ASSERT_TRUE(lo.one_sided_limit) << lo.message;
+      ASSERT_TRUE(lo.one_sided_limit()) << lo.message;
       ASSERT_EQ(lo.point.multipliers.size(), 5);
       EXPECT_EQ(lo.point.multipliers, os.limit.multipliers);
       EXPECT_EQ(os.limit.trivial_index, 0);
@@ -1211,11 +1211,11 @@ TEST(CarOrbits, Gamma5PerturbedPathLabelledOrbitsAgreeOrReportTheirNeighboursLim
   int agreed = 0, limits = 0;
   for (const LabelledOrbit& lo : r.labelled) {
     ASSERT_TRUE(lo.checked);
-    EXPECT_TRUE(lo.check.agree || lo.one_sided_limit) << lo.label << " " << lo.message;
+    EXPECT_TRUE(lo.check.agree || lo.one_sided_limit()) << lo.label << " " << lo.message;
     agreed += lo.check.agree;
     if (lo.check.agree) {
       EXPECT_TRUE(lo.neighbours.empty());
-      EXPECT_FALSE(lo.one_sided_limit);
+      EXPECT_FALSE(lo.one_sided_limit());
       continue;
     }
     ++limits;

@@ -338,13 +338,17 @@ bool Refine(const VectorField& vf, const PeriodicOrbit& start, int ntst, int max
 // strongly non-normal product), the collocation's multipliers deflated per
 // segment are the ones CVODE confirms: *p reports those, with their
 // stability.
-void TakeDeflatedPerSegment(const MonodromyCheck& c, const PeriodicOptions& po, OrbitPoint* p) {
-  const FloquetResult d = ClassifyDeflatedMultipliers(c.segment_deflated_collocation, po.tol_stability);
+// p's multipliers, trivial distance and stability from d.
+void TakeMultipliers(const FloquetResult& d, const PeriodicOptions& po, OrbitPoint* p) {
   p->multipliers = d.multipliers;
   p->trivial_distance = d.trivial_distance;
   p->n_unstable = d.n_unstable;
   p->stable = d.n_unstable == 0;
   p->multipliers_reliable = d.trivial_distance <= po.trivial_tol;
+}
+
+void TakeDeflatedPerSegment(const MonodromyCheck& c, const PeriodicOptions& po, OrbitPoint* p) {
+  TakeMultipliers(ClassifyDeflatedMultipliers(c.segment_deflated_collocation, po.tol_stability), po, p);
 }
 
 // The nearest of the branch's orbits on one side of points[index] (side
@@ -716,11 +720,7 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         << " of |f| there): the trivial one off by " << sr.floquet.trivial_distance
         << " (without them " << mult.plain.trivial_distance << ")";
       lo.message = lo.message.empty() ? m.str() : lo.message + "; " + m.str();
-      lo.point.multipliers = sr.floquet.multipliers;
-      lo.point.trivial_distance = sr.floquet.trivial_distance;
-      lo.point.n_unstable = sr.floquet.n_unstable;
-      lo.point.stable = sr.floquet.n_unstable == 0;
-      lo.point.multipliers_reliable = sr.floquet.trivial_distance <= po.trivial_tol;
+      TakeMultipliers(sr.floquet, po, &lo.point);
       lo.saltated = true;
     }
     if (lo.point.switching_max.size() >= 2) {
@@ -773,15 +773,7 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
                                              ? n.check.segment_deflated_collocation
                                              : n.check.deflated_collocation;
         lo.one_sided = CompareOneSided(side[0], side[1], options.monodromy_tol, po.tol_stability);
-        const FloquetResult& lim = lo.one_sided.limit;
-        if (lo.one_sided.agree && lim.ok) {
-          lo.one_sided_limit = true;
-          lo.point.multipliers = lim.multipliers;
-          lo.point.trivial_distance = lim.trivial_distance;
-          lo.point.n_unstable = lim.n_unstable;
-          lo.point.stable = lim.n_unstable == 0;
-          lo.point.multipliers_reliable = lim.trivial_distance <= po.trivial_tol;
-        }
+        if (lo.one_sided_limit()) TakeMultipliers(lo.one_sided.limit, po, &lo.point);
         const std::string m = "one-sided: " + lo.one_sided.message;
         lo.message = lo.message.empty() ? m : lo.message + "; " + m;
       }

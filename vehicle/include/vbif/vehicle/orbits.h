@@ -118,17 +118,17 @@ struct LabelledOrbit {
   // 256 points away), refined like the labelled orbits, with its own check;
   // the one before it first (where one refines). On the car's NSM at
   // T = 76.46 s, 5 deg (between the front wheel's standstill and the car's
-  // full stop) the multipliers deflated per segment agree to 1.6e-6 and
-  // 1.7e-8 either side, the factors not (README). (The NSM at T = 78.84 s
+  // full stop) both agree per segment, with the transfer across the
+  // standstill (factors 1.5e-8 and 2.3e-7 apart). (The NSM at T = 78.84 s
   // refines from its neighbour and agrees: refined_from.)
   std::vector<NeighbourCheck> neighbours;
   // With neighbours: their multipliers as CVODE confirms them, compared
   // (CompareOneSided, to monodromy_tol). Where they agree, point's
   // multipliers, trivial distance and stability are their limit
-  // (one_sided_limit): on the NSM at T = 76.46 s both sides are superstable,
-  // 1 and four below 1e-13, and so is the limit.
+  // (one_sided_limit()): on the NSM at T = 76.46 s both sides are
+  // superstable, 1 and four below 1e-13, and so is the limit.
   OneSidedMultipliers one_sided;
-  bool one_sided_limit = false;
+  bool one_sided_limit() const { return one_sided.agree && one_sided.limit.ok; }
   // point's multipliers are the check's segment_deflated_collocation
   // (ContinueOrbits5 reports those where the check agrees per shooting
   // segment only), not the branch's plain ones.
