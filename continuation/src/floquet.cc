@@ -645,11 +645,14 @@ namespace {
 // The largest distance between the multipliers of a and their greedy
 // nearest matches in b, relative to max(1, |mu|) (inf for a non-finite one,
 // empty sets or sets of unequal size); *worst_at (if not null) the
-// multiplier of a where it is.
+// multiplier of a where it is; *match (if not null) the index in b of each
+// one's match.
 double MatchedDifference(const VectorXcd& a, const VectorXcd& b,
-                         std::complex<double>* worst_at = nullptr) {
+                         std::complex<double>* worst_at = nullptr,
+                         std::vector<int>* match = nullptr) {
   const int n = static_cast<int>(a.size());
   if (n == 0 || b.size() != n) return std::numeric_limits<double>::infinity();
+  if (match) match->assign(n, -1);
   std::vector<bool> used(n, false);
   double worst = 0.0;
   for (int i = 0; i < n; ++i) {
@@ -659,6 +662,7 @@ double MatchedDifference(const VectorXcd& a, const VectorXcd& b,
       if (!used[j] && std::abs(a[i] - b[j]) < bd) bd = std::abs(a[i] - b[j]), bj = j;
     if (bj < 0) return std::numeric_limits<double>::infinity();  // non-finite: no match
     used[bj] = true;
+    if (match) (*match)[i] = bj;
     const double rel = bd / std::max(1.0, std::abs(a[i]));
     if (rel >= worst) {
       worst = rel;
@@ -1622,22 +1626,13 @@ OneSidedMultipliers CompareOneSided(const VectorXcd& before, const VectorXcd& af
   // are below 1e-13 on both sides): it is not compared, and the limit's
   // trivial distance is the larger of the two. The others are matched
   // greedily, as the check matches the collocation's with CVODE's.
-  const auto rel = [](std::complex<double> a, std::complex<double> b) {
-    return std::abs(a - b) / std::max(1.0, std::abs(a));
-  };
+  std::vector<int> match;
+  const double worst =
+      MatchedDifference(before.tail(n - 1), after.tail(n - 1), nullptr, &match);
   VectorXcd mean(n);
   mean[0] = 0.5 * (before[0] + after[0]);
-  double worst = n > 1 ? 0.0 : std::numeric_limits<double>::infinity();
-  std::vector<bool> used(n, false);
-  for (int i = 1; i < n; ++i) {
-    int bj = -1;
-    for (int j = 1; j < n; ++j)
-      if (!used[j] && (bj < 0 || std::abs(before[i] - after[j]) < std::abs(before[i] - after[bj])))
-        bj = j;
-    used[bj] = true;
-    mean[i] = 0.5 * (before[i] + after[bj]);
-    worst = std::max(worst, rel(before[i], after[bj]));
-  }
+  for (int i = 1; i < n && std::isfinite(worst); ++i)
+    mean[i] = 0.5 * (before[i] + after[1 + match[i - 1]]);
   const double triv_before = std::abs(before[0] - 1.0), triv_after = std::abs(after[0] - 1.0);
   r.difference = worst;
   r.agree = worst <= tol;
