@@ -1316,10 +1316,23 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   }
   c.limitation = lim.str();
   std::ostringstream msg;
-  msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
-      << ", multiplier difference " << c.multiplier_difference << ", with the trivial one deflated "
-      << c.deflated_difference << " (tol " << tol << "), CVODE closure " << c.closure;
-  if (c.segments > 1) {
+  if (c.agree_per_segment) {
+    // Agreeing only segment by segment: that comparison first, then the
+    // whole orbit's products, which an ill-conditioned product (multipliers
+    // spread over many decades) makes differ (they are not the verdict).
+    msg << "agree per segment: factors " << c.segment_difference
+        << ", multipliers with the trivial one deflated per segment " << c.segment_deflated_difference
+        << " (tol " << tol << ", multiple shooting, " << c.segments << " segments" << left_before
+        << "); the products over the whole orbit differ by more (matrix difference "
+        << c.matrix_difference << ", multiplier difference " << c.multiplier_difference
+        << ", with the trivial one deflated " << c.deflated_difference << "), CVODE closure "
+        << c.closure;
+  } else {
+    msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
+        << ", multiplier difference " << c.multiplier_difference << ", with the trivial one deflated "
+        << c.deflated_difference << " (tol " << tol << "), CVODE closure " << c.closure;
+  }
+  if (c.segments > 1 && !c.agree_per_segment) {
     msg << " (multiple shooting, " << c.segments << " segments" << left_before;
     if (!std::isnan(c.segment_difference))
       msg << "; per segment: factors " << c.segment_difference

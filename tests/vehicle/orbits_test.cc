@@ -288,6 +288,10 @@ TEST(CarOrbits, TheFrontTireGrazingOrbitIsAnIllConditionedProduct) {
   EXPECT_TRUE(front->check.agree_per_segment) << front->check.message;
   EXPECT_LE(front->check.segment_difference, 1e-6) << front->check.message;
   EXPECT_LE(front->check.segment_deflated_difference, 1e-6) << front->check.message;
+  // The check's message leads with the comparison that agrees, not with the
+  // assembled matrices' difference (which is above the tolerance here).
+  EXPECT_EQ(front->check.message.rfind("agree per segment: factors ", 0), 0u) << front->check.message;
+  EXPECT_EQ(g->check.message.rfind("agree: matrix difference ", 0), 0u) << g->check.message;
   EXPECT_TRUE(front->deflated_per_segment());
   ExpectReportsDeflatedPerSegment(*front);
   ASSERT_EQ(front->point.multipliers.size(), 5);
