@@ -220,15 +220,19 @@ VBIF_KERNEL bool FactorRows(double* a, int ld, int npiv, int rows, int* perm) {
 void ForwardRows(const double* a, int ld, int npiv, int rows, const int* perm, double* y) {
   // Rows were swapped whole, so the multipliers are in the final row
   // order: all exchanges first, then the unit lower triangle (the same
-  // operations, in the same order, as eliminating y alongside).
+  // operations, in the same order, as eliminating y alongside), row by row:
+  // y[r] -= a[r][c] y[c] for c = 0, 1, ... as the elimination subtracts
+  // them, each y[c] (c < r) final by then. Along the contiguous row, with
+  // no test of the multiplier (a zero one subtracts an exact zero: the same
+  // value for finite y).
   for (int c = 0; c < npiv; ++c)
     if (perm[c] != c) std::swap(y[c], y[perm[c]]);
-  for (int c = 0; c < npiv; ++c) {
-    const double yc = y[c];
-    for (int r = c + 1; r < rows; ++r) {
-      const double fac = a[r * ld + c];
-      if (fac != 0.0) y[r] -= fac * yc;
-    }
+  for (int r = 1; r < rows; ++r) {
+    const double* ar = a + r * ld;
+    const int cmax = std::min(r, npiv);
+    double s = y[r];
+    for (int c = 0; c < cmax; ++c) s -= ar[c] * y[c];
+    y[r] = s;
   }
 }
 
@@ -1041,26 +1045,38 @@ Eigen::MatrixXd CollocationSystem::EigenFunction(const Eigen::VectorXd& v0, doub
 
 void CollocationSystem::IntegralRow(const Eigen::VectorXd& v, bool derivative,
                                     Eigen::VectorXd* out) const {
-  const int n = n_, m = ncol_;
-  out->setZero(n * nodes_);
+  const int m = ncol_;
+  out->setZero(n_ * nodes_);
   double* row = out->data();
-  // u and u' at the point (the workspace BackSubstitute also uses).
-  back_work_.resize(std::max<Eigen::Index>(back_work_.size(), 2 * n));
-  double* pv = back_work_.data();
-  double* pd = back_work_.data() + n;
-  for (int j = 0; j < ntst_; ++j) {
-    const double h = mesh_[j + 1] - mesh_[j];
-    for (int k = 0; k < m; ++k) {
-      PointValues(v.data() + j * m * n, k, h, pv, pd);
-      const double* w = derivative ? pd : pv;
-      const double wk = h * basis_.weights[k];
-      for (int i = 0; i <= m; ++i) {
-        const double c = wk * basis_.l(k, i);
-        double* r = row + (j * m + i) * n;
-        for (int a = 0; a < n; ++a) r[a] += c * w[a];
+  // v or v' at the point (PointValues' sums, of the one needed: the same
+  // operations), in a local array for the unrolled sizes, else in the
+  // workspace BackSubstitute also uses.
+  back_work_.resize(std::max<Eigen::Index>(back_work_.size(), n_));
+  WithDim(n_, [&]<int NT>() {
+    const int n = NT > 0 ? NT : n_;
+    double local[NT > 0 ? NT : 1];
+    double* __restrict w = NT > 0 ? local : back_work_.data();
+    for (int j = 0; j < ntst_; ++j) {
+      const double h = mesh_[j + 1] - mesh_[j];
+      const double inv_h = 1.0 / h;
+      const double* __restrict nodes = v.data() + j * m * n;
+      for (int k = 0; k < m; ++k) {
+        const double* __restrict lk = lk_.data() + k * (m + 1);
+        const double* __restrict b = derivative ? dk_.data() + k * (m + 1) : lk;
+        for (int a = 0; a < n; ++a) {
+          double s = nodes[a] * b[0];
+          for (int i = 1; i <= m; ++i) s += nodes[i * n + a] * b[i];
+          w[a] = derivative ? s * inv_h : s;
+        }
+        const double wk = h * basis_.weights[k];
+        for (int i = 0; i <= m; ++i) {
+          const double c = wk * lk[i];
+          double* __restrict r = row + (j * m + i) * n;
+          for (int a = 0; a < n; ++a) r[a] += c * w[a];
+        }
       }
     }
-  }
+  });
 }
 
 }  // namespace vbif
