@@ -1693,6 +1693,79 @@ TEST_F(RosslerTest, MeshEquidistributionAndOrbitOnMesh) {
   EXPECT_EQ(on.profile.col(on.profile.cols() - 1), full.profile.col(full.profile.cols() - 1));
 }
 
+// x' = -p x in N dimensions: IntegralRow's tests (N = 5 takes the
+// kernels unrolled for n <= 5, N = 6 the general one).
+template <int N>
+struct DecayN {
+  static constexpr int kDim = N, kNumParams = 1, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const {
+    std::vector<VariableInfo> v;
+    for (int i = 0; i < N; ++i) v.push_back({"x" + std::to_string(i), "1", ""});
+    return v;
+  }
+  std::vector<VariableInfo> Params() const { return {{"p", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, N>& x, const Vec<T, 1>& p, Vec<T, N>* dx) const {
+    for (int i = 0; i < N; ++i) (*dx)[i] = -p[0] * x[i];
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, N>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
+};
+
+// IntegralRow(v) . a is the collocation quadrature of int_0^1 <a, v> dtau
+// (with derivative, <a, v'>). For profiles linear in tau (exact at the
+// equidistant nodes) the integrand is quadratic, which Gauss-Legendre with
+// ncol = 3 points (exact to degree 5) and Radau IIA (degree 4) integrate
+// exactly: the closed form to roundoff (1e-13 on values of order 1), on a
+// non-uniform mesh, for n = 5 and n = 6.
+template <int N>
+void CheckIntegralRow(CollocationPoints points) {
+  const VectorField vf = MakeVectorField(DecayN<N>{});
+  Eigen::VectorXd mesh(6);
+  mesh << 0.0, 0.1, 0.35, 0.5, 0.8, 1.0;
+  const int ncol = 3;
+  CollocationSystem sys(vf, 0, mesh, ncol, points);
+  const int nodes = 5 * ncol + 1;
+  VectorXd v(N * nodes), a(N * nodes);
+  Eigen::VectorXd cv(N), dv(N), ca(N), da(N);
+  for (int q = 0; q < N; ++q) {
+    cv[q] = 0.3 + 0.1 * q, dv[q] = 1.0 - 0.25 * q, ca[q] = -0.7 + 0.2 * q, da[q] = 0.5 + 0.05 * q;
+  }
+  for (int j = 0; j < 5; ++j)
+    for (int i = 0; i < ncol; ++i) {
+      const double tau = mesh[j] + (mesh[j + 1] - mesh[j]) * i / ncol;
+      for (int q = 0; q < N; ++q) {
+        v[(j * ncol + i) * N + q] = cv[q] + dv[q] * tau;
+        a[(j * ncol + i) * N + q] = ca[q] + da[q] * tau;
+      }
+    }
+  for (int q = 0; q < N; ++q) {
+    v[(nodes - 1) * N + q] = cv[q] + dv[q];
+    a[(nodes - 1) * N + q] = ca[q] + da[q];
+  }
+  double value = 0.0, derivative = 0.0;
+  for (int q = 0; q < N; ++q) {
+    // int_0^1 (ca + da t)(cv + dv t) dt and int_0^1 (ca + da t) dv dt.
+    value += ca[q] * cv[q] + (ca[q] * dv[q] + da[q] * cv[q]) / 2.0 + da[q] * dv[q] / 3.0;
+    derivative += (ca[q] + da[q] / 2.0) * dv[q];
+  }
+  VectorXd row;
+  sys.IntegralRow(v, false, &row);
+  ASSERT_EQ(row.size(), N * nodes);
+  EXPECT_NEAR(row.dot(a), value, 1e-13) << "n = " << N << ", " << ToString(points);
+  sys.IntegralRow(v, true, &row);
+  EXPECT_NEAR(row.dot(a), derivative, 1e-13) << "n = " << N << ", " << ToString(points);
+}
+
+TEST(CollocationSystem, IntegralRowIsTheQuadratureOfTheInnerProduct) {
+  CheckIntegralRow<5>(CollocationPoints::kGauss);
+  CheckIntegralRow<6>(CollocationPoints::kGauss);
+  CheckIntegralRow<5>(CollocationPoints::kRadau);
+  CheckIntegralRow<6>(CollocationPoints::kRadau);
+}
+
 // One factorisation serves solves with other border rows and right-hand
 // sides (Factor / Solve / UpdateResidual): each gives bit for bit what a
 // fresh system linearised at the same point gives, whether or not the border
