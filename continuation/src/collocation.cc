@@ -507,10 +507,25 @@ PeriodicOrbit CollocationSystem::Unpack(const Eigen::VectorXd& u,
 
 namespace {
 
-// u(z_k) and u'(z_k) h on one interval from its m + 1 nodes (n states
-// each, node-major) and point k's basis values lk, dk: each state's sums in
-// node order, accumulated in a register. NT > 0: n = NT at compile time
+// x[a] = sum_i nodes[i n + a] b[i] over an interval's m + 1 nodes (n
+// states each, node-major) with basis values b: each state's sum in node
+// order, accumulated in a register. NT > 0: n = NT at compile time
 // (unrolled), 0: n at run time.
+template <int NT>
+void NodeSums(const double* __restrict nodes, int n_run, int m, const double* __restrict b,
+              double* __restrict x) {
+  const int n = NT > 0 ? NT : n_run;
+  for (int a = 0; a < n; ++a) {
+    double s = nodes[a] * b[0];
+    for (int i = 1; i <= m; ++i) s += nodes[i * n + a] * b[i];
+    x[a] = s;
+  }
+}
+
+// u(z_k) and u'(z_k) on one interval from its nodes and point k's basis
+// values lk, dk: NodeSums of both in one loop (the same sums; fused, as
+// the linearisation needs both: two passes took 40 % more instructions), the
+// derivative's times inv_h = 1 / h.
 template <int NT>
 void PointSums(const double* __restrict nodes, int n_run, int m, const double* __restrict lk,
                const double* __restrict dk, double inv_h, double* __restrict x,
@@ -1048,9 +1063,9 @@ void CollocationSystem::IntegralRow(const Eigen::VectorXd& v, bool derivative,
   const int m = ncol_;
   out->setZero(n_ * nodes_);
   double* row = out->data();
-  // v or v' at the point (PointValues' sums, of the one needed: the same
-  // operations), in a local array for the unrolled sizes, else in the
-  // workspace BackSubstitute also uses.
+  // v or v' at the point (NodeSums: PointSums' sums, of the one needed),
+  // in a local array for the unrolled sizes, else in the workspace
+  // BackSubstitute also uses.
   back_work_.resize(std::max<Eigen::Index>(back_work_.size(), n_));
   WithDim(n_, [&]<int NT>() {
     const int n = NT > 0 ? NT : n_;
@@ -1063,11 +1078,9 @@ void CollocationSystem::IntegralRow(const Eigen::VectorXd& v, bool derivative,
       for (int k = 0; k < m; ++k) {
         const double* __restrict lk = lk_.data() + k * (m + 1);
         const double* __restrict b = derivative ? dk_.data() + k * (m + 1) : lk;
-        for (int a = 0; a < n; ++a) {
-          double s = nodes[a] * b[0];
-          for (int i = 1; i <= m; ++i) s += nodes[i * n + a] * b[i];
-          w[a] = derivative ? s * inv_h : s;
-        }
+        NodeSums<NT>(nodes, n, m, b, w);
+        if (derivative)
+          for (int a = 0; a < n; ++a) w[a] *= inv_h;
         const double wk = h * basis_.weights[k];
         for (int i = 0; i <= m; ++i) {
           const double c = wk * lk[i];
