@@ -12,7 +12,7 @@
 // machine the CPU times are the figures to compare.
 //
 //   bench_orbits_car [gamma_deg = 10] [max_steps = 3000] [chord] [no-estimate] [gauss]
-//                    [tangent] [target=N] [threads=N]
+//                    [tangent] [target=N] [threads=N] [repeat=N]
 //
 // With "chord", the corrector is the chord iteration (PeriodicOptions::chord)
 // instead of Newton; with "no-estimate", Newton does not stop by its error
@@ -25,6 +25,12 @@
 // collocation system's intervals
 // (PeriodicOptions::threads, default 1: the branch is the same bit for bit,
 // the wall time is what changes, and the CPU time counts all threads).
+// With repeat=N (default 1) the continuation is run N times (the same
+// branch each time) and the time per step of each run is printed with their
+// minimum and median: on a shared VM whose other tenants slow a run by up
+// to 2x from one minute to the next, the minimum is the machine's speed
+// and the median the typical one.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -32,6 +38,7 @@
 #include <cstdlib>
 #include <numbers>
 #include <string>
+#include <vector>
 
 #include "vbif/continuation/hopf.h"
 #include "vbif/continuation/periodic.h"
@@ -45,7 +52,7 @@ int main(int argc, char** argv) {
   const double gamma_deg = argc > 1 ? std::atof(argv[1]) : 10.0;
   const int max_steps = argc > 2 ? std::atoi(argv[2]) : 3000;
   bool chord = false, no_estimate = false, gauss = false, tangent = false;
-  int threads = 1, target = 0;
+  int threads = 1, target = 0, repeat = 1;
   for (int i = 3; i < argc; ++i) {
     if (std::string(argv[i]).rfind("threads=", 0) == 0) threads = std::atoi(argv[i] + 8);
     chord = chord || std::string(argv[i]) == "chord";
@@ -53,6 +60,11 @@ int main(int argc, char** argv) {
     gauss = gauss || std::string(argv[i]) == "gauss";
     tangent = tangent || std::string(argv[i]) == "tangent";
     if (std::string(argv[i]).rfind("target=", 0) == 0) target = std::atoi(argv[i] + 7);
+    if (std::string(argv[i]).rfind("repeat=", 0) == 0) repeat = std::atoi(argv[i] + 7);
+  }
+  if (repeat < 1 || repeat > 100) {
+    std::fprintf(stderr, "repeat must lie in [1, 100]\n");
+    return 2;
   }
   const double gamma = gamma_deg * std::numbers::pi / 180.0;
   const vehicle::SingleTrack5 car;
@@ -91,6 +103,18 @@ int main(int argc, char** argv) {
   const PeriodicResult r = ContinueOrbitsFromHopf(vf, h, o);
   const double total = std::chrono::duration<double>(Clock::now() - t0).count();
   const double cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
+  std::vector<double> per_step{r.diagnostics.steps > 0 ? 1e3 * total / r.diagnostics.steps : NAN};
+  for (int k = 1; k < repeat; ++k) {
+    const auto t = Clock::now();
+    const PeriodicResult again = ContinueOrbitsFromHopf(vf, h, o);
+    const double s = std::chrono::duration<double>(Clock::now() - t).count();
+    if (again.diagnostics.steps != r.diagnostics.steps) {
+      std::printf("repeat %d took %d steps, the first %d\n", k, again.diagnostics.steps,
+                  r.diagnostics.steps);
+      return 1;
+    }
+    per_step.push_back(1e3 * s / again.diagnostics.steps);
+  }
   const PeriodicDiagnostics& d = r.diagnostics;
   // Floquet multipliers alone, on every stored orbit of the branch.
   int n_floquet = 0;
@@ -124,6 +148,15 @@ int main(int argc, char** argv) {
               "Floquet within it %.3f s wall\n",
               total, cpu, d.steps > 0 ? 1e3 * total / d.steps : NAN,
               d.steps > 0 ? 1e3 * cpu / d.steps : NAN, d.floquet_time);
+  if (repeat > 1) {
+    std::printf("  %d runs, ms/step wall:", repeat);
+    for (double v : per_step) std::printf(" %.2f", v);
+    std::vector<double> sorted = per_step;
+    std::sort(sorted.begin(), sorted.end());
+    const size_t mid = sorted.size() / 2;
+    const double median = sorted.size() % 2 ? sorted[mid] : 0.5 * (sorted[mid - 1] + sorted[mid]);
+    std::printf("; minimum %.2f, median %.2f ms/step\n", sorted.front(), median);
+  }
   std::printf("  Floquet multipliers alone: %d orbits, %.3f s wall, %.3f s CPU, %.2f ms/orbit CPU\n",
               n_floquet, floquet_s, floquet_cpu, n_floquet > 0 ? 1e3 * floquet_cpu / n_floquet : NAN);
   // After the continuation (as the study runs them): the stability where the
