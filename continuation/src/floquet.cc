@@ -1189,7 +1189,7 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
                             ? (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
                                   std::max(1.0, m.cwiseAbs().maxCoeff())
                             : std::numeric_limits<double>::infinity();
-  std::complex<double> worst_at = 1.0;
+  std::complex<double> worst_at = 1.0, deflated_worst_at = 1.0;
   c.multiplier_difference =
       MatchedDifference(c.collocation.multipliers, c.integration.multipliers, &worst_at);
   {
@@ -1199,7 +1199,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       c.deflated_collocation = DeflatedMultipliers(c.collocation.monodromy, f0);
       c.deflated_integration = DeflatedMultipliers(m, f0);
     }
-    c.deflated_difference = MatchedDifference(c.deflated_collocation, c.deflated_integration);
+    c.deflated_difference =
+        MatchedDifference(c.deflated_collocation, c.deflated_integration, &deflated_worst_at);
   }
   c.agree = c.matrix_difference <= tol &&
             (c.multiplier_difference <= tol || c.deflated_difference <= tol);
@@ -1331,6 +1332,21 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
     msg << (c.agree ? "agree" : "DISAGREE") << ": matrix difference " << c.matrix_difference
         << ", multiplier difference " << c.multiplier_difference << ", with the trivial one deflated "
         << c.deflated_difference << " (tol " << tol << "), CVODE closure " << c.closure;
+  }
+  if (c.agree && !c.agree_per_segment && c.deflated_difference > tol &&
+      std::isfinite(c.deflated_difference)) {
+    // Agreeing plain but not deflated: next to a multiplier of modulus
+    // |M| (a strongly unstable orbit) the matrices' relative difference d is
+    // d |M| in absolute terms, which the deflated small multipliers (the
+    // trivial one's replacement among them) take whole.
+    const double m_max = std::max(1.0, m.cwiseAbs().maxCoeff());
+    const double abs_deflated = c.deflated_difference * std::max(1.0, std::abs(deflated_worst_at));
+    const double abs_matrix = c.matrix_difference * m_max;
+    msg << " (the deflated ones differ by " << abs_deflated << " at " << deflated_worst_at.real()
+        << (deflated_worst_at.imag() < 0.0 ? "-" : "+") << std::abs(deflated_worst_at.imag())
+        << "i: " << (abs_deflated <= abs_matrix ? "within" : "beyond")
+        << " the matrices' difference in absolute terms, " << abs_matrix << " with |M| up to "
+        << m_max << ")";
   }
   if (c.segments > 1 && !c.agree_per_segment) {
     msg << " (multiple shooting, " << c.segments << " segments" << left_before;

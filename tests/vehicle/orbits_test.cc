@@ -326,6 +326,33 @@ const OrbitStudyResult& Study15() {
   return r;
 }
 
+// The rear tire's grazing orbit at 10 deg (NSM at 488.5133 N m, T = 39.6 s)
+// is strongly unstable (a multiplier near -2.8e10): its plain multipliers
+// agree with CVODE's to ~1e-7, while the deflated ones (the trivial
+// multiplier replaced by 10.05 against CVODE's 11.83) differ by 0.18. The
+// message says why: the matrices' relative difference ~1.4e-7 is ~1.8e4 in
+// absolute terms next to |M| ~ 1e11, which those small multipliers take
+// whole.
+TEST(CarOrbits, StronglyUnstableOrbitsDeflatedDifferenceIsExplained) {
+  const OrbitStudyResult& r = Study10();
+  const LabelledOrbit* rear = nullptr;
+  for (const LabelledOrbit& lo : r.labelled) {
+    if (lo.special_point < 0) continue;
+    const OrbitSpecialPoint& sp = r.branches[lo.branch].result.branch.special_points[lo.special_point];
+    if (sp.test_name == "graze_max:adhesion_rear") rear = &lo;
+  }
+  ASSERT_NE(rear, nullptr);
+  ASSERT_TRUE(rear->checked);
+  const MonodromyCheck& c = rear->check;
+  EXPECT_TRUE(c.agree) << c.message;
+  EXPECT_FALSE(c.agree_per_segment) << c.message;
+  EXPECT_LE(c.multiplier_difference, 1e-6) << c.message;
+  EXPECT_GT(c.deflated_difference, 1e-6) << c.message;
+  EXPECT_NE(c.message.find("(the deflated ones differ by "), std::string::npos) << c.message;
+  EXPECT_NE(c.message.find(": within the matrices' difference in absolute terms"), std::string::npos)
+      << c.message;
+}
+
 TEST(CarOrbits, FoldOfCyclesAtFifteenDegreesAgreesWithCvodeDeflated) {
   const OrbitStudyResult& r = Study15();
   const LabelledOrbit* lpc = nullptr;
