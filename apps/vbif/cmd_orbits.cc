@@ -386,9 +386,23 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
          << ")";
       stability = st.str();
     }
-    Print(os, "orbit %s (branch %d): Md = %.6f  T = %.5f  %s  tires: rear %s, front %s", lo.label.c_str(),
-          lo.branch + 1, lo.point.param, lo.point.period, stability.c_str(),
-          lo.rear_saturates ? "saturates" : "inside", lo.front_saturates ? "saturates" : "inside");
+    // A special point's orbit is re-solved at its period on the refined
+    // mesh: where that moves its Md in the digits shown, both are given.
+    std::string located;
+    if (lo.special_point >= 0 && lo.refined) {
+      const OrbitPoint& at =
+          res.branches[lo.branch].result.branch.special_points[lo.special_point].point;
+      if (std::abs(at.param - lo.point.param) >= 5e-7) {
+        char buf[160];
+        std::snprintf(buf, sizeof buf, " (on %d intervals; the branch located it at Md = %.6f on %d)",
+                      lo.point.orbit.ntst(), at.param, at.orbit.ntst());
+        located = buf;
+      }
+    }
+    Print(os, "orbit %s (branch %d): Md = %.6f%s  T = %.5f  %s  tires: rear %s, front %s",
+          lo.label.c_str(), lo.branch + 1, lo.point.param, located.c_str(), lo.point.period,
+          stability.c_str(), lo.rear_saturates ? "saturates" : "inside",
+          lo.front_saturates ? "saturates" : "inside");
     if (!lo.message.empty()) Print(os, "  %s", lo.message.c_str());
     if (lo.checked) Print(os, "  CVODE: %s", lo.check.message.c_str());
     for (const vehicle::NeighbourCheck& n : lo.neighbours)

@@ -62,6 +62,26 @@ TEST(OrbitsCli, SaysWhereAndWhyABranchStoppedShortOfTheRange) {
   std::filesystem::remove_all(dir);
 }
 
+// The command over the whole range: the NSM where the front wheel
+// first stops (graze_min:Omega_f) is located on the branch's 80 intervals
+// at Md = 543.95894 and its orbit re-solved at its period on 1920, where Md
+// is 543.95863 (6e-7 relative: the 80-interval discretisation's error); the
+// orbit's line gives both, and both Md are in run.json / special_points.json.
+TEST(OrbitsCli, GivesBothMdWhereTheRefinedOrbitMovesIt) {
+  const std::string dir = testing::TempDir() + "vbif_orbits_full_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  const RunResult r = Vbif("orbits --model 5dof --gamma-deg 10 --vary Md --from 480 --to 550 "
+                           "--ntst 80 --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("orbit NSM (branch 1): Md = 543.9586"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(" (on 1920 intervals; the branch located it at Md = 543.9589"),
+            std::string::npos)
+      << r.out;
+  // Only where it moves: the PD at 488.0890 is re-solved to the same digits.
+  EXPECT_NE(r.out.find("orbit PD (branch 1): Md = 488.089001  T ="), std::string::npos) << r.out;
+  std::filesystem::remove_all(dir);
+}
+
 TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   const std::string dir = testing::TempDir() + "vbif_orbits_cli_" + std::to_string(::getpid());
   std::filesystem::remove_all(dir);
