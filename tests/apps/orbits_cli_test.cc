@@ -66,7 +66,7 @@ TEST(OrbitsCli, SaysWhereAndWhyABranchStoppedShortOfTheRange) {
 // first stops (graze_min:Omega_f) is located on the branch's 80 intervals
 // at Md = 543.95894 and its orbit re-solved at its period on 1920, where Md
 // is 543.95863 (6e-7 relative: the 80-interval discretisation's error); the
-// orbit's line gives both, and both Md are in run.json / special_points.json.
+// orbit's line gives both, as special_points.json and run.json do.
 TEST(OrbitsCli, GivesBothMdWhereTheRefinedOrbitMovesIt) {
   const std::string dir = testing::TempDir() + "vbif_orbits_full_" + std::to_string(::getpid());
   std::filesystem::remove_all(dir);
@@ -79,6 +79,15 @@ TEST(OrbitsCli, GivesBothMdWhereTheRefinedOrbitMovesIt) {
       << r.out;
   // Only where it moves: the PD at 488.0890 is re-solved to the same digits.
   EXPECT_NE(r.out.find("orbit PD (branch 1): Md = 488.089001  T ="), std::string::npos) << r.out;
+  // The files carry the same two values (to 1e-5 N m, the digits above).
+  double located = 0.0, refined = 0.0;
+  for (const auto& p : nlohmann::json::parse(Slurp(dir + "/special_points.json")))
+    if (p["test"] == "graze_min:Omega_f") located = p["params"]["Md"].get<double>();
+  const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
+  for (const auto& lo : run["labelled"])
+    if (lo["label"] == "NSM" && lo["Md"].get<double>() > 540.0) refined = lo["Md"].get<double>();
+  EXPECT_NEAR(located, 543.95894, 1e-5);
+  EXPECT_NEAR(refined, 543.95863, 1e-5);
   std::filesystem::remove_all(dir);
 }
 
