@@ -642,6 +642,14 @@ int EstimateUnreliableStability(const VectorField& vf, PeriodicBranch* branch, i
 
 namespace {
 
+// z as "re+imi" / "re-imi" in os's precision (with real_bare, a real z as
+// "re" alone): the form of the messages' multipliers.
+std::ostream& WriteComplex(std::ostream& os, std::complex<double> z, bool real_bare = false) {
+  os << z.real();
+  if (!(real_bare && z.imag() == 0.0)) os << (z.imag() < 0.0 ? "-" : "+") << std::abs(z.imag()) << 'i';
+  return os;
+}
+
 // The largest distance between the multipliers of a and their greedy
 // nearest matches in b, relative to max(1, |mu|) (inf for a non-finite one,
 // empty sets or sets of unequal size); *worst_at (if not null) the
@@ -1185,9 +1193,11 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
   // (inf, not NaN, where an assembled matrix overflowed: the product of
   // the transfer matrices of the car's NSM at T = 76.46 s, gamma = 5 deg,
   // whose multipliers the product eigensolver still gives.)
+  // The matrices' difference relative to CVODE's largest entry (>= 1).
+  const double m_max = m.allFinite() ? std::max(1.0, m.cwiseAbs().maxCoeff())
+                                     : std::numeric_limits<double>::infinity();
   c.matrix_difference = c.collocation.monodromy.allFinite() && m.allFinite()
-                            ? (c.collocation.monodromy - m).cwiseAbs().maxCoeff() /
-                                  std::max(1.0, m.cwiseAbs().maxCoeff())
+                            ? (c.collocation.monodromy - m).cwiseAbs().maxCoeff() / m_max
                             : std::numeric_limits<double>::infinity();
   std::complex<double> worst_at = 1.0, deflated_worst_at = 1.0;
   c.multiplier_difference =
@@ -1281,9 +1291,8 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
       lim << "next to a fold of cycles the multiplier 1 is nearly double (a Jordan block), where a "
              "matrix difference d moves the multipliers by up to ~sqrt(d)";
     else
-      lim << "they differ most at " << worst_at.real() << (worst_at.imag() < 0.0 ? "-" : "+")
-          << std::abs(worst_at.imag())
-          << "i, an ill-conditioned eigenvalue of a far-from-normal monodromy (a matrix difference "
+      WriteComplex(lim << "they differ most at ", worst_at)
+          << ", an ill-conditioned eigenvalue of a far-from-normal monodromy (a matrix difference "
              "d moves it by up to the condition number x d, or ~d^(1/k) where k multipliers form a "
              "Jordan block)";
     if (c.largest_cluster > 1)
@@ -1339,12 +1348,10 @@ MonodromyCheck CheckMonodromyAt(const VectorField& vf, const PeriodicOrbit& orbi
     // |M| (a strongly unstable orbit) the matrices' relative difference d is
     // d |M| in absolute terms, which the deflated small multipliers (the
     // trivial one's replacement among them) take whole.
-    const double m_max = std::max(1.0, m.cwiseAbs().maxCoeff());
     const double abs_deflated = c.deflated_difference * std::max(1.0, std::abs(deflated_worst_at));
     const double abs_matrix = c.matrix_difference * m_max;
-    msg << " (the deflated ones differ by " << abs_deflated << " at " << deflated_worst_at.real()
-        << (deflated_worst_at.imag() < 0.0 ? "-" : "+") << std::abs(deflated_worst_at.imag())
-        << "i: " << (abs_deflated <= abs_matrix ? "within" : "beyond")
+    WriteComplex(msg << " (the deflated ones differ by " << abs_deflated << " at ", deflated_worst_at)
+        << ": " << (abs_deflated <= abs_matrix ? "within" : "beyond")
         << " the matrices' difference in absolute terms, " << abs_matrix << " with |M| up to "
         << m_max << ")";
   }
@@ -1673,9 +1680,7 @@ OneSidedMultipliers CompareOneSided(const VectorXcd& before, const VectorXcd& af
     r.limit.trivial_distance = std::max(triv_before, triv_after);
     m << ": as their limit (the means)";
     for (int i = 0; i < n; ++i) {
-      const std::complex<double> mu = r.limit.multipliers[i];
-      m << (i ? ", " : " ") << mu.real();
-      if (mu.imag() != 0.0) m << (mu.imag() < 0.0 ? "-" : "+") << std::abs(mu.imag()) << 'i';
+      WriteComplex(m << (i ? ", " : " "), r.limit.multipliers[i], true);
     }
     m << " (n_unstable " << r.limit.n_unstable << ")";
   } else {
