@@ -94,8 +94,8 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       ("refine", po::value(&refine)->default_value(3), "labelled orbits on refine x ntst intervals (1..20)")
       ("no-check", po::bool_switch(&no_check), "skip the CVODE monodromy check of the labelled orbits")
       ("threads", po::value(&threads)->default_value(1),
-       "threads sharing the collocation intervals (1..64; the same results bit for bit, less wall "
-       "time: README, benchmarks)");
+       "threads sharing the collocation intervals (1..64; the same results bit for bit; what "
+       "they save: docs/benchmarks.md, Threads)");
   AddModelOptions(&opts);
   po::variables_map vm;
   if (!ParseOptions(args, opts, kUsage, &vm)) return 0;
@@ -403,11 +403,12 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
           lo.label.c_str(), lo.branch + 1, lo.point.param, located.c_str(), lo.point.period,
           stability.c_str(), lo.rear_saturates ? "saturates" : "inside",
           lo.front_saturates ? "saturates" : "inside");
-    if (!lo.message.empty()) Print(os, "  %s", lo.message.c_str());
-    if (lo.checked) Print(os, "  CVODE: %s", lo.check.message.c_str());
+    // The details each on a line of their own, indented under the orbit's.
+    if (!lo.message.empty()) Print(os, "\n    %s", lo.message.c_str());
+    if (lo.checked) Print(os, "\n    CVODE: %s", lo.check.message.c_str());
     for (const vehicle::NeighbourCheck& n : lo.neighbours)
       Print(os,
-            "  the nearest refined orbit %s it (%d point(s) %s on the branch: T = %.5f, %d"
+            "\n    the nearest refined orbit %s it (%d point(s) %s on the branch: T = %.5f, %d"
             " intervals), CVODE: %s",
             n.points < 0 ? "before" : "after", std::abs(n.points), n.points < 0 ? "back" : "further",
             n.point.period, n.point.orbit.ntst(), n.check.message.c_str());

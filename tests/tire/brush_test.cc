@@ -260,7 +260,7 @@ TEST(CombinedSlipFromVelocity, FiniteAndContinuousThroughZeroWheelSpeed) {
 // same limit from both sides but the aligning moment flips sign with the
 // rolling direction ((B31) with (B11)): the field jumps by 2 Mz in the yaw
 // and lateral equations however close to standstill, so the orbit's
-// monodromy needs a saltation matrix there (README). In total sliding Mz = 0
+// monodromy needs a saltation matrix there (docs/periodic-orbits.md). In total sliding Mz = 0
 // and nothing jumps (FiniteAndContinuousThroughZeroWheelSpeed).
 TEST(CombinedSlipFromVelocity, AligningMomentFlipsThroughStandstillWhileSticking) {
   const TireParams tp;

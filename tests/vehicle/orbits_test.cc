@@ -643,7 +643,7 @@ TEST(CarOrbits, FrontWheelReversalPassageIsRobustToRoundOffOfTheStart) {
 // PeriodicOptions::threads changes where the intervals' work runs, not what
 // it computes: the branch of the benchmark (486 to 550 N m, through the PDs,
 // the grazings, the mesh adaptations and the front wheel's standstill
-// passage, which any change of the path at round-off level redraws: README)
+// passage, which any change of the path at round-off level redraws: docs/periodic-orbits.md)
 // is the same bit for bit on two threads as on one. A reduction over the
 // intervals summed in another order would change the last bits (and, through
 // the passage, the branch).
@@ -761,7 +761,7 @@ const OrbitStudyResult& Study5Unchecked() {
 // brackets where the default path locates it (78.844 s). Both paths'
 // Omega_r events are located, 9e-4 s of period and 1e-9 N m apart: the
 // paths' meshes differ, and the collocation does not resolve these
-// standstill orbits (README); asserted 0.01 s and 5e-8 N m.
+// standstill orbits (docs/periodic-orbits.md); asserted 0.01 s and 5e-8 N m.
 TEST(CarOrbits, WheelStandstillEventsAreRecordedOnEveryPath) {
   const OrbitBranchRun& b = Study5Unchecked().branches[0];
   const VectorField vf = MakeVectorField(SingleTrack5());
@@ -1060,7 +1060,7 @@ TEST(CarOrbits, Gamma5TwoStabilityChangesWithinOneStepAreReportedAsCvodeHasThem)
 // and 1 - 7.3e-8: bound 1e-7, the refinement's goal). That holds where
 // the branch's NSM lies on the near side of the grazing on the fine mesh,
 // as on this path (1.1e-4 s of period above it); on paths that put it on
-// the far side it does not (README). On the fourth
+// the far side it does not (docs/periodic-orbits.md). On the fourth
 // (T = 76.46 s, between the front wheel's standstill and the car's full
 // stop) neither that nor the check is attainable; the nearest orbits either
 // side of it that refine are checked instead.

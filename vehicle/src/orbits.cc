@@ -393,7 +393,7 @@ bool NearestRefined(const VectorField& vf, const PeriodicBranch& br, int index, 
 // before it do not correct on 240 intervals, the one 16 before it (T =
 // 79.2506 s) refines to 1920, and from there 35 corrections (13 of them
 // halved) reach the NSM's period, where its check agrees per shooting
-// segment (README).
+// segment (docs/periodic-orbits.md).
 bool ContinueToPeriod(const VectorField& vf, const PeriodicOrbit& from, double period,
                       const PeriodicOptions& po, PeriodicOrbit* out, int* corrections,
                       std::string* why) {

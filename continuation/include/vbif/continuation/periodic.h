@@ -116,7 +116,7 @@ ProductEigenvalues PeriodicProductEigenvalues(const std::vector<Eigen::MatrixXd>
 // product is zero or not finite. A relative error e in F_j moves P by up to
 // that times e relative. On the car's labelled orbits that agree with
 // CVODE, 29 to 3.4e6 (2.2e8 at the rear tire's grazing orbit at 488.51326
-// N m, gamma = 10 deg); 7.6e11 at the front tire's (README).
+// N m, gamma = 10 deg); 7.6e11 at the front tire's (docs/periodic-orbits.md).
 // Throws std::invalid_argument ("factors") on an empty list or factors
 // that are not n x n of one size.
 double ProductCondition(const std::vector<Eigen::MatrixXd>& factors);
@@ -146,7 +146,7 @@ Eigen::VectorXcd DeflatedProductMultipliers(const std::vector<Eigen::MatrixXd>& 
 // solution is accurate well before its linearisation is: the variational
 // equation's stiff modes (the car's wheels, h T lambda ~ -4 and below on the
 // branch's mesh) need the finer mesh, the orbit does not (Radau IIA's
-// stability function is off by 8.7e-4 at z = -4: README). On the car's
+// stability function is off by 8.7e-4 at z = -4: docs/periodic-orbits.md). On the car's
 // steep segments at ntst 80, where the branch's own multipliers have lost
 // the trivial one, split 4 gives CVODE's multipliers (from its factors over
 // the same intervals) to ~1 % down to moduli of 1e-4, split 1 to within
@@ -185,7 +185,7 @@ FloquetResult SplitMeshMultipliers(const VectorField& vf, const PeriodicOrbit& o
 // time shift read off eta^T z. S maps f- onto f+. It holds where the
 // transverse directions collapse on both sides: M's other eigenvalues in
 // the open left half plane (collapses); elsewhere (a saddle ray, as the
-// car's full stop entered along ray b, README) the passage has no
+// car's full stop entered along ray b, docs/periodic-orbits.md) the passage has no
 // transfer. Its error is of the order of the two intervals' length: on
 // the car's orbit at T = 78.26 s (5 deg, 1920 Gauss intervals, the front
 // wheel's standstill) the trivial multiplier deflated per interval is 0.157
@@ -234,7 +234,7 @@ PeriodicOrbit GradedAtStandstills(const PeriodicOrbit& orbit,
 // the product of the transfer matrices alone misses: its trivial multiplier
 // stays off by about the jump however fine the mesh (the car's front wheel
 // turning back while its tire sticks, where the aligning moment flips
-// sign; README). Where the field is continuous S is I to the
+// sign; docs/periodic-orbits.md). Where the field is continuous S is I to the
 // extrapolation's error. The multipliers by the product eigensolver over
 // the transfer matrices and the saltation matrices, not deflated (the
 // trivial one's distance from 1 is the error indicator); a grazing or
@@ -383,7 +383,7 @@ struct MonodromyCheck {
   // they are computed, while the factors and these multipliers keep the
   // factors' accuracy: on the car's front-tire grazing orbit at 488.51327
   // N m (gamma = 10 deg) the matrices are 3e-3 apart and the factors 4e-10
-  // on 64 segments, 4.5 and 1e-7 on the check's 8 (README). NaN (and empty)
+  // on 64 segments, 4.5 and 1e-7 on the check's 8 (docs/periodic-orbits.md). NaN (and empty)
   // with one segment.
   double segment_difference = std::numeric_limits<double>::quiet_NaN();
   double segment_deflated_difference = std::numeric_limits<double>::quiet_NaN();
@@ -473,7 +473,7 @@ struct MonodromyCheck {
 // Jacobian above 1e3 times its median; where a run fails on a singular
 // stretch (not by running out of steps), again bridging the surfaces that
 // vanish where it failed (MonodromyCheck::bridges): so that both sides are
-// the flow's monodromy, saltation included (README: the car's front wheel
+// the flow's monodromy, saltation included (docs/periodic-orbits.md: the car's front wheel
 // turning back while its tire sticks).
 // Where CVODE fails within the first mesh interval (the orbit's tau = 0 on
 // a point where the field is not Lipschitz, as the car's full stop), the
@@ -695,7 +695,7 @@ struct PeriodicOptions {
   // their replacements as new points; PeriodicDiagnostics::backtracks says
   // where and why). On stiff passages whose outcome depends on the path at
   // round-off level (the car's front tire sticking on its nearly stopped
-  // wheel: README) each attempt is a new approach. A run that never fails
+  // wheel: docs/periodic-orbits.md) each attempt is a new approach. A run that never fails
   // below ds_min is unchanged by it, bit for bit. 0: stop at once.
   int max_backtracks = 3;
   int backtrack_steps = 10;

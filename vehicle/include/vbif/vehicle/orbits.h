@@ -61,7 +61,7 @@ struct OrbitStudyOptions {
   // branch's multipliers have lost the trivial one (the steep segments after
   // the grazing points), the multipliers of its orbits' linearisation on the
   // finer mesh, reported beside the plain ones (OrbitPoint::
-  // multipliers_estimated, n_unstable_estimated; README).
+  // multipliers_estimated, n_unstable_estimated; docs/periodic-orbits.md).
   bool estimate_unreliable = true;
   // Then LocateEstimatedStabilityChanges (split 8) on every branch: each
   // change of the estimated stability by one multiplier or pair is located
