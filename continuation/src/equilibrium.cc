@@ -983,6 +983,8 @@ const char* ToString(ContinuationStatus status) {
       return "start_failed";
     case ContinuationStatus::kBranchSwitchFailed:
       return "branch_switch_failed";
+    case ContinuationStatus::kRejoined:
+      return "rejoined";
   }
   return "unknown";
 }

@@ -916,6 +916,23 @@ class Runner {
           continue;
         }
       }
+      if (stop_at_parent && !bound && CrossesParent(cur, next)) {
+        // The last point before it is the branch's end; the parent's
+        // period doubling between the two is where the branch ends.
+        res_->branch.points.back().type = PointType::kEndPoint;
+        // (Near it the doubled branch is a parabola in the parameter, both
+        // sides of it on the same side of the parent's period doubling: the
+        // step crosses it without bracketing its parameter.)
+        char msg[320];
+        std::snprintf(msg, sizeof msg,
+                      "the period-doubled orbits come back to their parent's (traversed twice),"
+                      " at a period doubling of the parent, in the step from p = %.10g, T = %.10g"
+                      " to p = %.10g, T = %.10g (the half-period difference changes sign); the"
+                      " branch ends before it",
+                      pc, cur.u[eng_->nn()], eng_->Param(next), next.u[eng_->nn()]);
+        Stop(ContinuationStatus::kRejoined, msg, t0);
+        return;
+      }
       std::vector<Found> found;
       const bool can_retry = retries < o_.max_unexplained_retries && 0.5 * ds >= o_.ds_min;
       const bool unexplained = Events(cur, next, sigma_end, can_retry, &found);
@@ -1487,6 +1504,34 @@ class Runner {
     }
   }
 
+  // u(tau) - u(tau + 1/2) of the state's orbit at kHalfPoints points of
+  // [0, 1/2): zero where the orbit is one of period T/2 traversed twice.
+  static constexpr int kHalfPoints = 64;
+  MatrixXd HalfPeriodDifference(const State& s) const {
+    const PeriodicOrbit o = eng_->sys().Unpack(s.u, eng_->params());
+    MatrixXd w(o.profile.rows(), kHalfPoints);
+    for (int i = 0; i < kHalfPoints; ++i) {
+      const double tau = 0.5 * i / kHalfPoints;
+      w.col(i) = o.Evaluate(tau) - o.Evaluate(tau + 0.5);
+    }
+    return w;
+  }
+
+  // Whether the step from cur to next of a period-doubled branch crosses
+  // its parent branch (the parent's orbit traversed twice, at another of its
+  // period doublings: a branch point of the doubled system, where the
+  // doubled orbits meet the parent's). The branch goes on through it along
+  // the same orbits shifted by half a period, back to where it started, and
+  // then round again; across it their half-period difference changes sign
+  // (or, should the step land on the parent's orbit, vanishes).
+  bool CrossesParent(const State& cur, const State& next) {
+    const MatrixXd a = HalfPeriodDifference(cur), b = HalfPeriodDifference(next);
+    const double na = a.norm(), nb = b.norm();
+    half_max_ = std::max({half_max_, na, nb});
+    if (!(half_max_ > 0.0)) return false;
+    return (a.array() * b.array()).sum() < 0.0 || nb <= 1e-6 * half_max_;
+  }
+
   const VectorField& vf_;
   Engine* eng_;
   PeriodicOptions o_;
@@ -1495,6 +1540,12 @@ class Runner {
   std::vector<TestSpec> tests_;
   int step_ = 0;
   double s_ = 0.0;
+  double half_max_ = 0.0;
+
+ public:
+  // SwitchAtPeriodDoubling's branches end where they come back to their
+  // parent (ContinuationStatus::kRejoined).
+  bool stop_at_parent = false;
 };
 
 // Validates the options and the orbit (`what` names it in the message);
@@ -1522,7 +1573,7 @@ void InitBranch(const VectorField& vf, int pidx, PeriodicResult* r) {
 // point, a PD point of the doubled orbit): the first step has length |ds|.
 PeriodicResult RunFromSeed(const VectorField& vf, const PeriodicOrbit& seed,
                            const MatrixXd& direction, int pidx, const PeriodicOptions& o,
-                           const OrbitObserver& obs) {
+                           const OrbitObserver& obs, bool stop_at_parent = false) {
   PeriodicResult r;
   InitBranch(vf, pidx, &r);
   const auto t0 = std::chrono::steady_clock::now();
@@ -1552,6 +1603,7 @@ PeriodicResult RunFromSeed(const VectorField& vf, const PeriodicOrbit& seed,
     return r;
   }
   Runner run(vf, &eng, o, obs, &r);
+  run.stop_at_parent = stop_at_parent;
   run.Run(first, ds);
   return r;
 }
@@ -1712,7 +1764,7 @@ PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialP
   MatrixXd dir(n, 2 * nt * m + 1);
   dir.leftCols(nodes) = phi;
   dir.rightCols(nodes - 1) = -phi.rightCols(nodes - 1);
-  PeriodicResult r = RunFromSeed(vf, d, dir, pidx, options, observer);
+  PeriodicResult r = RunFromSeed(vf, d, dir, pidx, options, observer, true);
   if (r.status == ContinuationStatus::kStartFailed) r.status = ContinuationStatus::kBranchSwitchFailed;
   return r;
 }

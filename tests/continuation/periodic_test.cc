@@ -1606,6 +1606,92 @@ TEST_F(RosslerTest, BranchSwitchingAtPeriodDoubling) {
   EXPECT_TRUE(c.agree) << c.message;
 }
 
+// The Rossler system with c = 2 + 4 mu (1 - mu): as mu goes from 0 to 1, c
+// rises to 3 and falls back, so the orbits at mu and 1 - mu are the same and
+// the first period doubling (c ~ 2.83) is crossed twice, at mu1 and
+// mu2 = 1 - mu1: a period-doubling bubble by construction, whose doubled
+// branch must leave one and come back at the other.
+struct RosslerBubble {
+  static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
+  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
+  std::vector<VariableInfo> Params() const { return {{"a", "1", ""}, {"b", "1", ""}, {"mu", "1", ""}}; }
+  std::vector<VariableInfo> SwitchingNames() const { return {}; }
+  template <class T>
+  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
+    const T c = 2.0 + 4.0 * p[2] * (1.0 - p[2]);
+    (*dx)[0] = -x[1] - x[2];
+    (*dx)[1] = x[0] + p[0] * x[1];
+    (*dx)[2] = p[1] + x[2] * (x[0] - c);
+    return EvalStatus::kOk;
+  }
+  template <class T>
+  void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
+};
+
+// SwitchAtPeriodDoubling on a bubble: the doubled branch from either period
+// doubling ends where it comes back to the parent at the other (status
+// kRejoined) instead of going on round the bubble along the orbits shifted
+// by half a period (without the stop it did, until a step failed).
+TEST(PeriodicOrbits, PeriodDoubledBranchEndsWhereItRejoinsItsParent) {
+  const VectorField vf = MakeVectorField(RosslerBubble{});
+  // c = 2.5 at mu0 = (1 - sqrt(1/2)) / 2.
+  const double mu0 = 0.5 * (1.0 - std::sqrt(0.5));
+  VectorXd p(3);
+  p << 0.2, 0.2, mu0;
+  const PeriodicOrbit start = SimulatedOrbit(vf, p, Eigen::Vector3d(0.0, -4.0, 0.0), 300.0, 50, 4);
+  PeriodicOptions o;
+  o.param_index = 2;
+  o.ds = 0.005;
+  o.ds_max = 0.05;
+  o.p_min = 0.0;
+  o.p_max = 0.9;
+  const PeriodicResult r = ContinuePeriodicOrbits(vf, start, o);
+  ASSERT_EQ(r.status, ContinuationStatus::kReachedPMax) << r.message;
+  std::vector<const OrbitSpecialPoint*> pds;
+  for (const OrbitSpecialPoint& sp : r.branch.special_points)
+    if (sp.type == PointType::kPeriodDoubling) pds.push_back(&sp);
+  ASSERT_EQ(pds.size(), 2u);
+  const OrbitSpecialPoint& pd1 = *pds[0];
+  const OrbitSpecialPoint& pd2 = *pds[1];
+  // The symmetry: mu2 = 1 - mu1 and the same orbit (to the location's
+  // tolerance, ~1e-9 in mu; the periods to the collocation's error).
+  EXPECT_NEAR(pd1.point.param + pd2.point.param, 1.0, 1e-7);
+  EXPECT_NEAR(pd1.point.period, pd2.point.period, 1e-6 * pd1.point.period);
+  for (const OrbitSpecialPoint* from : {&pd1, &pd2}) {
+    const OrbitSpecialPoint& to = from == &pd1 ? pd2 : pd1;
+    const PeriodicResult d = SwitchAtPeriodDoubling(vf, *from, o);
+    ASSERT_EQ(d.status, ContinuationStatus::kRejoined) << d.message;
+    EXPECT_NE(d.message.find("come back to their parent's"), std::string::npos) << d.message;
+    // Every point between the two period doublings (where the doubled
+    // orbits exist: c above its value there), the last one next to the
+    // other. Near it the doubled branch is a parabola, mu - mu2 and
+    // T - 2 T2 ~ a^2 in its half-period difference a, so one step (ds_max
+    // 0.05 in the arclength norm) before it is within ~ds_max^2 of it
+    // (measured 7.1e-6 in mu, 1e-7 relative in the period).
+    const double lo = std::min(pd1.point.param, pd2.point.param) - 1e-6;
+    const double hi = std::max(pd1.point.param, pd2.point.param) + 1e-6;
+    for (const OrbitPoint& q : d.branch.points) {
+      EXPECT_GE(q.param, lo);
+      EXPECT_LE(q.param, hi);
+    }
+    const OrbitPoint& last = d.branch.points.back();
+    EXPECT_EQ(last.type, PointType::kEndPoint);
+    EXPECT_NEAR(last.param, to.point.param, 2.5e-3);
+    EXPECT_NEAR(last.period, 2.0 * to.point.period, 2.5e-3 * to.point.period);
+    // Between them the doubled orbits are stable (a supercritical bubble)
+    // and of period 2: u(tau) and u(tau + 1/2) differ at the midpoint mu = 1/2.
+    const OrbitPoint* mid = nullptr;
+    for (const OrbitPoint& q : d.branch.points)
+      if (!mid || std::abs(q.param - 0.5) < std::abs(mid->param - 0.5)) mid = &q;
+    ASSERT_LT(std::abs(mid->param - 0.5), 0.05);
+    EXPECT_EQ(mid->n_unstable, 0);
+    double diff = 0.0;
+    for (int k = 0; k < 20; ++k)
+      diff = std::max(diff, (mid->orbit.Evaluate(k / 40.0) - mid->orbit.Evaluate(k / 40.0 + 0.5)).norm());
+    EXPECT_GT(diff, 0.1);
+  }
+}
+
 TEST_F(RosslerTest, MeshAdaptationKeepsTheSolution) {
   const PeriodicResult a = Run(50, 0.2, 0.01);
   const VectorField vf = MakeVectorField(Rossler{});

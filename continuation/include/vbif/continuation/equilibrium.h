@@ -179,6 +179,7 @@ enum class ContinuationStatus {
   kEscaped,            // |x| exceeded escape_limit: a SING point (escape to infinity)
   kStartFailed,        // Newton at the start point did not converge
   kBranchSwitchFailed, // SwitchBranchAtBp found no second branch
+  kRejoined,           // a period-doubled orbit branch came back to its parent (SwitchAtPeriodDoubling)
 };
 
 const char* ToString(ContinuationStatus status);

@@ -873,6 +873,15 @@ PeriodicResult ContinuePeriodicOrbits(const VectorField& vf, const PeriodicOrbit
 // kPeriodDoubling): the orbit traversed twice (period 2T, 2 ntst intervals)
 // plus a step along the Floquet eigenfunction of -1, sign-flipped on the
 // second half. Throws std::invalid_argument ("pd") for another type.
+// Where the branch comes back to its parent, at another of the parent's
+// period doublings (a period-doubling bubble, as the car's at gamma = 10
+// deg between 488.089 and 488.5177 N m), it ends at its last point before
+// it, status kRejoined: through that branch point of the doubled system it
+// would go on along the same orbits shifted by half a period, round the
+// bubble again. The step across it is the one where the half-period
+// difference u(tau) - u(tau + 1/2) of the orbits changes sign; the message
+// gives its ends (near the parent's point the doubled branch is a parabola
+// in the parameter, so they need not bracket the parent's parameter).
 PeriodicResult SwitchAtPeriodDoubling(const VectorField& vf, const OrbitSpecialPoint& pd,
                                       const PeriodicOptions& options,
                                       const OrbitObserver& observer = {});
