@@ -86,7 +86,7 @@ MARKERS = {"PD": ("D", LIGHT_BLUE), "LPC": ("p", TEAL), "NS": ("s", "navy")}
 def draw(ax, folder, zoom):
     run = json.load(open(os.path.join(folder, "run.json")))
     sps = json.load(open(os.path.join(folder, "special_points.json")))
-    hopf = [b["hopf"]["Md"] for b in run["branches"]]
+    hopf = [b["hopf"]["Md"] for b in run["branches"] if "hopf" in b]  # not the period-doubled ones
     curves = []
     k = 1
     while os.path.exists(os.path.join(folder, f"orbits-{k}.csv")):

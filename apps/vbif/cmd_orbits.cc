@@ -72,6 +72,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   std::string model, gamma_deg, vary, from, to, out, continue_to, labels, ds, ds_max, collocation;
   int ntst = 80, ncol = 4, max_steps = 3000, adapt_every = 3, seeds = 5, refine = 3, threads = 1;
   bool no_check = false;
+  bool switch_pd = false;
   opts.add_options()
       ("model", po::value(&model)->default_value("5dof"), "5dof (the orbits need the 5-DoF model)")
       ("gamma-deg", po::value(&gamma_deg)->required(), "steering angle gamma [deg]")
@@ -93,6 +94,9 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       ("label", po::value(&labels), "comma-separated Md values whose orbits are labelled (e.g. 487.7,541.5)")
       ("refine", po::value(&refine)->default_value(3), "labelled orbits on refine x ntst intervals (1..20)")
       ("no-check", po::bool_switch(&no_check), "skip the CVODE monodromy check of the labelled orbits")
+      ("switch-pd", po::bool_switch(&switch_pd),
+       "also continue the period-doubled orbits born at each period doubling of the Hopf branches,"
+       " each a branch of its own, up to where they come back to their parent")
       ("threads", po::value(&threads)->default_value(1),
        "threads sharing the collocation intervals (1..64; the same results bit for bit; what "
        "they save: docs/benchmarks.md, Threads)");
@@ -133,6 +137,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   if (vm.count("ds-max")) so.periodic.ds_max = ParseFinite(ds_max, "--ds-max");
   so.refine_factor = refine;
   so.check_monodromy = !no_check;
+  so.switch_period_doubling = switch_pd;
   if (vm.count("label")) {
     std::stringstream ss(labels);
     std::string item;
@@ -160,9 +165,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     changes_of.push_back(EstimatedStabilityChanges(b.result.branch));
     WriteFileAtomic(out + "/orbits-" + std::to_string(k + 1) + ".csv", PeriodicBranchCsv(b.result.branch));
     const PeriodicDiagnostics& d = b.result.diagnostics;
-    runs.push_back({{"branch", k + 1},
-                    {"hopf", {{"Md", Jnum(b.hopf.param_value)}, {"omega", Jnum(b.hopf.omega)},
-                              {"period", Jnum(2 * M_PI / b.hopf.omega)}, {"l1", Jnum(b.l1)}}},
+    nlohmann::json entry = {{"branch", k + 1},
                     {"status", ToString(b.result.status)},
                     {"message", b.result.message},
                     {"points", b.result.branch.points.size()},
@@ -178,7 +181,32 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                     {"estimated_stability_changes",
                      EstimatedChangesJson(b.result.branch, changes_of[k])},
                     {"estimated_change_locations", b.estimate_locations},
-                    {"wall_time_s", d.wall_time}});
+                    {"wall_time_s", d.wall_time}};
+    if (b.parent < 0) {
+      entry["hopf"] = {{"Md", Jnum(b.hopf.param_value)}, {"omega", Jnum(b.hopf.omega)},
+                       {"period", Jnum(2 * M_PI / b.hopf.omega)}, {"l1", Jnum(b.l1)}};
+    } else {
+      // A period-doubled branch: the parent's PD it was born at, and the
+      // one it came back at.
+      const auto pd = [&](int q) -> nlohmann::json {
+        if (q < 0) return nullptr;
+        const OrbitSpecialPoint& sp = res.branches[b.parent].result.branch.special_points[q];
+        return {{"branch", b.parent + 1}, {"Md", Jnum(sp.point.param)}, {"period", Jnum(sp.point.period)}};
+      };
+      entry["period_doubling"] = pd(b.parent_special_point);
+      entry["rejoins"] = pd(b.rejoins_special_point);
+      if (b.rejoins_special_point >= 0) {
+        entry["rejoins"]["located"] = true;
+      } else if (b.result.status == ContinuationStatus::kRejoined) {
+        // Back at a parent orbit where no period doubling of the parent is
+        // located (at 15 deg one of the parent's unexplained candidates, on
+        // its steep segment): the end point's Md and half its period.
+        const OrbitPoint& last = b.result.branch.points.back();
+        entry["rejoins"] = {{"branch", b.parent + 1}, {"Md", Jnum(last.param)},
+                            {"period", Jnum(0.5 * last.period)}, {"located", false}};
+      }
+    }
+    runs.push_back(std::move(entry));
   }
   WriteFileAtomic(out + "/special_points.json", OrbitSpecialPointsJson(branches, 1));
   nlohmann::json labelled = nlohmann::json::array();
@@ -309,16 +337,38 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
                    {"labelled_orbits", {{"wall_time_s", res.check_seconds}}}};
   WriteFileAtomic(out + "/run.json", run.dump(2) + "\n");
 
-  Print(os, "%zu orbit branch(es) from the Hopf points in [%g, %g], %.1f s -> %s/\n",
-        res.branches.size(), so.from, so.to, seconds, out.c_str());
+  size_t doubled = 0;
+  for (const vehicle::OrbitBranchRun& b : res.branches) doubled += b.parent >= 0;
+  Print(os, "%zu orbit branch(es) from the Hopf points in [%g, %g]", res.branches.size() - doubled,
+        so.from, so.to);
+  if (so.switch_period_doubling) Print(os, " and %zu period-doubled one(s)", doubled);
+  Print(os, ", %.1f s -> %s/\n", seconds, out.c_str());
   for (const std::string& m : res.messages) Print(os, "  note: %s\n", m.c_str());
   for (size_t k = 0; k < res.branches.size(); ++k) {
     const vehicle::OrbitBranchRun& b = res.branches[k];
     const auto& pts = b.result.branch.points;
-    Print(os, "branch %zu: HB Md = %.6f (omega %.6f, T %.4f s), onset %s; %zu points, %s\n", k + 1,
-          b.hopf.param_value, b.hopf.omega, 2 * M_PI / b.hopf.omega,
-          pts.size() > 1 ? (pts[1].stable ? "stable (supercritical)" : "unstable (subcritical)") : "?",
-          pts.size(), ToString(b.result.status));
+    if (b.parent < 0) {
+      Print(os, "branch %zu: HB Md = %.6f (omega %.6f, T %.4f s), onset %s; %zu points, %s\n", k + 1,
+            b.hopf.param_value, b.hopf.omega, 2 * M_PI / b.hopf.omega,
+            pts.size() > 1 ? (pts[1].stable ? "stable (supercritical)" : "unstable (subcritical)") : "?",
+            pts.size(), ToString(b.result.status));
+    } else {
+      const auto& parent = res.branches[b.parent].result.branch.special_points;
+      const OrbitSpecialPoint& pd = parent[b.parent_special_point];
+      Print(os, "branch %zu: period-doubled orbits from the PD of branch %d at Md = %.6f (T %.4f s ->"
+                " %.4f s), onset %s; %zu points, %s", k + 1, b.parent + 1, pd.point.param,
+            pd.point.period, 2 * pd.point.period,
+            pts.size() > 1 ? (pts[1].stable ? "stable (supercritical)" : "unstable (subcritical)") : "?",
+            pts.size(), ToString(b.result.status));
+      if (b.rejoins_special_point >= 0)
+        Print(os, " (back at the PD of branch %d at Md = %.6f)", b.parent + 1,
+              parent[b.rejoins_special_point].point.param);
+      else if (b.result.status == ContinuationStatus::kRejoined && !pts.empty())
+        Print(os, " (back at the orbit of branch %d at Md = %.6f, T = %.4f s, where that branch"
+                  " has no located period doubling: run.json, its unexplained candidates)",
+              b.parent + 1, pts.back().param, 0.5 * pts.back().period);
+      Print(os, "\n");
+    }
     for (const OrbitSpecialPoint& sp : b.result.branch.special_points) {
       Print(os, "  %-4s Md = %.8f  T = %.5f  amplitude %.4f  n_unstable %d -> %d", ToString(sp.type),
             sp.point.param, sp.point.period, sp.point.amplitude, sp.n_unstable_before, sp.n_unstable_after);
@@ -329,7 +379,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
     }
     const ContinuationStatus st = b.result.status;
     if (st != ContinuationStatus::kReachedPMax && st != ContinuationStatus::kReachedPMin &&
-        !pts.empty()) {
+        st != ContinuationStatus::kRejoined && !pts.empty()) {
       Print(os, "  stopped at Md = %.8f, short of the range: %s\n", pts.back().param,
             b.result.message.c_str());
       if (st == ContinuationStatus::kStepTooSmall)

@@ -1523,13 +1523,16 @@ class Runner {
   // doubled orbits meet the parent's). The branch goes on through it along
   // the same orbits shifted by half a period, back to where it started, and
   // then round again; across it their half-period difference changes sign
-  // (or, should the step land on the parent's orbit, vanishes).
+  // (or, should the step land on the parent's orbit, vanishes). On the
+  // crossings seen (the car at 10 and 15 deg, the Rossler bubble) it turns
+  // round whole: cos -1 between the two; a step over which it merely turns
+  // by more than 90 degrees (cos > -1/2) is not taken for one.
   bool CrossesParent(const State& cur, const State& next) {
     const MatrixXd a = HalfPeriodDifference(cur), b = HalfPeriodDifference(next);
     const double na = a.norm(), nb = b.norm();
     half_max_ = std::max({half_max_, na, nb});
     if (!(half_max_ > 0.0)) return false;
-    return (a.array() * b.array()).sum() < 0.0 || nb <= 1e-6 * half_max_;
+    return (a.array() * b.array()).sum() < -0.5 * na * nb || nb <= 1e-6 * half_max_;
   }
 
   const VectorField& vf_;

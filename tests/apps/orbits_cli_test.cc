@@ -91,6 +91,40 @@ TEST(OrbitsCli, GivesBothMdWhereTheRefinedOrbitMovesIt) {
   std::filesystem::remove_all(dir);
 }
 
+// --switch-pd: the period-doubled orbits from the first period doubling
+// come back at the second (a bubble), a branch of their own: its summary
+// line, its CSV, and in run.json the parent's two period doublings instead
+// of a Hopf point (which plot_orbits.py reads from the Hopf branches only).
+TEST(OrbitsCli, SwitchPdContinuesThePeriodDoubledOrbitsToWhereTheyRejoin) {
+  const std::string dir = testing::TempDir() + "vbif_orbits_pd_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  const RunResult r = Vbif("orbits --gamma-deg 10 --vary Md --from 486 --to 489 --seeds 2 "
+                           "--max-steps 400 --no-check --switch-pd --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("1 orbit branch(es) from the Hopf points in [486, 489] and 1 period-doubled"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("branch 2: period-doubled orbits from the PD of branch 1 at Md = 488.0890"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("onset stable (supercritical)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("rejoined (back at the PD of branch 1 at Md = 488.5176"), std::string::npos)
+      << r.out;
+  EXPECT_EQ(r.out.find("short of the range"), std::string::npos) << r.out;
+  EXPECT_FALSE(Slurp(dir + "/orbits-2.csv").empty());
+  const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
+  ASSERT_EQ(run["branches"].size(), 2u);
+  EXPECT_TRUE(run["branches"][0].contains("hopf"));
+  const auto& b = run["branches"][1];
+  EXPECT_FALSE(b.contains("hopf"));
+  EXPECT_EQ(b["status"], "rejoined");
+  EXPECT_EQ(b["period_doubling"]["branch"], 1);
+  EXPECT_NEAR(b["period_doubling"]["Md"].get<double>(), 488.0890, 1e-4);
+  EXPECT_EQ(b["rejoins"]["branch"], 1);
+  EXPECT_NEAR(b["rejoins"]["Md"].get<double>(), 488.5177, 1e-4);
+  std::filesystem::remove_all(dir);
+}
+
 TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   const std::string dir = testing::TempDir() + "vbif_orbits_cli_" + std::to_string(::getpid());
   std::filesystem::remove_all(dir);

@@ -399,6 +399,91 @@ TEST(CarOrbits, GrazingOrbitAtFifteenDegreesAgreesWithCvodeInSegments) {
   EXPECT_GT(std::stod(nsm->check.message.substr(at + key.size())), 1e-6) << nsm->check.message;
 }
 
+// The period-doubled orbits at gamma = 10 deg (switch_period_doubling):
+// born stable at the first period doubling (488.089 N m, where the
+// primary orbit loses its stability: the car then oscillates with twice the
+// period), they come back to the primary branch at its second one
+// (488.5177), a period-doubling bubble, so the second one's doubled branch
+// is the same and is not computed again. Independent checks: CVODE's
+// monodromy on every labelled orbit of the doubled branch, and CVODE's flow
+// from a doubled orbit, which returns after its period but not after half
+// of it.
+TEST(CarOrbits, PeriodDoubledOrbitsFormABubbleBetweenThePeriodDoublings) {
+  OrbitStudyOptions o;
+  o.from = 486.0;
+  o.to = 489.0;
+  o.steady.seeds = 2;
+  o.periodic.max_steps = 400;
+  o.switch_period_doubling = true;
+  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), kGamma10, o);
+  ASSERT_EQ(r.branches.size(), 2u);
+  const PeriodicBranch& primary = r.branches[0].result.branch;
+  const OrbitBranchRun& d = r.branches[1];
+  EXPECT_EQ(r.branches[0].parent, -1);
+  ASSERT_EQ(d.parent, 0);
+  ASSERT_EQ(d.result.status, ContinuationStatus::kRejoined) << d.result.message;
+  ASSERT_GE(d.parent_special_point, 0);
+  ASSERT_GE(d.rejoins_special_point, 0);
+  const OrbitSpecialPoint& pd1 = primary.special_points[d.parent_special_point];
+  const OrbitSpecialPoint& pd2 = primary.special_points[d.rejoins_special_point];
+  EXPECT_EQ(pd1.type, PointType::kPeriodDoubling);
+  EXPECT_EQ(pd2.type, PointType::kPeriodDoubling);
+  EXPECT_NEAR(pd1.point.param, 488.0890, 1e-4);
+  EXPECT_NEAR(pd2.point.param, 488.5177, 1e-4);
+  const auto& pts = d.result.branch.points;
+  ASSERT_GT(pts.size(), 10u);
+  // Onset: twice the period, stable (the doubled orbits exist where the
+  // primary one is unstable: a supercritical period doubling).
+  EXPECT_NEAR(pts[1].period, 2.0 * pd1.point.period, 1e-2 * pd1.point.period);
+  EXPECT_TRUE(pts[1].stable);
+  // The end next to the second period doubling, the primary orbit traversed
+  // twice: 1e-3 N m tells it from the near-vertical segment 4e-3 N m below
+  // it (measured 1.4e-5 N m and 1.3e-4 relative in the period: the last
+  // point is a step before the tip of the doubled branch's parabola in Md).
+  EXPECT_EQ(pts.back().type, PointType::kEndPoint);
+  EXPECT_NEAR(pts.back().param, pd2.point.param, 1e-3);
+  EXPECT_NEAR(pts.back().period, 2.0 * pd2.point.period, 1e-3 * pts.back().period);
+  for (const OrbitPoint& q : pts) {
+    EXPECT_GE(q.param, pd1.point.param - 1e-6);
+    EXPECT_LE(q.param, pd2.point.param + 1e-6);
+  }
+  // The doubled orbits' own period doubling (to period 4) comes first.
+  const OrbitSpecialPoint* pd4 = nullptr;
+  for (const OrbitSpecialPoint& sp : d.result.branch.special_points)
+    if (sp.type == PointType::kPeriodDoubling && !pd4) pd4 = &sp;
+  ASSERT_NE(pd4, nullptr);
+  EXPECT_NEAR(pd4->point.param, 488.1202, 1e-3);
+  EXPECT_EQ(pd4->n_unstable_before, 0);
+  EXPECT_EQ(pd4->n_unstable_after, 1);
+  // Every labelled orbit of the doubled branch agrees with CVODE.
+  int labelled = 0;
+  for (const LabelledOrbit& lo : r.labelled) {
+    if (lo.branch != 1) continue;
+    ++labelled;
+    ASSERT_TRUE(lo.checked) << lo.label;
+    EXPECT_TRUE(lo.check.agree) << lo.label << " at " << lo.point.param << ": " << lo.check.message;
+  }
+  EXPECT_GE(labelled, 5);
+  // CVODE's flow from the doubled orbit at its own period doubling: back
+  // after T (the check's closure, 7e-9 measured) and far off after T / 2.
+  const LabelledOrbit* at4 = nullptr;
+  for (const LabelledOrbit& lo : r.labelled)
+    if (lo.branch == 1 && lo.label == "PD" && !at4) at4 = &lo;
+  ASSERT_NE(at4, nullptr);
+  EXPECT_LT(at4->check.closure, 1e-6);
+  const VectorField vf = MakeVectorField(SingleTrack5());
+  const PeriodicOrbit& orb = at4->point.orbit;
+  OdeProblem pr;
+  pr.rhs = [&](double, const Eigen::VectorXd& x, Eigen::VectorXd* dx) { return vf.F(x, orb.params, dx); };
+  CvodeOptions co;
+  co.rtol = 1e-10;
+  co.atol = 1e-10;
+  const Eigen::VectorXd u0 = orb.profile.col(0);
+  const CvodeResult half = IntegrateOde(pr, 0.0, u0, 0.5 * orb.period, {}, co);
+  ASSERT_EQ(half.status, CvodeStatus::kSuccess) << half.message;
+  EXPECT_GT((half.x - u0).lpNorm<Eigen::Infinity>(), 0.1) << (half.x - u0).transpose();
+}
+
 TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
   const OrbitBranchRun& b = Study10().branches[0];
   const VectorField vf = MakeVectorField(SingleTrack5());

@@ -554,6 +554,56 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
       res.branches.push_back(std::move(run));
     }
   }
+  // The period-doubled orbits from the Hopf branches' period doublings.
+  if (options.switch_period_doubling) {
+    const size_t primaries = res.branches.size();
+    for (size_t b = 0; b < primaries; ++b) {
+      const std::vector<OrbitSpecialPoint> sps = res.branches[b].result.branch.special_points;
+      std::vector<bool> done(sps.size(), false);
+      for (size_t k = 0; k < sps.size(); ++k) {
+        const OrbitSpecialPoint& sp = sps[k];
+        if (sp.type != PointType::kPeriodDoubling || done[k]) continue;
+        done[k] = true;
+        char at[96];
+        std::snprintf(at, sizeof at, "period doubling at Md = %.6f of branch %zu", sp.point.param,
+                      b + 1);
+        if (sp.status != SpecialPointStatus::kConverged) {
+          res.messages.push_back(std::string(at) + ": not switched at, its location is a guess");
+          continue;
+        }
+        OrbitBranchRun run;
+        run.hopf = res.branches[b].hopf;
+        run.l1 = res.branches[b].l1;
+        run.steady_branch = res.branches[b].steady_branch;
+        run.parent = static_cast<int>(b);
+        run.parent_special_point = static_cast<int>(k);
+        run.result = SwitchAtPeriodDoubling(vf, sp, po);
+        if (run.result.branch.points.size() < 2) {
+          res.messages.push_back(std::string(at) + ": no period-doubled orbits: " +
+                                 run.result.message);
+          continue;
+        }
+        if (run.result.status == ContinuationStatus::kRejoined) {
+          // The parent's period doubling it came back at: the one whose
+          // orbit traversed twice is nearest its last point (within a step
+          // of it: near it the doubled branch is a parabola in Md).
+          const OrbitPoint& last = run.result.branch.points.back();
+          double best = std::numeric_limits<double>::infinity();
+          for (size_t q = 0; q < sps.size(); ++q) {
+            if (q == k || sps[q].type != PointType::kPeriodDoubling) continue;
+            const double dt = std::abs(2.0 * sps[q].point.period - last.period) / last.period;
+            const double dm = std::abs(sps[q].point.param - last.param) / std::max(1.0, std::abs(last.param));
+            if (dt <= 1e-2 && dm <= 1e-3 && dt + dm < best) {
+              best = dt + dm;
+              run.rejoins_special_point = static_cast<int>(q);
+            }
+          }
+          if (run.rejoins_special_point >= 0) done[run.rejoins_special_point] = true;
+        }
+        res.branches.push_back(std::move(run));
+      }
+    }
+  }
   res.orbit_seconds = Seconds(t0);
   // The stability where the branches' multipliers have lost the trivial one
   // (before the labelled orbits copy their special points).
@@ -574,6 +624,16 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
     for (size_t k = 0; k < br.special_points.size(); ++k) {
       const OrbitSpecialPoint& sp = br.special_points[k];
       if (sp.type == PointType::kEndPoint && k + 1 != br.special_points.size()) continue;
+      // The end of a period-doubled branch that came back to its parent is a
+      // step before the parent's period doubling, whose orbit traversed
+      // twice it nearly is (that one is labelled on the parent): next to a
+      // branch point of the doubled system, whose multiplier +1 is double
+      // there ((-1)^2) besides the trivial one, so its multipliers are as
+      // ill-conditioned as at a fold, and CVODE's check of it depends on how
+      // close the step put it (agrees at 1.4e-5 N m from the tip, not at
+      // 3.6e-7). Not labelled.
+      if (sp.type == PointType::kEndPoint && res.branches[b].result.status == ContinuationStatus::kRejoined)
+        continue;
       LabelledOrbit lo;
       lo.label = ToString(sp.type);
       lo.branch = static_cast<int>(b);

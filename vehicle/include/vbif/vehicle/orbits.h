@@ -74,6 +74,15 @@ struct OrbitStudyOptions {
   // such a point stays on the branch's mesh.
   bool check_monodromy = true;
   double monodromy_tol = 1e-6;
+  // The period-doubled orbits from every period doubling of the Hopf
+  // branches (SwitchAtPeriodDoubling, on twice the intervals), each a branch
+  // of its own (OrbitBranchRun::parent), up to where it comes back to its
+  // parent at another of its period doublings (a bubble: at gamma = 10 deg
+  // the doubled orbits born at 488.089 N m come back at 488.5177), whose
+  // own doubled branch is then not computed again. The period doublings
+  // located from the stability estimate (test "estimated_...") are not
+  // switched at: their branch's multipliers are not reliable there.
+  bool switch_period_doubling = false;
 
   bool IsValid(std::string* error) const;
 };
@@ -136,9 +145,15 @@ struct LabelledOrbit {
 };
 
 struct OrbitBranchRun {
-  HopfResult hopf;
+  HopfResult hopf;  // of the branch, or of its parent's (a period-doubled branch)
   double l1 = std::numeric_limits<double>::quiet_NaN();  // of the HB point, if reported
   int steady_branch = -1;   // index in steady.seeded.runs
+  // A period-doubled branch (switch_period_doubling): the index of its
+  // parent in OrbitStudyResult::branches and of the parent's special point
+  // (the PD) it was born at, and where it ended coming back to the parent
+  // (result.status kRejoined) the parent's PD it came back at (-1 if none
+  // matches the end). -1 for a branch from a Hopf point.
+  int parent = -1, parent_special_point = -1, rejoins_special_point = -1;
   PeriodicResult result;
   // LocateEstimatedStabilityChanges: one line per estimated change.
   std::vector<std::string> estimate_locations;
