@@ -88,6 +88,7 @@ def draw(ax, folder, zoom):
     sps = json.load(open(os.path.join(folder, "special_points.json")))
     hopf = [b["hopf"]["Md"] for b in run["branches"] if "hopf" in b]  # not the period-doubled ones
     curves = []
+    doubled = False
     k = 1
     while os.path.exists(os.path.join(folder, f"orbits-{k}.csv")):
         rows = read_csv(os.path.join(folder, f"orbits-{k}.csv"))
@@ -95,8 +96,15 @@ def draw(ax, folder, zoom):
         amp = [(b - a) / 2 for a, b in zip(column(rows, "v_min"), column(rows, "v_max"))]
         state = [point_state(r) for r in rows]
         curves.append((md, amp))
+        # A period-doubled branch (vbif orbits --switch-pd) thinner and lighter.
+        branch = run["branches"][k - 1] if k - 1 < len(run["branches"]) else {}
+        thin = "period_doubling" in branch
+        doubled = doubled or thin
         for x, y, st in segments(md, amp, state):
-            ax.plot(x, y, **STYLE[st])
+            style = dict(STYLE[st])
+            if thin:
+                style.update(lw=0.6 * style["lw"], alpha=0.7)
+            ax.plot(x, y, **style)
         k += 1
     for sp in sps:
         x = sp["params"]["Md"]
@@ -137,6 +145,7 @@ def draw(ax, folder, zoom):
     ax.set_xlabel("Md [N m]")
     ax.set_ylabel("amplitude of v [m/s]")
     ax.grid(alpha=0.3)
+    return doubled
 
 
 def fig9bg(inp, out):
@@ -145,8 +154,9 @@ def fig9bg(inp, out):
     if not folders:
         sys.exit(f"plot_orbits.py: no gamma_<G>/run.json under {inp}")
     fig, axes = plt.subplots(len(folders), 2, figsize=(11, 3.4 * len(folders)), squeeze=False)
+    doubled = False
     for row, folder in enumerate(folders):
-        draw(axes[row][0], folder, zoom=False)
+        doubled = draw(axes[row][0], folder, zoom=False) or doubled
         draw(axes[row][1], folder, zoom=True)
     handles = [matplotlib.lines.Line2D([], [], **STYLE[k]) for k in STYLE]
     labels = [k.replace("unreliable", "stability unknown") for k in STYLE]
@@ -155,6 +165,9 @@ def fig9bg(inp, out):
             handles.append(matplotlib.lines.Line2D([], [], marker=marker, color=color, ls="none", mec="k",
                                                    mew=0.5, mfc="white" if est else color))
             labels.append(name + (" (located from the estimate)" if est else ""))
+    if doubled:
+        handles.append(matplotlib.lines.Line2D([], [], color=GREEN, lw=1.2, alpha=0.7))
+        labels.append("period-doubled orbits (thin)")
     axes[0][0].legend(handles, labels, fontsize=6, loc="lower right")
     fig.tight_layout()
     os.makedirs(out, exist_ok=True)
