@@ -586,14 +586,17 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         if (run.result.status == ContinuationStatus::kRejoined) {
           // The parent's period doubling it came back at: the one whose
           // orbit traversed twice is nearest its last point (within a step
-          // of it: near it the doubled branch is a parabola in Md).
+          // of it: near it the doubled branch is a parabola in Md; within
+          // 1e-2 in the period and 1e-4 relative in Md, against 1.3e-4 and
+          // 3e-8 measured at 10 deg, 1e-6 at 5 deg). It may be the one it
+          // was born at, had it turned back.
           const OrbitPoint& last = run.result.branch.points.back();
           double best = std::numeric_limits<double>::infinity();
           for (size_t q = 0; q < sps.size(); ++q) {
-            if (q == k || sps[q].type != PointType::kPeriodDoubling) continue;
+            if (sps[q].type != PointType::kPeriodDoubling) continue;
             const double dt = std::abs(2.0 * sps[q].point.period - last.period) / last.period;
             const double dm = std::abs(sps[q].point.param - last.param) / std::max(1.0, std::abs(last.param));
-            if (dt <= 1e-2 && dm <= 1e-3 && dt + dm < best) {
+            if (dt <= 1e-2 && dm <= 1e-4 && dt + dm < best) {
               best = dt + dm;
               run.rejoins_special_point = static_cast<int>(q);
             }
