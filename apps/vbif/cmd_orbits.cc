@@ -73,6 +73,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   int ntst = 80, ncol = 4, max_steps = 3000, adapt_every = 3, seeds = 5, refine = 3, threads = 1;
   bool no_check = false;
   bool switch_pd = false;
+  int pd_levels = 1;
   opts.add_options()
       ("model", po::value(&model)->default_value("5dof"), "5dof (the orbits need the 5-DoF model)")
       ("gamma-deg", po::value(&gamma_deg)->required(), "steering angle gamma [deg]")
@@ -97,6 +98,9 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       ("switch-pd", po::bool_switch(&switch_pd),
        "also continue the period-doubled orbits born at each period doubling of the Hopf branches,"
        " each a branch of its own, up to where they come back to their parent")
+      ("pd-levels", po::value(&pd_levels)->default_value(1),
+       "with --switch-pd: how many times over (1..4; 2 also switches at the doubled orbits' own"
+       " period doublings, level k on 2^k x ntst intervals)")
       ("threads", po::value(&threads)->default_value(1),
        "threads sharing the collocation intervals (1..64; the same results bit for bit; what "
        "they save: docs/benchmarks.md, Threads)");
@@ -138,6 +142,10 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   so.refine_factor = refine;
   so.check_monodromy = !no_check;
   so.switch_period_doubling = switch_pd;
+  if (pd_levels < 1 || pd_levels > 4) throw UsageError("--pd-levels: must be in 1..4");
+  if (vm.count("pd-levels") && !vm["pd-levels"].defaulted() && !switch_pd)
+    throw UsageError("--pd-levels: needs --switch-pd");
+  so.period_doubling_levels = pd_levels;
   if (vm.count("label")) {
     std::stringstream ss(labels);
     std::string item;

@@ -38,6 +38,8 @@ TEST(OrbitsCli, BadInputExitsTwoNamingTheFlagBeforeCreatingTheFolder) {
   ExpectBadInput(base + "--out /dev/null/x --continue-to 500", "--continue-to");
   ExpectBadInput(base + "--out /dev/null/x --label 487.7,abc", "--label");
   ExpectBadInput(base + "--out /dev/null/x --threads 0", "--threads");
+  ExpectBadInput(base + "--out /dev/null/x --switch-pd --pd-levels 5", "--pd-levels");
+  ExpectBadInput(base + "--out /dev/null/x --pd-levels 2", "--pd-levels");
   ExpectBadInput("orbits --gamma-deg 10 --vary Md --from 550 --to 480 --out /dev/null/x", "--from");
   ExpectBadInput("orbits --gamma-deg nan --vary Md --from 480 --to 550 --out /dev/null/x",
                  "--gamma-deg");

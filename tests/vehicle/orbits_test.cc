@@ -484,6 +484,51 @@ TEST(CarOrbits, PeriodDoubledOrbitsFormABubbleBetweenThePeriodDoublings) {
   EXPECT_GT((half.x - u0).lpNorm<Eigen::Infinity>(), 0.1) << (half.x - u0).transpose();
 }
 
+// period_doubling_levels 2: the doubled orbits' own first period doubling
+// (488.1202 N m) gives orbits of four times the primary's period, which come
+// back to the doubled branch at its second one (488.1878, the mirror image
+// of the primary's pair at 488.5177): a bubble within the bubble, the start
+// of a period-doubling cascade (the next, to period 8, at 488.1249).
+TEST(CarOrbits, PeriodDoublingCascadeSecondLevelIsABubbleOnTheDoubledBranch) {
+  OrbitStudyOptions o;
+  o.from = 486.0;
+  o.to = 489.0;
+  o.steady.seeds = 2;
+  o.periodic.max_steps = 400;
+  o.switch_period_doubling = true;
+  o.period_doubling_levels = 2;
+  o.check_monodromy = false;
+  o.estimate_unreliable = false;
+  o.locate_estimated = false;
+  const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), kGamma10, o);
+  ASSERT_EQ(r.branches.size(), 3u);
+  EXPECT_EQ(r.branches[1].level, 1);
+  const OrbitBranchRun& q = r.branches[2];
+  EXPECT_EQ(q.level, 2);
+  ASSERT_EQ(q.parent, 1);
+  ASSERT_EQ(q.result.status, ContinuationStatus::kRejoined) << q.result.message;
+  const auto& parent = r.branches[1].result.branch.special_points;
+  ASSERT_GE(q.rejoins_special_point, 0);
+  const OrbitSpecialPoint& born = parent[q.parent_special_point];
+  const OrbitSpecialPoint& back = parent[q.rejoins_special_point];
+  EXPECT_EQ(born.type, PointType::kPeriodDoubling);
+  EXPECT_EQ(back.type, PointType::kPeriodDoubling);
+  EXPECT_NEAR(born.point.param, 488.1202, 1e-3);
+  EXPECT_NEAR(back.point.param, 488.1878, 1e-3);
+  const auto& pts = q.result.branch.points;
+  // Four times the primary's period at the first point, on four times its
+  // intervals; stable at onset (supercritical).
+  EXPECT_NEAR(pts[1].period, 2.0 * born.point.period, 1e-2 * born.point.period);
+  EXPECT_EQ(pts[1].orbit.ntst(), 4 * o.periodic.ntst);
+  EXPECT_TRUE(pts[1].stable);
+  // Its own period doubling (to period 8) within a few 1e-3 N m.
+  const OrbitSpecialPoint* pd8 = nullptr;
+  for (const OrbitSpecialPoint& sp : q.result.branch.special_points)
+    if (sp.type == PointType::kPeriodDoubling && !pd8) pd8 = &sp;
+  ASSERT_NE(pd8, nullptr);
+  EXPECT_NEAR(pd8->point.param, 488.1249, 1e-3);
+}
+
 TEST(CarOrbits, PeriodDoublingIndependentOfTheMesh) {
   const OrbitBranchRun& b = Study10().branches[0];
   const VectorField vf = MakeVectorField(SingleTrack5());

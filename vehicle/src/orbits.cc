@@ -487,6 +487,8 @@ bool OrbitStudyOptions::IsValid(std::string* error) const {
     if (!std::isfinite(l)) return fail("labels must be finite");
   if (refine_factor < 1 || refine_factor > 20) return fail("refine_factor must lie in [1, 20]");
   if (max_refine_ntst < 1) return fail("max_refine_ntst must be >= 1");
+  if (period_doubling_levels < 1 || period_doubling_levels > 4)
+    return fail("period_doubling_levels must lie in [1, 4]");
   if (!(monodromy_tol > 0.0)) return fail("monodromy_tol must be > 0");
   std::string why;
   PeriodicOptions p = periodic;
@@ -556,8 +558,10 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
   }
   // The period-doubled orbits from the Hopf branches' period doublings.
   if (options.switch_period_doubling) {
-    const size_t primaries = res.branches.size();
-    for (size_t b = 0; b < primaries; ++b) {
+    // The branches appended as they are found, so that their own period
+    // doublings are switched at in turn, up to the levels asked for.
+    for (size_t b = 0; b < res.branches.size(); ++b) {
+      if (res.branches[b].level >= options.period_doubling_levels) continue;
       const std::vector<OrbitSpecialPoint> sps = res.branches[b].result.branch.special_points;
       std::vector<bool> done(sps.size(), false);
       for (size_t k = 0; k < sps.size(); ++k) {
@@ -577,6 +581,7 @@ OrbitStudyResult ContinueOrbits5(const SingleTrack5& car, double gamma,
         run.steady_branch = res.branches[b].steady_branch;
         run.parent = static_cast<int>(b);
         run.parent_special_point = static_cast<int>(k);
+        run.level = res.branches[b].level + 1;
         run.result = SwitchAtPeriodDoubling(vf, sp, po);
         if (run.result.branch.points.size() < 2) {
           res.messages.push_back(std::string(at) + ": no period-doubled orbits: " +

@@ -83,6 +83,10 @@ struct OrbitStudyOptions {
   // located from the stability estimate (test "estimated_...") are not
   // switched at: their branch's multipliers are not reliable there.
   bool switch_period_doubling = false;
+  // With switch_period_doubling: how many times over (1: the doubled orbits
+  // of the Hopf branches; 2: also theirs, of four times the period; ...; at
+  // most 4). Level k is on 2^k ntst intervals.
+  int period_doubling_levels = 1;
 
   bool IsValid(std::string* error) const;
 };
@@ -154,6 +158,7 @@ struct OrbitBranchRun {
   // (result.status kRejoined) the parent's PD it came back at (-1 if none
   // matches the end). -1 for a branch from a Hopf point.
   int parent = -1, parent_special_point = -1, rejoins_special_point = -1;
+  int level = 0;  // 0 for a Hopf branch, its parent's + 1 for a period-doubled one
   PeriodicResult result;
   // LocateEstimatedStabilityChanges: one line per estimated change.
   std::vector<std::string> estimate_locations;
