@@ -201,6 +201,7 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
         const OrbitSpecialPoint& sp = res.branches[b.parent].result.branch.special_points[q];
         return {{"branch", b.parent + 1}, {"Md", Jnum(sp.point.param)}, {"period", Jnum(sp.point.period)}};
       };
+      entry["level"] = b.level;
       entry["period_doubling"] = pd(b.parent_special_point);
       entry["rejoins"] = pd(b.rejoins_special_point);
       if (b.rejoins_special_point >= 0) {

@@ -120,6 +120,7 @@ TEST(OrbitsCli, SwitchPdContinuesThePeriodDoubledOrbitsToWhereTheyRejoin) {
   const auto& b = run["branches"][1];
   EXPECT_FALSE(b.contains("hopf"));
   EXPECT_EQ(b["status"], "rejoined");
+  EXPECT_EQ(b["level"], 1);
   EXPECT_EQ(b["period_doubling"]["branch"], 1);
   EXPECT_NEAR(b["period_doubling"]["Md"].get<double>(), 488.0890, 1e-4);
   EXPECT_EQ(b["rejoins"]["branch"], 1);
