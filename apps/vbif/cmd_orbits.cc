@@ -30,7 +30,10 @@ const char* kUsage =
     "min over the orbit of a tire's adhesion function or of a wheel speed crossing\n"
     "zero). Labelled orbits (every special point, and the orbits at the --label\n"
     "values) are re-solved on a finer mesh and checked against CVODE's monodromy.\n"
-    "Writes DIR/orbits-<k>.csv (k = 1, 2, ...: one per Hopf point),\n"
+    "With --switch-pd the period-doubled orbits born at the period doublings are\n"
+    "continued too, each a branch of its own, up to where they rejoin their parent.\n"
+    "Writes DIR/orbits-<k>.csv (k = 1, 2, ...: one per Hopf point, then one per\n"
+    "period-doubled branch),\n"
     "DIR/special_points.json, DIR/profile-<k>-<label>.csv (t, states, switching\n"
     "functions, slips of each labelled orbit) and DIR/run.json (README: output\n"
     "schema). Units: Md in N m, t in s.";
