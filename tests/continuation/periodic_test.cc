@@ -310,16 +310,26 @@ struct TwoOscillators {
   void Switching(const Vec<T, 4>&, const Vec<T, 1>&, Vec<T, 0>*) const {}
 };
 
+// With `bubble`, its third parameter is mu and c = 2 + 4 mu (1 - mu): as mu
+// goes from 0 to 1, c rises to 3 and falls back, so the orbits at mu and
+// 1 - mu are the same and the first period doubling (c ~ 2.83) is crossed
+// twice, at mu1 and mu2 = 1 - mu1: a period-doubling bubble by
+// construction, whose doubled branch must leave one and come back at the
+// other.
 struct Rossler {
   static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
+  bool bubble = false;
   std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
-  std::vector<VariableInfo> Params() const { return {{"a", "1", ""}, {"b", "1", ""}, {"c", "1", ""}}; }
+  std::vector<VariableInfo> Params() const {
+    return {{"a", "1", ""}, {"b", "1", ""}, {bubble ? "mu" : "c", "1", ""}};
+  }
   std::vector<VariableInfo> SwitchingNames() const { return {}; }
   template <class T>
   EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
+    const T c = bubble ? T(2.0 + 4.0 * p[2] * (1.0 - p[2])) : p[2];
     (*dx)[0] = -x[1] - x[2];
     (*dx)[1] = x[0] + p[0] * x[1];
-    (*dx)[2] = p[1] + x[2] * (x[0] - p[2]);
+    (*dx)[2] = p[1] + x[2] * (x[0] - c);
     return EvalStatus::kOk;
   }
   template <class T>
@@ -1606,34 +1616,12 @@ TEST_F(RosslerTest, BranchSwitchingAtPeriodDoubling) {
   EXPECT_TRUE(c.agree) << c.message;
 }
 
-// The Rossler system with c = 2 + 4 mu (1 - mu): as mu goes from 0 to 1, c
-// rises to 3 and falls back, so the orbits at mu and 1 - mu are the same and
-// the first period doubling (c ~ 2.83) is crossed twice, at mu1 and
-// mu2 = 1 - mu1: a period-doubling bubble by construction, whose doubled
-// branch must leave one and come back at the other.
-struct RosslerBubble {
-  static constexpr int kDim = 3, kNumParams = 3, kNumSwitching = 0;
-  std::vector<VariableInfo> States() const { return {{"x", "1", ""}, {"y", "1", ""}, {"z", "1", ""}}; }
-  std::vector<VariableInfo> Params() const { return {{"a", "1", ""}, {"b", "1", ""}, {"mu", "1", ""}}; }
-  std::vector<VariableInfo> SwitchingNames() const { return {}; }
-  template <class T>
-  EvalStatus Rhs(const Vec<T, 3>& x, const Vec<T, 3>& p, Vec<T, 3>* dx) const {
-    const T c = 2.0 + 4.0 * p[2] * (1.0 - p[2]);
-    (*dx)[0] = -x[1] - x[2];
-    (*dx)[1] = x[0] + p[0] * x[1];
-    (*dx)[2] = p[1] + x[2] * (x[0] - c);
-    return EvalStatus::kOk;
-  }
-  template <class T>
-  void Switching(const Vec<T, 3>&, const Vec<T, 3>&, Vec<T, 0>*) const {}
-};
-
 // SwitchAtPeriodDoubling on a bubble: the doubled branch from either period
 // doubling ends where it comes back to the parent at the other (status
 // kRejoined) instead of going on round the bubble along the orbits shifted
 // by half a period (without the stop it did, until a step failed).
 TEST(PeriodicOrbits, PeriodDoubledBranchEndsWhereItRejoinsItsParent) {
-  const VectorField vf = MakeVectorField(RosslerBubble{});
+  const VectorField vf = MakeVectorField(Rossler{.bubble = true});
   // c = 2.5 at mu0 = (1 - sqrt(1/2)) / 2.
   const double mu0 = 0.5 * (1.0 - std::sqrt(0.5));
   VectorXd p(3);

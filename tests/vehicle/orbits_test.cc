@@ -408,13 +408,21 @@ TEST(CarOrbits, GrazingOrbitAtFifteenDegreesAgreesWithCvodeInSegments) {
 // monodromy on every labelled orbit of the doubled branch, and CVODE's flow
 // from a doubled orbit, which returns after its period but not after half
 // of it.
-TEST(CarOrbits, PeriodDoubledOrbitsFormABubbleBetweenThePeriodDoublings) {
+// The branch from the Hopf point at 10 deg over 486-489 N m, through both
+// period doublings, with the period-doubled orbits (levels deep).
+OrbitStudyOptions PeriodDoublingStudy10(int levels) {
   OrbitStudyOptions o;
   o.from = 486.0;
   o.to = 489.0;
   o.steady.seeds = 2;
   o.periodic.max_steps = 400;
   o.switch_period_doubling = true;
+  o.period_doubling_levels = levels;
+  return o;
+}
+
+TEST(CarOrbits, PeriodDoubledOrbitsFormABubbleBetweenThePeriodDoublings) {
+  const OrbitStudyOptions o = PeriodDoublingStudy10(1);
   const OrbitStudyResult r = ContinueOrbits5(SingleTrack5(), kGamma10, o);
   ASSERT_EQ(r.branches.size(), 2u);
   const PeriodicBranch& primary = r.branches[0].result.branch;
@@ -490,13 +498,7 @@ TEST(CarOrbits, PeriodDoubledOrbitsFormABubbleBetweenThePeriodDoublings) {
 // of the primary's pair at 488.5177): a bubble within the bubble, the start
 // of a period-doubling cascade (the next, to period 8, at 488.1249).
 TEST(CarOrbits, PeriodDoublingCascadeSecondLevelIsABubbleOnTheDoubledBranch) {
-  OrbitStudyOptions o;
-  o.from = 486.0;
-  o.to = 489.0;
-  o.steady.seeds = 2;
-  o.periodic.max_steps = 400;
-  o.switch_period_doubling = true;
-  o.period_doubling_levels = 2;
+  OrbitStudyOptions o = PeriodDoublingStudy10(2);
   o.check_monodromy = false;
   o.estimate_unreliable = false;
   o.locate_estimated = false;
