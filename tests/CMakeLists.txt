@@ -64,9 +64,12 @@ function(vbif_test_suite folder)
     string(REGEX MATCHALL ":" _colons "${_filter}")
     list(LENGTH _colons _count)
     math(EXPR _count "${_count} + 1")
+    # COST: started first (as on a fresh clone CTest has no timings yet, and
+    # the groups, defined last, would otherwise run last, on one core).
     set_tests_properties(${_name} PROPERTIES
       PASS_REGULAR_EXPRESSION "\\[  PASSED  \\] ${_count} tests?\\."
-      FAIL_REGULAR_EXPRESSION "\\[  FAILED  \\]")
+      FAIL_REGULAR_EXPRESSION "\\[  FAILED  \\]"
+      COST 1000)
   endforeach()
 endfunction()
 
