@@ -46,6 +46,33 @@ std::string Slug(const std::string& s) {
 
 nlohmann::json Jnum(double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); }
 
+// Where a period-doubled branch came back to its parent (status rejoined):
+// at the parent's period doubling that matches its end (located), or, where
+// none does, at its end point's Md and half its period (at 15 deg one of the
+// parent's unexplained candidates, on its steep segment).
+struct Rejoin {
+  bool rejoined = false, located = false;
+  double md = 0.0, period = 0.0;
+};
+
+Rejoin RejoinOf(const vehicle::OrbitStudyResult& res, const vehicle::OrbitBranchRun& b) {
+  Rejoin r;
+  if (b.parent < 0 || b.result.status != ContinuationStatus::kRejoined || b.result.branch.points.empty())
+    return r;
+  r.rejoined = true;
+  if (b.rejoins_special_point >= 0) {
+    const OrbitPoint& at = res.branches[b.parent].result.branch.special_points[b.rejoins_special_point].point;
+    r.located = true;
+    r.md = at.param;
+    r.period = at.period;
+  } else {
+    const OrbitPoint& last = b.result.branch.points.back();
+    r.md = last.param;
+    r.period = 0.5 * last.period;
+  }
+  return r;
+}
+
 nlohmann::json Mults(const Eigen::VectorXcd& mu) {
   nlohmann::json a = nlohmann::json::array();
   for (Eigen::Index i = 0; i < mu.size(); ++i) a.push_back({Jnum(mu[i].real()), Jnum(mu[i].imag())});
@@ -197,26 +224,18 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
       entry["hopf"] = {{"Md", Jnum(b.hopf.param_value)}, {"omega", Jnum(b.hopf.omega)},
                        {"period", Jnum(2 * M_PI / b.hopf.omega)}, {"l1", Jnum(b.l1)}};
     } else {
-      // A period-doubled branch: the parent's PD it was born at, and the
-      // one it came back at.
-      const auto pd = [&](int q) -> nlohmann::json {
-        if (q < 0) return nullptr;
-        const OrbitSpecialPoint& sp = res.branches[b.parent].result.branch.special_points[q];
-        return {{"branch", b.parent + 1}, {"Md", Jnum(sp.point.param)}, {"period", Jnum(sp.point.period)}};
-      };
+      // A period-doubled branch: the parent's PD it was born at, and where
+      // it came back.
+      const OrbitPoint& born =
+          res.branches[b.parent].result.branch.special_points[b.parent_special_point].point;
       entry["level"] = b.level;
-      entry["period_doubling"] = pd(b.parent_special_point);
-      entry["rejoins"] = pd(b.rejoins_special_point);
-      if (b.rejoins_special_point >= 0) {
-        entry["rejoins"]["located"] = true;
-      } else if (b.result.status == ContinuationStatus::kRejoined) {
-        // Back at a parent orbit where no period doubling of the parent is
-        // located (at 15 deg one of the parent's unexplained candidates, on
-        // its steep segment): the end point's Md and half its period.
-        const OrbitPoint& last = b.result.branch.points.back();
-        entry["rejoins"] = {{"branch", b.parent + 1}, {"Md", Jnum(last.param)},
-                            {"period", Jnum(0.5 * last.period)}, {"located", false}};
-      }
+      entry["period_doubling"] = {
+          {"branch", b.parent + 1}, {"Md", Jnum(born.param)}, {"period", Jnum(born.period)}};
+      const Rejoin rj = RejoinOf(res, b);
+      entry["rejoins"] = nullptr;
+      if (rj.rejoined)
+        entry["rejoins"] = {{"branch", b.parent + 1}, {"Md", Jnum(rj.md)},
+                            {"period", Jnum(rj.period)}, {"located", rj.located}};
     }
     runs.push_back(std::move(entry));
   }
@@ -359,26 +378,25 @@ int RunOrbits(const std::vector<std::string>& args, std::ostream& os) {
   for (size_t k = 0; k < res.branches.size(); ++k) {
     const vehicle::OrbitBranchRun& b = res.branches[k];
     const auto& pts = b.result.branch.points;
+    const char* onset =
+        pts.size() > 1 ? (pts[1].stable ? "stable (supercritical)" : "unstable (subcritical)") : "?";
     if (b.parent < 0) {
       Print(os, "branch %zu: HB Md = %.6f (omega %.6f, T %.4f s), onset %s; %zu points, %s\n", k + 1,
-            b.hopf.param_value, b.hopf.omega, 2 * M_PI / b.hopf.omega,
-            pts.size() > 1 ? (pts[1].stable ? "stable (supercritical)" : "unstable (subcritical)") : "?",
-            pts.size(), ToString(b.result.status));
+            b.hopf.param_value, b.hopf.omega, 2 * M_PI / b.hopf.omega, onset, pts.size(),
+            ToString(b.result.status));
     } else {
-      const auto& parent = res.branches[b.parent].result.branch.special_points;
-      const OrbitSpecialPoint& pd = parent[b.parent_special_point];
+      const OrbitPoint& born =
+          res.branches[b.parent].result.branch.special_points[b.parent_special_point].point;
       Print(os, "branch %zu: period-doubled orbits from the PD of branch %d at Md = %.6f (T %.4f s ->"
-                " %.4f s), onset %s; %zu points, %s", k + 1, b.parent + 1, pd.point.param,
-            pd.point.period, 2 * pd.point.period,
-            pts.size() > 1 ? (pts[1].stable ? "stable (supercritical)" : "unstable (subcritical)") : "?",
-            pts.size(), ToString(b.result.status));
-      if (b.rejoins_special_point >= 0)
-        Print(os, " (back at the PD of branch %d at Md = %.6f)", b.parent + 1,
-              parent[b.rejoins_special_point].point.param);
-      else if (b.result.status == ContinuationStatus::kRejoined && !pts.empty())
+                " %.4f s), onset %s; %zu points, %s", k + 1, b.parent + 1, born.param,
+            born.period, 2 * born.period, onset, pts.size(), ToString(b.result.status));
+      const Rejoin rj = RejoinOf(res, b);
+      if (rj.located)
+        Print(os, " (back at the PD of branch %d at Md = %.6f)", b.parent + 1, rj.md);
+      else if (rj.rejoined)
         Print(os, " (back at the orbit of branch %d at Md = %.6f, T = %.4f s, where that branch"
                   " has no located period doubling: run.json, its unexplained candidates)",
-              b.parent + 1, pts.back().param, 0.5 * pts.back().period);
+              b.parent + 1, rj.md, rj.period);
       Print(os, "\n");
     }
     for (const OrbitSpecialPoint& sp : b.result.branch.special_points) {

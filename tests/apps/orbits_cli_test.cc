@@ -128,6 +128,41 @@ TEST(OrbitsCli, SwitchPdContinuesThePeriodDoubledOrbitsToWhereTheyRejoin) {
   std::filesystem::remove_all(dir);
 }
 
+// At 15 deg the doubled orbits come back on the primary's steep segment,
+// where no period doubling of the primary is located: the console and
+// run.json give the end's Md and half its period (located false), and the
+// primary's own detection saw a PD candidate there that it could not
+// locate (its unexplained list: T = 34.8621 s against 34.8634, 4e-5
+// relative; asserted to 1e-3, well below the 1e-2 of the located match).
+TEST(OrbitsCli, SwitchPdSaysWhereTheDoubledOrbitsRejoinWithoutALocatedPeriodDoubling) {
+  const std::string dir = testing::TempDir() + "vbif_orbits_pd15_" + std::to_string(::getpid());
+  std::filesystem::remove_all(dir);
+  const RunResult r = Vbif("orbits --gamma-deg 15 --vary Md --from 505 --to 550 --seeds 2 "
+                           "--no-check --switch-pd --out " + dir);
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("rejoined (back at the orbit of branch 1 at Md = 515.1806"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("where that branch has no located period doubling"), std::string::npos) << r.out;
+  const auto run = nlohmann::json::parse(Slurp(dir + "/run.json"));
+  ASSERT_EQ(run["branches"].size(), 2u);
+  const auto& rj = run["branches"][1]["rejoins"];
+  ASSERT_TRUE(rj.is_object()) << rj;
+  EXPECT_FALSE(rj["located"].get<bool>());
+  EXPECT_NEAR(rj["Md"].get<double>(), 515.1806, 1e-3);
+  const double half = rj["period"].get<double>();
+  bool seen = false;
+  for (const auto& u : run["branches"][0]["unexplained"]) {
+    const std::string s = u.get<std::string>();
+    const size_t at = s.find("PD candidate at ");
+    const size_t per = s.find("(period ");
+    if (at != 0 || per == std::string::npos) continue;
+    const double t = std::stod(s.substr(per + 8));
+    seen = seen || std::abs(t - half) <= 1e-3 * half;
+  }
+  EXPECT_TRUE(seen) << run["branches"][0]["unexplained"];
+  std::filesystem::remove_all(dir);
+}
+
 TEST(OrbitsCli, WritesBranchSpecialPointsProfilesAndRunRecord) {
   const std::string dir = testing::TempDir() + "vbif_orbits_cli_" + std::to_string(::getpid());
   std::filesystem::remove_all(dir);
